@@ -1,0 +1,246 @@
+//! Where stage names are looked up: built-in stages (collected at link time) and stages from
+//! shared libraries loaded at run time, through one path.
+//!
+//! typetag's own registry cannot see types from a dynamically loaded library (typetag #94), so
+//! the host owns this table and plugins fill it when they are loaded.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use crate::stage::{Stage, StageInfo, StageParams};
+
+/// A built-in stage's registry entry, submitted by [`crate::stage_params!`].
+pub struct BuiltinStage {
+    pub name: &'static str,
+    info: fn() -> StageInfo,
+}
+
+inventory::collect!(BuiltinStage);
+
+impl BuiltinStage {
+    pub const fn of<T: StageParams + Stage>() -> Self {
+        Self {
+            name: T::NAME,
+            info: builtin_info::<T>,
+        }
+    }
+}
+
+fn builtin_info<T: StageParams + Stage>() -> StageInfo {
+    let d = T::default();
+    StageInfo {
+        name: T::NAME.to_string(),
+        doc: T::doc(),
+        inputs: d.inputs(),
+        outputs: d.outputs(),
+        params: T::param_specs(),
+        origin: "built-in".to_string(),
+    }
+}
+
+/// Something that can make stages of one kind from JSON parameters.
+pub trait StageFactory: Send + Sync {
+    fn info(&self) -> &StageInfo;
+    /// Build the stage; parameter names have already been checked against [`Self::info`].
+    fn create(
+        &self,
+        params: &serde_json::Map<String, serde_json::Value>,
+    ) -> Result<Box<dyn Stage>, String>;
+}
+
+struct Builtin {
+    info: StageInfo,
+}
+
+impl StageFactory for Builtin {
+    fn info(&self) -> &StageInfo {
+        &self.info
+    }
+    fn create(
+        &self,
+        params: &serde_json::Map<String, serde_json::Value>,
+    ) -> Result<Box<dyn Stage>, String> {
+        let mut tagged = serde_json::Map::new();
+        tagged.insert(
+            self.info.name.clone(),
+            serde_json::Value::Object(params.clone()),
+        );
+        serde_json::from_value::<Box<dyn Stage>>(serde_json::Value::Object(tagged))
+            .map_err(|e| e.to_string())
+    }
+}
+
+/// Why a stage could not be made.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RegistryError {
+    #[error("unknown stage `{name}`{}", hint(suggestions))]
+    UnknownStage {
+        name: String,
+        suggestions: Vec<String>,
+    },
+    #[error("stage `{stage}` has no parameter `{param}`{}; its parameters are: {}", hint(suggestions), known.join(", "))]
+    UnknownParam {
+        stage: String,
+        param: String,
+        suggestions: Vec<String>,
+        known: Vec<String>,
+    },
+    #[error("stage `{stage}`: {msg}")]
+    BadParams { stage: String, msg: String },
+    #[error("stage `{stage}` was registered twice (by {first} and by {second})")]
+    Duplicate {
+        stage: String,
+        first: String,
+        second: String,
+    },
+}
+
+fn hint(s: &[String]) -> String {
+    if s.is_empty() {
+        String::new()
+    } else {
+        format!(
+            " (did you mean {}?)",
+            s.iter()
+                .map(|n| format!("`{n}`"))
+                .collect::<Vec<_>>()
+                .join(" or ")
+        )
+    }
+}
+
+/// The stage table.
+#[derive(Clone)]
+pub struct Registry {
+    stages: BTreeMap<String, Arc<dyn StageFactory>>,
+}
+
+impl Default for Registry {
+    fn default() -> Self {
+        Self::builtin()
+    }
+}
+
+impl Registry {
+    /// Every built-in stage linked into this program.
+    pub fn builtin() -> Self {
+        let stages = inventory::iter::<BuiltinStage>
+            .into_iter()
+            .map(|b| {
+                let f: Arc<dyn StageFactory> = Arc::new(Builtin { info: (b.info)() });
+                (b.name.to_string(), f)
+            })
+            .collect();
+        Self { stages }
+    }
+
+    /// Add a stage kind (from a plugin). A name already taken is refused.
+    pub fn register(&mut self, factory: Arc<dyn StageFactory>) -> Result<(), RegistryError> {
+        let name = factory.info().name.clone();
+        if let Some(prev) = self.stages.get(&name) {
+            return Err(RegistryError::Duplicate {
+                stage: name,
+                first: prev.info().origin.clone(),
+                second: factory.info().origin.clone(),
+            });
+        }
+        self.stages.insert(name, factory);
+        Ok(())
+    }
+
+    pub fn names(&self) -> impl Iterator<Item = &str> {
+        self.stages.keys().map(String::as_str)
+    }
+
+    pub fn info(&self, name: &str) -> Option<&StageInfo> {
+        self.stages.get(name).map(|f| f.info())
+    }
+
+    pub fn infos(&self) -> impl Iterator<Item = &StageInfo> {
+        self.stages.values().map(|f| f.info())
+    }
+
+    /// Make a stage from its name and parameters: checks the name, every parameter name,
+    /// the values' types, and the stage's own range checks.
+    pub fn instantiate(
+        &self,
+        name: &str,
+        params: &serde_json::Map<String, serde_json::Value>,
+    ) -> Result<Box<dyn Stage>, RegistryError> {
+        let factory = self
+            .stages
+            .get(name)
+            .ok_or_else(|| RegistryError::UnknownStage {
+                name: name.to_string(),
+                suggestions: nearest(name, self.names()),
+            })?;
+        let info = factory.info();
+        for key in params.keys() {
+            if !info.params.iter().any(|p| &p.name == key) {
+                let known: Vec<String> = info.params.iter().map(|p| p.name.clone()).collect();
+                return Err(RegistryError::UnknownParam {
+                    stage: name.to_string(),
+                    param: key.clone(),
+                    suggestions: nearest(key, known.iter().map(String::as_str)),
+                    known,
+                });
+            }
+        }
+        let bad = |msg: String| RegistryError::BadParams {
+            stage: name.to_string(),
+            msg,
+        };
+        let stage = factory.create(params).map_err(bad)?;
+        stage.validate().map_err(bad)?;
+        Ok(stage)
+    }
+}
+
+/// The candidates closest to `name` by edit distance (case-insensitive), at most three.
+pub fn nearest<'a>(name: &str, candidates: impl Iterator<Item = &'a str>) -> Vec<String> {
+    let lower = name.to_lowercase();
+    let limit = (name.len() / 3).max(2);
+    let mut scored: Vec<(usize, String)> = candidates
+        .map(|c| (edit_distance(&lower, &c.to_lowercase()), c.to_string()))
+        .filter(|(d, c)| {
+            *d <= limit || c.to_lowercase().contains(&lower) || lower.contains(&c.to_lowercase())
+        })
+        .collect();
+    scored.sort();
+    scored.into_iter().take(3).map(|(_, c)| c).collect()
+}
+
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut prev: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut cur = vec![i + 1; b.len() + 1];
+        for (j, cb) in b.iter().enumerate() {
+            cur[j + 1] = (prev[j] + usize::from(ca != *cb))
+                .min(prev[j + 1] + 1)
+                .min(cur[j] + 1);
+        }
+        prev = cur;
+    }
+    prev[b.len()]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nearest_names_by_edit_distance() {
+        let names = ["VoxelGrid", "PcaNormals", "RansacPlane", "Merge"];
+        assert_eq!(nearest("VoxelGird", names.into_iter()), vec!["VoxelGrid"]);
+        assert_eq!(nearest("voxelgrid", names.into_iter()), vec!["VoxelGrid"]);
+        assert!(nearest("Zzzzzzzz", names.into_iter()).is_empty());
+    }
+
+    #[test]
+    fn edit_distance_basics() {
+        assert_eq!(edit_distance("kitten", "sitting"), 3);
+        assert_eq!(edit_distance("", "abc"), 3);
+        assert_eq!(edit_distance("abc", "abc"), 0);
+    }
+}

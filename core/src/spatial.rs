@@ -1,0 +1,140 @@
+//! Neighbour search: a thin layer over kiddo's immutable kd-tree.
+//!
+//! One tree per set of positions (see [`crate::cloud::PointCloud::kdtree`]); queries take
+//! radii in the cloud's units and square them for kiddo, which compares squared distances.
+
+use std::num::NonZeroUsize;
+
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use nalgebra::Point3;
+
+/// A kd-tree over a cloud's positions; items are point indices.
+pub struct KdIndex {
+    tree: Option<ImmutableKdTree<f32, 3>>,
+    len: usize,
+}
+
+impl KdIndex {
+    /// Build over `points`. Non-finite points must be removed first (they are not indexable).
+    pub fn build(points: &[Point3<f32>]) -> Self {
+        let coords: Vec<[f32; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
+        let tree = if coords.is_empty() {
+            None
+        } else {
+            ImmutableKdTree::new_from_slice(&coords).ok()
+        };
+        Self {
+            tree,
+            len: points.len(),
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Indices of all points within `radius` of `q` (inclusive), unsorted, appended to `out`
+    /// after clearing it.
+    pub fn within(&self, q: &Point3<f32>, radius: f32, out: &mut Vec<u32>) {
+        out.clear();
+        if let Some(t) = &self.tree {
+            t.query(&[q.x, q.y, q.z])
+                .within::<SquaredEuclidean<f32>>(radius * radius)
+                .unsorted()
+                .visit(|r| out.push(r.item));
+        }
+    }
+
+    /// Number of points within `radius` of `q` (inclusive).
+    pub fn count_within(&self, q: &Point3<f32>, radius: f32) -> usize {
+        let mut n = 0;
+        if let Some(t) = &self.tree {
+            t.query(&[q.x, q.y, q.z])
+                .within::<SquaredEuclidean<f32>>(radius * radius)
+                .unsorted()
+                .visit(|_| n += 1);
+        }
+        n
+    }
+
+    /// The `k` nearest points as (index, squared distance), nearest first.
+    pub fn knn(&self, q: &Point3<f32>, k: usize, out: &mut Vec<(u32, f32)>) {
+        out.clear();
+        let (Some(t), Some(k)) = (&self.tree, NonZeroUsize::new(k)) else {
+            return;
+        };
+        out.extend(
+            t.query(&[q.x, q.y, q.z])
+                .nearest_n::<SquaredEuclidean<f32>>(k)
+                .execute()
+                .into_iter()
+                .map(|r| (r.item, r.distance)),
+        );
+    }
+
+    /// The nearest point as (index, distance — not squared); `None` for an empty tree.
+    pub fn nearest(&self, q: &Point3<f32>) -> Option<(u32, f32)> {
+        let t = self.tree.as_ref()?;
+        let r = t
+            .query(&[q.x, q.y, q.z])
+            .nearest_one::<SquaredEuclidean<f32>>()
+            .execute();
+        Some((r.item, r.distance.sqrt()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn grid() -> Vec<Point3<f32>> {
+        let mut v = Vec::new();
+        for i in 0..10 {
+            for j in 0..10 {
+                v.push(Point3::new(i as f32, j as f32, 0.0));
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn radius_query_matches_brute_force() {
+        let pts = grid();
+        let idx = KdIndex::build(&pts);
+        let q = Point3::new(4.2, 5.1, 0.3);
+        let mut got = Vec::new();
+        idx.within(&q, 1.5, &mut got);
+        got.sort();
+        let want: Vec<u32> = (0..pts.len() as u32)
+            .filter(|&i| (pts[i as usize] - q).norm() <= 1.5)
+            .collect();
+        assert_eq!(got, want);
+        assert_eq!(idx.count_within(&q, 1.5), want.len());
+    }
+
+    #[test]
+    fn knn_is_sorted_and_nearest_is_exact() {
+        let pts = grid();
+        let idx = KdIndex::build(&pts);
+        let mut out = Vec::new();
+        idx.knn(&Point3::new(0.1, 0.0, 0.0), 3, &mut out);
+        assert_eq!(out[0].0, 0);
+        assert!(out.windows(2).all(|w| w[0].1 <= w[1].1));
+        let (i, d) = idx.nearest(&Point3::new(9.0, 9.0, 2.0)).unwrap();
+        assert_eq!(i, 99);
+        assert!((d - 2.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn empty_index_answers_nothing() {
+        let idx = KdIndex::build(&[]);
+        let mut out = Vec::new();
+        idx.within(&Point3::origin(), 1.0, &mut out);
+        assert!(out.is_empty());
+        assert!(idx.nearest(&Point3::origin()).is_none());
+    }
+}

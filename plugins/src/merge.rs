@@ -1,0 +1,58 @@
+//! `Merge`: concatenate any number of clouds (the fan-in after stitching).
+
+use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
+use seamflow_core::{PointCloud, stage_params};
+
+stage_params! {
+    /// Concatenate clouds. Normals, colours and scalars survive where every input has them.
+    pub struct Merge {}
+}
+
+#[typetag::deserialize]
+impl Stage for Merge {
+    fn inputs(&self) -> Vec<PortSpec> {
+        vec![PortSpec::cloud("clouds", "clouds to merge, any number").many()]
+    }
+    fn outputs(&self) -> Vec<PortSpec> {
+        vec![PortSpec::cloud("cloud", "all points of all inputs")]
+    }
+    fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
+        let clouds = inputs.clouds("clouds")?;
+        if clouds.is_empty() {
+            return Err(StageError::Input {
+                port: "clouds".into(),
+                msg: "no clouds connected".into(),
+            });
+        }
+        let refs: Vec<&PointCloud> = clouds.iter().map(|c| c.as_ref()).collect();
+        let merged = PointCloud::concat(&refs);
+        ctx.count("merged_clouds", refs.len() as u64);
+        Ok(Outputs::cloud(merged))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use nalgebra::Point3;
+    use seamflow_core::Value;
+    use seamflow_core::registry::Registry;
+
+    use super::*;
+
+    #[test]
+    fn merges_all_inputs_and_is_registered() {
+        let reg = Registry::builtin();
+        let stage = reg.instantiate("Merge", &Default::default()).unwrap();
+        let a = PointCloud::from_points(vec![Point3::origin()]);
+        let b =
+            PointCloud::from_points(vec![Point3::new(1.0, 0.0, 0.0), Point3::new(2.0, 0.0, 0.0)]);
+        let inputs = Inputs::new()
+            .with("clouds", Value::Cloud(Arc::new(a)))
+            .with("clouds", Value::Cloud(Arc::new(b)));
+        let mut ctx = StageContext::new("m", None);
+        let out = stage.run(&inputs, &mut ctx).unwrap();
+        assert_eq!(out.get("cloud").unwrap().size(), 3);
+    }
+}
