@@ -4,12 +4,14 @@
 //! - [`spatial`]: kd-tree neighbour queries (kiddo).
 //! - [`value`]: the typed values on graph edges and their [`value::PortType`]s.
 //! - [`curve`]: B-spline curves.
+//! - [`geom`]: covariance and PCA (f64).
 //! - [`stage`]: the [`stage::Stage`] trait, ports, parameters, the run context.
 //! - [`params`]: the [`stage_params!`] macro that declares a built-in stage.
 //! - [`registry`]: stage lookup, built-in and loaded alike.
 
 pub mod cloud;
 pub mod curve;
+pub mod geom;
 pub mod params;
 pub mod registry;
 pub mod spatial;
