@@ -8,15 +8,24 @@
 //! - [`stage`]: the [`stage::Stage`] trait, ports, parameters, the run context.
 //! - [`params`]: the [`stage_params!`] macro that declares a built-in stage.
 //! - [`registry`]: stage lookup, built-in and loaded alike.
+//! - [`graph`]: RON graph files, variants, validation, the typed DAG ([`graph::Plan`]).
+//! - [`run`]: execution, per-stage timing, all-or-nothing outputs, `report.json`.
+//! - [`fsutil`]: atomic file writes.
 
 pub mod cloud;
 pub mod curve;
+pub mod fsutil;
 pub mod geom;
+pub mod graph;
 pub mod params;
 pub mod registry;
+pub mod run;
 pub mod spatial;
 pub mod stage;
 pub mod value;
+
+#[cfg(test)]
+mod testing;
 
 pub use cloud::PointCloud;
 pub use stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};

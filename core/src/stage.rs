@@ -346,11 +346,7 @@ impl StageContext {
         if let Some(parent) = target.parent() {
             std::fs::create_dir_all(parent).map_err(|e| StageError::file(parent, e))?;
         }
-        let name = target
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        let tmp = target.with_file_name(format!(".{name}.seamflow-{}.tmp", std::process::id()));
+        let tmp = crate::fsutil::temp_beside(&target);
         self.staged.push((tmp.clone(), target.clone()));
         self.log.files.push(target);
         Ok(tmp)

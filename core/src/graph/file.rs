@@ -1,0 +1,531 @@
+//! The RON graph file: its syntax tree, parsing with positions, and the writer of the
+//! effective graph.
+//!
+//! ```ron
+//! Graph(
+//!     name: "demo",
+//!     vars: { "input": "scan.ply" },
+//!     nodes: [
+//!         Node(id: "read",  stage: ReadCloud(path: "$input")),
+//!         Node(id: "voxel", stage: VoxelGrid(leaf: 1.0), inputs: { "cloud": "read.cloud" }),
+//!     ],
+//! )
+//! ```
+//! A variant names a base graph and edits it:
+//! ```ron
+//! Variant(
+//!     base: "saddle_beta.ron",
+//!     replace: { "detect": EntropyDetector(radius: 4.0) },
+//!     set: { "voxel.leaf": 0.8 },
+//! )
+//! ```
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+use serde::de::{self, Deserializer, EnumAccess, MapAccess, SeqAccess, VariantAccess, Visitor};
+
+/// A place in a graph file (1-based line and column).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Location {
+    pub file: PathBuf,
+    pub line: usize,
+    pub col: usize,
+}
+
+impl fmt::Display for Location {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}:{}:{}", self.file.display(), self.line, self.col)
+    }
+}
+
+/// A stage as written: its registered name and its parameters (JSON-valued, so that graph
+/// files, `--set` and plugins share one representation).
+#[derive(Debug, Clone, PartialEq)]
+pub struct StageSpec {
+    pub name: String,
+    pub params: serde_json::Map<String, serde_json::Value>,
+}
+
+/// Where an input comes from: `node.port`, or `node` for a node's only output.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
+pub struct SourceRef {
+    pub node: String,
+    pub port: Option<String>,
+}
+
+impl SourceRef {
+    pub fn parse(s: &str) -> Self {
+        match s.split_once('.') {
+            Some((n, p)) => Self {
+                node: n.to_string(),
+                port: Some(p.to_string()),
+            },
+            None => Self {
+                node: s.to_string(),
+                port: None,
+            },
+        }
+    }
+}
+
+impl fmt::Display for SourceRef {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match &self.port {
+            Some(p) => write!(f, "{}.{p}", self.node),
+            None => write!(f, "{}", self.node),
+        }
+    }
+}
+
+/// One node of a graph file.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(rename = "Node", deny_unknown_fields)]
+pub struct NodeDef {
+    pub id: String,
+    pub stage: StageSpec,
+    #[serde(default)]
+    pub inputs: BTreeMap<String, Sources>,
+}
+
+/// One source or a list of them (for `many` ports).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Sources(pub Vec<SourceRef>);
+
+/// A complete graph.
+#[derive(Debug, Clone, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GraphDef {
+    #[serde(default)]
+    pub name: String,
+    #[serde(default)]
+    pub doc: String,
+    /// Shared libraries with extra stages, relative to the graph file.
+    #[serde(default)]
+    pub plugins: Vec<String>,
+    /// Default values of `$variables`.
+    #[serde(default)]
+    pub vars: BTreeMap<String, String>,
+    pub nodes: Vec<NodeDef>,
+}
+
+/// Edits to a base graph.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VariantDef {
+    /// The graph this one starts from, relative to this file (itself possibly a variant).
+    pub base: String,
+    #[serde(default)]
+    pub name: Option<String>,
+    #[serde(default)]
+    pub doc: Option<String>,
+    #[serde(default)]
+    pub plugins: Vec<String>,
+    #[serde(default)]
+    pub vars: BTreeMap<String, String>,
+    /// Nodes whose stage is swapped (wiring kept; the new stage's ports must fit).
+    #[serde(default)]
+    pub replace: BTreeMap<String, StageSpec>,
+    /// `node.param` → value.
+    #[serde(default)]
+    pub set: BTreeMap<String, RonValue>,
+    #[serde(default)]
+    pub add: Vec<NodeDef>,
+    #[serde(default)]
+    pub remove: Vec<String>,
+    /// `node.port` → new source(s).
+    #[serde(default)]
+    pub rewire: BTreeMap<String, Sources>,
+}
+
+/// A parameter value as written in RON, converted to JSON.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RonValue(pub serde_json::Value);
+
+/// The top level of a graph file.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub enum GraphFile {
+    Graph(GraphDef),
+    Variant(VariantDef),
+}
+
+/// A syntax error in a graph file.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{loc}: {msg}")]
+pub struct SyntaxError {
+    pub loc: Location,
+    pub msg: String,
+}
+
+fn ron_options() -> ron::Options {
+    ron::Options::default().with_default_extension(
+        ron::extensions::Extensions::UNWRAP_VARIANT_NEWTYPES
+            | ron::extensions::Extensions::IMPLICIT_SOME,
+    )
+}
+
+/// Parse graph-file text; `file` is used in error positions.
+pub fn parse(text: &str, file: &Path) -> Result<GraphFile, SyntaxError> {
+    ron_options()
+        .from_str::<GraphFile>(text)
+        .map_err(|e| SyntaxError {
+            loc: Location {
+                file: file.to_path_buf(),
+                line: e.span.start.line,
+                col: e.span.start.col,
+            },
+            msg: e.code.to_string(),
+        })
+}
+
+/// Parse one RON value (for `--set node.param=VALUE`); bare words become strings.
+pub fn parse_value(text: &str) -> serde_json::Value {
+    let t = text.trim();
+    let bare_word = t.chars().next().is_some_and(|c| c.is_alphabetic())
+        && t.chars()
+            .all(|c| c.is_alphanumeric() || c == '_' || c == '-' || c == '/' || c == '.');
+    if bare_word && !matches!(t, "true" | "false" | "None") {
+        return serde_json::Value::String(t.to_string());
+    }
+    match ron_options().from_str::<ron::Value>(text) {
+        Ok(v) => ron_to_json(v),
+        Err(_) => serde_json::Value::String(text.to_string()),
+    }
+}
+
+/// Where `needle` first appears in `text` at or after byte `from` (1-based line, col).
+pub fn locate(text: &str, needle: &str, from: usize) -> Option<(usize, usize)> {
+    let at = text.get(from..)?.find(needle)? + from;
+    let before = &text[..at];
+    let line = before.matches('\n').count() + 1;
+    let col = before.len() - before.rfind('\n').map(|i| i + 1).unwrap_or(0) + 1;
+    Some((line, col))
+}
+
+fn ron_to_json(v: ron::Value) -> serde_json::Value {
+    use serde_json::Value as J;
+    match v {
+        ron::Value::Bool(b) => J::Bool(b),
+        ron::Value::Char(c) => J::String(c.to_string()),
+        ron::Value::String(s) => J::String(s),
+        ron::Value::Bytes(b) => J::Array(b.into_iter().map(|x| J::from(x)).collect()),
+        ron::Value::Unit => J::Null,
+        ron::Value::Option(o) => o.map(|b| ron_to_json(*b)).unwrap_or(J::Null),
+        ron::Value::Seq(s) => J::Array(s.into_iter().map(ron_to_json).collect()),
+        ron::Value::Map(m) => J::Object(
+            m.into_iter()
+                .map(|(k, v)| {
+                    let key = match k {
+                        ron::Value::String(s) => s,
+                        other => ron_to_json(other).to_string(),
+                    };
+                    (key, ron_to_json(v))
+                })
+                .collect(),
+        ),
+        ron::Value::Number(n) => match n {
+            ron::Number::F32(f) => serde_json::Number::from_f64(f.get() as f64)
+                .map(J::Number)
+                .unwrap_or(J::Null),
+            ron::Number::F64(f) => serde_json::Number::from_f64(f.get())
+                .map(J::Number)
+                .unwrap_or(J::Null),
+            other => match other.into_f64() {
+                x if x.fract() == 0.0 && x.abs() < 9.0e15 => {
+                    if x < 0.0 {
+                        J::from(x as i64)
+                    } else {
+                        J::from(x as u64)
+                    }
+                }
+                x => serde_json::Number::from_f64(x)
+                    .map(J::Number)
+                    .unwrap_or(J::Null),
+            },
+        },
+    }
+}
+
+impl<'de> Deserialize<'de> for RonValue {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        Ok(RonValue(ron_to_json(ron::Value::deserialize(d)?)))
+    }
+}
+
+impl<'de> Deserialize<'de> for Sources {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = Sources;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("\"node.port\" or a list of them")
+            }
+            fn visit_str<E: de::Error>(self, s: &str) -> Result<Sources, E> {
+                Ok(Sources(vec![SourceRef::parse(s)]))
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Sources, A::Error> {
+                let mut v = Vec::new();
+                while let Some(s) = seq.next_element::<String>()? {
+                    v.push(SourceRef::parse(&s));
+                }
+                Ok(Sources(v))
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+/// A struct field name (RON hands these out as identifiers, not strings).
+struct FieldName(String);
+
+impl<'de> Deserialize<'de> for FieldName {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = FieldName;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("a parameter name")
+            }
+            fn visit_str<E: de::Error>(self, s: &str) -> Result<FieldName, E> {
+                Ok(FieldName(s.to_string()))
+            }
+        }
+        d.deserialize_identifier(V)
+    }
+}
+
+/// `Name(param: value, ...)`: RON's struct-variant syntax, so the stage name is the
+/// "variant" and the parameters are its fields. `Name()` means all defaults.
+impl<'de> Deserialize<'de> for StageSpec {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct StageVisitor;
+        struct Params;
+        impl<'de> Visitor<'de> for Params {
+            type Value = serde_json::Map<String, serde_json::Value>;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("stage parameters `(name: value, ...)`")
+            }
+            fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Self::Value, A::Error> {
+                let mut out = serde_json::Map::new();
+                while let Some((FieldName(k), v)) = map.next_entry::<FieldName, RonValue>()? {
+                    if out.insert(k.clone(), v.0).is_some() {
+                        return Err(de::Error::custom(format!("parameter `{k}` given twice")));
+                    }
+                }
+                Ok(out)
+            }
+        }
+        impl<'de> Visitor<'de> for StageVisitor {
+            type Value = StageSpec;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("a stage such as `VoxelGrid(leaf: 1.0)`")
+            }
+            fn visit_enum<A: EnumAccess<'de>>(self, data: A) -> Result<StageSpec, A::Error> {
+                let (FieldName(name), variant) = data.variant()?;
+                let params = variant.struct_variant(&[], Params)?;
+                Ok(StageSpec { name, params })
+            }
+        }
+        d.deserialize_enum("Stage", &[], StageVisitor)
+    }
+}
+
+/// Write a JSON value as RON (objects as anonymous structs).
+pub fn json_to_ron(v: &serde_json::Value, out: &mut String) {
+    use serde_json::Value as J;
+    match v {
+        J::Null => out.push_str("None"),
+        J::Bool(b) => out.push_str(if *b { "true" } else { "false" }),
+        J::Number(n) => {
+            let s = n.to_string();
+            out.push_str(&s);
+        }
+        J::String(s) => out.push_str(&ron::to_string(s).unwrap_or_else(|_| format!("{s:?}"))),
+        J::Array(a) => {
+            out.push('[');
+            for (i, x) in a.iter().enumerate() {
+                if i > 0 {
+                    out.push_str(", ");
+                }
+                json_to_ron(x, out);
+            }
+            out.push(']');
+        }
+        J::Object(m) => {
+            out.push('(');
+            write_fields(m, out);
+            out.push(')');
+        }
+    }
+}
+
+fn write_fields(m: &serde_json::Map<String, serde_json::Value>, out: &mut String) {
+    for (i, (k, x)) in m.iter().enumerate() {
+        if i > 0 {
+            out.push_str(", ");
+        }
+        out.push_str(k);
+        out.push_str(": ");
+        json_to_ron(x, out);
+    }
+}
+
+impl StageSpec {
+    /// `Name(param: value, ...)`.
+    pub fn to_ron(&self) -> String {
+        let mut s = format!("{}(", self.name);
+        write_fields(&self.params, &mut s);
+        s.push(')');
+        s
+    }
+}
+
+impl GraphDef {
+    /// The graph as RON text that [`parse`] reads back to an equal graph.
+    pub fn to_ron(&self) -> String {
+        let q = |s: &str| ron::to_string(s).unwrap_or_else(|_| format!("{s:?}"));
+        let mut s = String::from("Graph(\n");
+        s.push_str(&format!("    name: {},\n", q(&self.name)));
+        if !self.doc.is_empty() {
+            s.push_str(&format!("    doc: {},\n", q(&self.doc)));
+        }
+        if !self.plugins.is_empty() {
+            let p: Vec<String> = self.plugins.iter().map(|p| q(p)).collect();
+            s.push_str(&format!("    plugins: [{}],\n", p.join(", ")));
+        }
+        if !self.vars.is_empty() {
+            let v: Vec<String> = self
+                .vars
+                .iter()
+                .map(|(k, v)| format!("{}: {}", q(k), q(v)))
+                .collect();
+            s.push_str(&format!("    vars: {{{}}},\n", v.join(", ")));
+        }
+        s.push_str("    nodes: [\n");
+        for n in &self.nodes {
+            s.push_str(&format!(
+                "        Node(id: {}, stage: {}",
+                q(&n.id),
+                n.stage.to_ron()
+            ));
+            if !n.inputs.is_empty() {
+                let ins: Vec<String> = n
+                    .inputs
+                    .iter()
+                    .map(|(port, src)| {
+                        let v = match &src.0[..] {
+                            [one] => q(&one.to_string()),
+                            many => format!(
+                                "[{}]",
+                                many.iter()
+                                    .map(|r| q(&r.to_string()))
+                                    .collect::<Vec<_>>()
+                                    .join(", ")
+                            ),
+                        };
+                        format!("{}: {v}", q(port))
+                    })
+                    .collect();
+                s.push_str(&format!(", inputs: {{{}}}", ins.join(", ")));
+            }
+            s.push_str("),\n");
+        }
+        s.push_str("    ],\n)\n");
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const DEMO: &str = r#"
+// a comment
+Graph(
+    name: "demo",
+    vars: { "input": "scan.ply" },
+    nodes: [
+        Node(id: "read", stage: ReadCloud(path: "$input", scale: 1)),
+        Node(id: "voxel", stage: VoxelGrid(leaf: 1.5, min: [0.0, -1.0, 2], hint: Some(2.0), none: None),
+             inputs: { "cloud": "read.cloud" }),
+        Node(id: "merge", stage: Merge(), inputs: { "clouds": ["read", "voxel.cloud"] }),
+        Node(id: "m2", stage: Merge()),
+    ],
+)
+"#;
+
+    #[test]
+    fn parses_nodes_stages_params_and_sources() {
+        let GraphFile::Graph(g) = parse(DEMO, Path::new("demo.ron")).unwrap() else {
+            panic!("not a graph")
+        };
+        assert_eq!(g.name, "demo");
+        assert_eq!(g.nodes.len(), 4);
+        let v = &g.nodes[1];
+        assert_eq!(v.stage.name, "VoxelGrid");
+        assert_eq!(v.stage.params["leaf"], serde_json::json!(1.5));
+        assert_eq!(v.stage.params["min"], serde_json::json!([0.0, -1.0, 2]));
+        assert_eq!(v.stage.params["hint"], serde_json::json!(2.0));
+        assert_eq!(v.stage.params["none"], serde_json::Value::Null);
+        assert_eq!(v.inputs["cloud"].0, vec![SourceRef::parse("read.cloud")]);
+        let m = &g.nodes[2];
+        assert_eq!(m.inputs["clouds"].0.len(), 2);
+        assert_eq!(m.inputs["clouds"].0[0].port, None);
+        assert!(g.nodes[3].stage.params.is_empty());
+    }
+
+    #[test]
+    fn effective_ron_round_trips() {
+        let GraphFile::Graph(g) = parse(DEMO, Path::new("demo.ron")).unwrap() else {
+            panic!()
+        };
+        let text = g.to_ron();
+        let GraphFile::Graph(g2) = parse(&text, Path::new("eff.ron")).unwrap() else {
+            panic!()
+        };
+        assert_eq!(g, g2, "{text}");
+    }
+
+    #[test]
+    fn syntax_errors_carry_line_and_column() {
+        let bad = "Graph(\n    nodes: [\n        Node(id: \"a\" stage: Merge()),\n    ],\n)";
+        let e = parse(bad, Path::new("bad.ron")).unwrap_err();
+        assert_eq!(e.loc.file, PathBuf::from("bad.ron"));
+        assert_eq!(e.loc.line, 3, "{e}");
+        assert!(e.to_string().starts_with("bad.ron:3:"), "{e}");
+    }
+
+    #[test]
+    fn unknown_fields_are_refused() {
+        let bad = "Graph(nodes: [], nodez: [])";
+        let e = parse(bad, Path::new("x.ron")).unwrap_err();
+        assert!(e.msg.contains("nodez"), "{e}");
+    }
+
+    #[test]
+    fn variant_parses() {
+        let v = r#"Variant(base: "a.ron", replace: {"detect": Entropy(radius: 4.0)}, set: {"voxel.leaf": 0.8})"#;
+        let GraphFile::Variant(v) = parse(v, Path::new("v.ron")).unwrap() else {
+            panic!()
+        };
+        assert_eq!(v.base, "a.ron");
+        assert_eq!(v.replace["detect"].name, "Entropy");
+        assert_eq!(v.set["voxel.leaf"].0, serde_json::json!(0.8));
+    }
+
+    #[test]
+    fn set_values_parse_as_ron_or_fall_back_to_strings() {
+        assert_eq!(parse_value("0.5"), serde_json::json!(0.5));
+        assert_eq!(parse_value("[1, 2]"), serde_json::json!([1, 2]));
+        assert_eq!(parse_value("\"knn\""), serde_json::json!("knn"));
+        assert_eq!(parse_value("knn"), serde_json::json!("knn"));
+        assert_eq!(parse_value("true"), serde_json::json!(true));
+    }
+
+    #[test]
+    fn locate_gives_line_and_column() {
+        assert_eq!(locate("ab\ncd\"x\"", "\"x\"", 0), Some((2, 3)));
+    }
+}

@@ -1,0 +1,475 @@
+//! From a file on disk to one flat graph: variant chains, command-line overrides, variables.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use super::file::{self, GraphDef, GraphFile, Location, Sources, VariantDef};
+use super::{GraphError, Problem};
+
+/// How deep a chain of variants may go before we call it a loop.
+const MAX_VARIANT_DEPTH: usize = 32;
+
+/// A flat graph plus what is needed to point at its source text in errors.
+#[derive(Debug, Clone)]
+pub struct LoadedGraph {
+    pub def: GraphDef,
+    /// The file that was loaded (the top of the variant chain).
+    pub path: PathBuf,
+    /// Every file read, with its text, top first.
+    pub sources: Vec<(PathBuf, String)>,
+}
+
+/// Changes from the command line, applied after variants.
+#[derive(Debug, Clone, Default)]
+pub struct Overrides {
+    /// `node.param` → value.
+    pub set: Vec<(String, serde_json::Value)>,
+    /// Variables (`--input` sets `input`, `--out` sets `out`).
+    pub vars: BTreeMap<String, String>,
+}
+
+impl Overrides {
+    /// Parse `node.param=value` (value in RON; bare words are strings).
+    pub fn parse_set(arg: &str) -> Result<(String, serde_json::Value), String> {
+        let (k, v) = arg
+            .split_once('=')
+            .ok_or_else(|| format!("`{arg}`: expected NODE.PARAM=VALUE"))?;
+        if !k.contains('.') {
+            return Err(format!(
+                "`{arg}`: expected NODE.PARAM=VALUE (no `.` in `{k}`)"
+            ));
+        }
+        Ok((k.trim().to_string(), file::parse_value(v)))
+    }
+}
+
+impl LoadedGraph {
+    /// Read `path`, following `base:` links of variants.
+    pub fn load(path: &Path) -> Result<Self, GraphError> {
+        let text = std::fs::read_to_string(path).map_err(|source| GraphError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_text(&text, path)
+    }
+
+    /// Parse `text` as if read from `path` (bases resolve relative to `path`'s folder).
+    pub fn from_text(text: &str, path: &Path) -> Result<Self, GraphError> {
+        let mut sources = Vec::new();
+        let def = resolve(text, path, &mut sources, 0)?;
+        Ok(Self {
+            def,
+            path: path.to_path_buf(),
+            sources,
+        })
+    }
+
+    /// Where `needle` (e.g. `"voxel"`) first appears in the loaded files, top file first.
+    pub fn locate(&self, needle: &str) -> Option<Location> {
+        self.sources.iter().find_map(|(file, text)| {
+            file::locate(text, needle, 0).map(|(line, col)| Location {
+                file: file.clone(),
+                line,
+                col,
+            })
+        })
+    }
+
+    /// The location of node `id`'s definition.
+    pub fn node_location(&self, id: &str) -> Option<Location> {
+        self.locate(&format!("id: \"{id}\""))
+            .or_else(|| self.locate(&format!("\"{id}\"")))
+    }
+
+    /// Apply command-line `--set` overrides and substitute `$variables` (defaults from the
+    /// graph's `vars`, overridden by `vars`). Every problem is reported.
+    pub fn apply(&mut self, o: &Overrides) -> Result<(), GraphError> {
+        let mut problems = Vec::new();
+        for (key, value) in &o.set {
+            if let Err(msg) = set_param(&mut self.def, key, value.clone()) {
+                problems.push(Problem {
+                    loc: None,
+                    node: None,
+                    msg: format!("--set {key}: {msg}"),
+                });
+            }
+        }
+        let mut vars = self.def.vars.clone();
+        vars.extend(o.vars.clone());
+        for node in &mut self.def.nodes {
+            for (pname, v) in node.stage.params.iter_mut() {
+                if let Err(msg) = substitute(v, &vars) {
+                    problems.push(Problem {
+                        loc: None,
+                        node: Some(node.id.clone()),
+                        msg: format!("parameter `{pname}`: {msg}"),
+                    });
+                }
+            }
+        }
+        for p in &mut problems {
+            if p.loc.is_none()
+                && let Some(n) = &p.node
+            {
+                p.loc = self.node_location(n);
+            }
+        }
+        self.def.vars = vars;
+        if problems.is_empty() {
+            Ok(())
+        } else {
+            Err(GraphError::Invalid(problems))
+        }
+    }
+}
+
+fn resolve(
+    text: &str,
+    path: &Path,
+    sources: &mut Vec<(PathBuf, String)>,
+    depth: usize,
+) -> Result<GraphDef, GraphError> {
+    if depth > MAX_VARIANT_DEPTH || sources.iter().any(|(p, _)| same_file(p, path)) {
+        let chain: Vec<String> = sources
+            .iter()
+            .map(|(p, _)| p.display().to_string())
+            .collect();
+        return Err(GraphError::Invalid(vec![Problem {
+            loc: None,
+            node: None,
+            msg: format!(
+                "variant chain loops: {} -> {}",
+                chain.join(" -> "),
+                path.display()
+            ),
+        }]));
+    }
+    sources.push((path.to_path_buf(), text.to_string()));
+    let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    match file::parse(text, path)? {
+        GraphFile::Graph(mut g) => {
+            absolutise_plugins(&mut g.plugins, &dir);
+            Ok(g)
+        }
+        GraphFile::Variant(v) => {
+            let base_path = dir.join(&v.base);
+            let base_text = std::fs::read_to_string(&base_path).map_err(|source| {
+                let loc = file::locate(text, &format!("\"{}\"", v.base), 0);
+                match loc {
+                    Some((line, col)) => GraphError::Invalid(vec![Problem {
+                        loc: Some(Location {
+                            file: path.to_path_buf(),
+                            line,
+                            col,
+                        }),
+                        node: None,
+                        msg: format!("cannot read base graph {}: {source}", base_path.display()),
+                    }]),
+                    None => GraphError::Read {
+                        path: base_path.clone(),
+                        source,
+                    },
+                }
+            })?;
+            let base = resolve(&base_text, &base_path, sources, depth + 1)?;
+            apply_variant(base, v, text, path, &dir)
+        }
+    }
+}
+
+fn same_file(a: &Path, b: &Path) -> bool {
+    match (a.canonicalize(), b.canonicalize()) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => a == b,
+    }
+}
+
+fn absolutise_plugins(plugins: &mut [String], dir: &Path) {
+    for p in plugins {
+        let path = Path::new(p.as_str());
+        if path.is_relative() {
+            *p = dir.join(path).display().to_string();
+        }
+    }
+}
+
+fn apply_variant(
+    mut g: GraphDef,
+    mut v: VariantDef,
+    text: &str,
+    path: &Path,
+    dir: &Path,
+) -> Result<GraphDef, GraphError> {
+    let mut problems = Vec::new();
+    let at = |needle: &str| {
+        file::locate(text, &format!("\"{needle}\""), 0).map(|(line, col)| Location {
+            file: path.to_path_buf(),
+            line,
+            col,
+        })
+    };
+    let known = |g: &GraphDef| g.nodes.iter().map(|n| n.id.clone()).collect::<Vec<_>>();
+    let mut missing = |key: &str, id: &str, what: &str, g: &GraphDef| {
+        let ids = known(g);
+        let sugg = crate::registry::nearest(id, ids.iter().map(String::as_str));
+        let hint = if sugg.is_empty() {
+            String::new()
+        } else {
+            format!(" (did you mean `{}`?)", sugg[0])
+        };
+        problems.push(Problem {
+            loc: at(key),
+            node: None,
+            msg: format!("{what}: the base graph has no node `{id}`{hint}"),
+        });
+    };
+    for id in &v.remove {
+        let before = g.nodes.len();
+        g.nodes.retain(|n| &n.id != id);
+        if g.nodes.len() == before {
+            missing(id, id, "remove", &g);
+        }
+    }
+    for (id, stage) in std::mem::take(&mut v.replace) {
+        match g.nodes.iter_mut().find(|n| n.id == id) {
+            Some(n) => n.stage = stage,
+            None => missing(&id, &id, "replace", &g),
+        }
+    }
+    for node in std::mem::take(&mut v.add) {
+        if g.nodes.iter().any(|n| n.id == node.id) {
+            problems.push(Problem {
+                loc: at(&node.id),
+                node: Some(node.id.clone()),
+                msg: "add: a node with this id already exists (use `replace` to change its stage)"
+                    .into(),
+            });
+        } else {
+            g.nodes.push(node);
+        }
+    }
+    for (key, value) in std::mem::take(&mut v.set) {
+        if let Err(msg) = set_param(&mut g, &key, value.0) {
+            problems.push(Problem {
+                loc: at(&key),
+                node: None,
+                msg: format!("set `{key}`: {msg}"),
+            });
+        }
+    }
+    for (key, sources) in std::mem::take(&mut v.rewire) {
+        if let Err(msg) = rewire(&mut g, &key, sources) {
+            problems.push(Problem {
+                loc: at(&key),
+                node: None,
+                msg: format!("rewire `{key}`: {msg}"),
+            });
+        }
+    }
+    if let Some(n) = v.name {
+        g.name = n;
+    }
+    if let Some(d) = v.doc {
+        g.doc = d;
+    }
+    absolutise_plugins(&mut v.plugins, dir);
+    g.plugins.extend(v.plugins);
+    g.vars.extend(v.vars);
+    if problems.is_empty() {
+        Ok(g)
+    } else {
+        Err(GraphError::Invalid(problems))
+    }
+}
+
+/// `node.param` = value.
+pub fn set_param(g: &mut GraphDef, key: &str, value: serde_json::Value) -> Result<(), String> {
+    let (id, param) = key
+        .split_once('.')
+        .ok_or_else(|| "expected `node.param`".to_string())?;
+    let ids: Vec<String> = g.nodes.iter().map(|n| n.id.clone()).collect();
+    let node = g.nodes.iter_mut().find(|n| n.id == id).ok_or_else(|| {
+        let s = crate::registry::nearest(id, ids.iter().map(String::as_str));
+        match s.first() {
+            Some(s) => format!("no node `{id}` (did you mean `{s}`?)"),
+            None => format!("no node `{id}`"),
+        }
+    })?;
+    node.stage.params.insert(param.to_string(), value);
+    Ok(())
+}
+
+fn rewire(g: &mut GraphDef, key: &str, sources: Sources) -> Result<(), String> {
+    let (id, port) = key
+        .split_once('.')
+        .ok_or_else(|| "expected `node.port`".to_string())?;
+    let node = g
+        .nodes
+        .iter_mut()
+        .find(|n| n.id == id)
+        .ok_or_else(|| format!("no node `{id}`"))?;
+    node.inputs.insert(port.to_string(), sources);
+    Ok(())
+}
+
+/// Replace `$name` / `${name}` in every string inside `v`; `$$` is a literal `$`.
+fn substitute(v: &mut serde_json::Value, vars: &BTreeMap<String, String>) -> Result<(), String> {
+    match v {
+        serde_json::Value::String(s) if s.contains('$') => {
+            *s = expand(s, vars)?;
+            Ok(())
+        }
+        serde_json::Value::Array(a) => a.iter_mut().try_for_each(|x| substitute(x, vars)),
+        serde_json::Value::Object(m) => m.values_mut().try_for_each(|x| substitute(x, vars)),
+        _ => Ok(()),
+    }
+}
+
+fn expand(s: &str, vars: &BTreeMap<String, String>) -> Result<String, String> {
+    let mut out = String::new();
+    let mut rest = s;
+    while let Some(i) = rest.find('$') {
+        out.push_str(&rest[..i]);
+        rest = &rest[i + 1..];
+        if let Some(r) = rest.strip_prefix('$') {
+            out.push('$');
+            rest = r;
+            continue;
+        }
+        let (name, after) = if let Some(r) = rest.strip_prefix('{') {
+            let end = r
+                .find('}')
+                .ok_or_else(|| format!("unclosed `${{` in \"{s}\""))?;
+            (&r[..end], &r[end + 1..])
+        } else {
+            let end = rest
+                .find(|c: char| !(c.is_alphanumeric() || c == '_'))
+                .unwrap_or(rest.len());
+            (&rest[..end], &rest[end..])
+        };
+        if name.is_empty() {
+            return Err(format!(
+                "a lone `$` in \"{s}\" (write `$$` for a dollar sign)"
+            ));
+        }
+        let val = vars.get(name).ok_or_else(|| {
+            let flag = match name {
+                "input" => " (pass --input FILE)",
+                "out" => " (pass --out DIR)",
+                _ => "",
+            };
+            format!("variable `${name}` is not set{flag}; give it in the graph's `vars` or with --var {name}=VALUE")
+        })?;
+        out.push_str(val);
+        rest = after;
+    }
+    out.push_str(rest);
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+        let p = dir.join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    }
+
+    const BASE: &str = r#"Graph(
+    name: "base",
+    vars: {"input": "default.ply"},
+    nodes: [
+        Node(id: "read", stage: ReadCloud(path: "$input")),
+        Node(id: "voxel", stage: VoxelGrid(leaf: 1.0), inputs: {"cloud": "read.cloud"}),
+        Node(id: "detect", stage: BetaDetector(radius: 2.0), inputs: {"cloud": "voxel.cloud"}),
+    ],
+)"#;
+
+    #[test]
+    fn variants_replace_set_add_remove_and_chain() {
+        let d = tempfile::tempdir().unwrap();
+        write(d.path(), "base.ron", BASE);
+        write(
+            d.path(),
+            "v1.ron",
+            r#"Variant(base: "base.ron", name: "v1", replace: {"detect": EntropyDetector(bins: 16)}, set: {"voxel.leaf": 0.8})"#,
+        );
+        let p = write(
+            d.path(),
+            "v2.ron",
+            r#"Variant(base: "v1.ron", add: [Node(id: "extra", stage: Merge(), inputs: {"clouds": ["voxel"]})], remove: ["read"], rewire: {"voxel.cloud": "extra.cloud"})"#,
+        );
+        let g = LoadedGraph::load(&p).unwrap();
+        assert_eq!(g.def.name, "v1");
+        let ids: Vec<_> = g.def.nodes.iter().map(|n| n.id.as_str()).collect();
+        assert_eq!(ids, ["voxel", "detect", "extra"]);
+        assert_eq!(g.def.nodes[1].stage.name, "EntropyDetector");
+        assert_eq!(g.def.nodes[0].stage.params["leaf"], serde_json::json!(0.8));
+        assert_eq!(g.def.nodes[0].inputs["cloud"].0[0].node, "extra");
+        assert_eq!(g.sources.len(), 3);
+    }
+
+    #[test]
+    fn variant_naming_a_missing_node_points_at_the_variant_line() {
+        let d = tempfile::tempdir().unwrap();
+        write(d.path(), "base.ron", BASE);
+        let p = write(
+            d.path(),
+            "v.ron",
+            "Variant(\n  base: \"base.ron\",\n  set: {\"voxl.leaf\": 2.0},\n)",
+        );
+        let e = LoadedGraph::load(&p).unwrap_err().to_string();
+        assert!(e.contains("v.ron:3:9"), "{e}");
+        assert!(e.contains("did you mean `voxel`"), "{e}");
+    }
+
+    #[test]
+    fn variant_loops_are_refused() {
+        let d = tempfile::tempdir().unwrap();
+        write(d.path(), "a.ron", r#"Variant(base: "b.ron")"#);
+        let p = write(d.path(), "b.ron", r#"Variant(base: "a.ron")"#);
+        let e = LoadedGraph::load(&p).unwrap_err().to_string();
+        assert!(e.contains("loops"), "{e}");
+    }
+
+    #[test]
+    fn overrides_and_variables() {
+        let mut g = LoadedGraph::from_text(BASE, Path::new("base.ron")).unwrap();
+        let mut o = Overrides::default();
+        o.set.push(Overrides::parse_set("voxel.leaf=0.5").unwrap());
+        o.vars.insert("input".into(), "scan.ply".into());
+        g.apply(&o).unwrap();
+        assert_eq!(
+            g.def.nodes[0].stage.params["path"],
+            serde_json::json!("scan.ply")
+        );
+        assert_eq!(g.def.nodes[1].stage.params["leaf"], serde_json::json!(0.5));
+        assert_eq!(g.def.vars["input"], "scan.ply");
+    }
+
+    #[test]
+    fn missing_variable_names_node_param_and_flag() {
+        let text = BASE.replace(r#"vars: {"input": "default.ply"},"#, "");
+        let mut g = LoadedGraph::from_text(&text, Path::new("g.ron")).unwrap();
+        let e = g.apply(&Overrides::default()).unwrap_err().to_string();
+        assert!(e.contains("g.ron:5:"), "{e}");
+        assert!(e.contains("node `read`"), "{e}");
+        assert!(e.contains("--input"), "{e}");
+    }
+
+    #[test]
+    fn expand_variables() {
+        let vars: BTreeMap<String, String> = [("a".to_string(), "x".to_string())].into();
+        assert_eq!(expand("$a/${a}.ply $$5", &vars).unwrap(), "x/x.ply $5");
+        assert!(expand("$b", &vars).is_err());
+        assert!(expand("${a", &vars).is_err());
+    }
+
+    #[test]
+    fn bad_set_syntax() {
+        assert!(Overrides::parse_set("leaf=1").is_err());
+        assert!(Overrides::parse_set("voxel.leaf").is_err());
+    }
+}
