@@ -210,7 +210,7 @@ fn ron_to_json(v: ron::Value) -> serde_json::Value {
         ron::Value::Bool(b) => J::Bool(b),
         ron::Value::Char(c) => J::String(c.to_string()),
         ron::Value::String(s) => J::String(s),
-        ron::Value::Bytes(b) => J::Array(b.into_iter().map(|x| J::from(x)).collect()),
+        ron::Value::Bytes(b) => J::Array(b.into_iter().map(J::from).collect()),
         ron::Value::Unit => J::Null,
         ron::Value::Option(o) => o.map(|b| ron_to_json(*b)).unwrap_or(J::Null),
         ron::Value::Seq(s) => J::Array(s.into_iter().map(ron_to_json).collect()),

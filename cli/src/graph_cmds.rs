@@ -1,0 +1,127 @@
+//! `run`, `check`, `dot`, `stages`: loading graphs and plugins, and printing what happened.
+
+use std::path::{Path, PathBuf};
+
+use seamflow_core::graph::{LoadedGraph, Overrides, Plan};
+use seamflow_core::registry::Registry;
+use seamflow_core::run::{RunOptions, execute};
+
+use crate::{Failure, GraphArgs, render};
+
+/// The registry with built-ins and the given plugin libraries.
+pub fn registry_with(plugins: &[PathBuf]) -> Result<Registry, Failure> {
+    let mut reg = Registry::builtin();
+    for p in plugins {
+        load_plugin(p, &mut reg)?;
+    }
+    Ok(reg)
+}
+
+fn load_plugin(_path: &Path, _reg: &mut Registry) -> Result<(), Failure> {
+    Err(Failure::usage("plugins are not supported by this build yet"))
+}
+
+/// Load a graph with its overrides and plugins, and plan it.
+pub fn plan(args: &GraphArgs, out: Option<&Path>) -> Result<(Plan, LoadedGraph), Failure> {
+    let mut g = LoadedGraph::load(&args.graph).map_err(Failure::usage)?;
+    let mut o = Overrides::default();
+    for s in &args.set {
+        o.set.push(Overrides::parse_set(s).map_err(|e| Failure::usage(format!("--set {e}")))?);
+    }
+    for v in &args.var {
+        let (k, val) = v
+            .split_once('=')
+            .ok_or_else(|| Failure::usage(format!("--var `{v}`: expected NAME=VALUE")))?;
+        o.vars.insert(k.to_string(), val.to_string());
+    }
+    if let Some(i) = &args.input {
+        o.vars.insert("input".into(), i.display().to_string());
+    }
+    if let Some(d) = out {
+        o.vars.insert("out".into(), d.display().to_string());
+    }
+    g.apply(&o).map_err(Failure::usage)?;
+    let mut libs: Vec<PathBuf> = args.plugins.clone();
+    libs.extend(g.def.plugins.iter().map(PathBuf::from));
+    let reg = registry_with(&libs)?;
+    let plan = Plan::build(&g, &reg).map_err(Failure::usage)?;
+    Ok((plan, g))
+}
+
+pub fn run(args: &GraphArgs, out: Option<PathBuf>) -> Result<(), Failure> {
+    let stem = args
+        .graph
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "run".into());
+    let out = out.unwrap_or_else(|| PathBuf::from("out").join(stem));
+    let (plan, _) = plan(args, Some(&out))?;
+    let opts = RunOptions {
+        out_dir: Some(out.clone()),
+        keep_outputs: false,
+        graph_file: Some(args.graph.clone()),
+    };
+    match execute(&plan, &opts) {
+        Ok(r) => {
+            print!("{}", render::run_summary(&r.report));
+            println!("outputs and report.json written to {}", out.display());
+            Ok(())
+        }
+        Err(e) => Err(Failure::run(format!("{e}\n(report.json with the failure written to {})", out.display()))),
+    }
+}
+
+pub fn check(args: &GraphArgs, effective: bool) -> Result<(), Failure> {
+    let (plan, g) = plan(args, None)?;
+    print!("{}", plan.describe());
+    if effective {
+        println!("\neffective graph:\n{}", plan.effective.to_ron());
+    }
+    println!("{}: ok", g.path.display());
+    Ok(())
+}
+
+pub fn dot(args: &GraphArgs) -> Result<(), Failure> {
+    let (plan, _) = plan(args, None)?;
+    print!("{}", plan.to_dot());
+    Ok(())
+}
+
+pub fn stages(name: Option<&str>, plugins: &[PathBuf], json: bool) -> Result<(), Failure> {
+    let reg = registry_with(plugins)?;
+    match name {
+        Some(n) => {
+            let info = reg.info(n).ok_or_else(|| {
+                let s = seamflow_core::registry::nearest(n, reg.names());
+                let hint = if s.is_empty() { String::new() } else { format!(" (did you mean `{}`?)", s.join("` or `")) };
+                Failure::usage(format!("unknown stage `{n}`{hint}; `seamflow stages` lists them"))
+            })?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(info).unwrap_or_default());
+            } else {
+                print!("{}", render::stage_detail(info));
+            }
+        }
+        None => {
+            let infos: Vec<_> = reg.infos().collect();
+            if json {
+                println!("{}", serde_json::to_string_pretty(&infos).unwrap_or_default());
+            } else {
+                let w = infos.iter().map(|i| i.name.len()).max().unwrap_or(0);
+                for i in infos {
+                    let ins: Vec<String> = i.inputs.iter().map(|p| format!("{}:{}", p.name, p.ty)).collect();
+                    let outs: Vec<String> = i.outputs.iter().map(|p| format!("{}:{}", p.name, p.ty)).collect();
+                    println!("{:<w$}  ({}) -> ({})  {}", i.name, ins.join(", "), outs.join(", "), first_sentence(&i.doc));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+fn first_sentence(doc: &str) -> &str {
+    match doc.find(". ") {
+        Some(i) => &doc[..=i],
+        None => doc,
+    }
+}

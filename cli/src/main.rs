@@ -1,0 +1,127 @@
+//! `seamflow`: argument parsing and rendering only; every command is a library call.
+//!
+//! Exit codes: 0 success, 1 a run failed, 2 bad usage or an invalid graph.
+
+mod graph_cmds;
+mod logging;
+mod render;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Args, Parser, Subcommand};
+
+/// seamflow — find weld seams in point clouds and turn them into torch trajectories.
+#[derive(Parser, Debug)]
+#[command(name = "seamflow", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+    /// Log format on stderr.
+    #[arg(long, global = true, value_enum, default_value = "text")]
+    log_format: logging::LogFormat,
+    /// More logging (-v: per-stage timing, -vv: debug).
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    verbose: u8,
+    /// Only errors.
+    #[arg(short, long, global = true)]
+    quiet: bool,
+}
+
+/// Options shared by every command that loads a graph.
+#[derive(Args, Debug, Clone, Default)]
+pub struct GraphArgs {
+    /// The graph file (RON).
+    pub graph: PathBuf,
+    /// Override a parameter: NODE.PARAM=VALUE (VALUE in RON; bare words are strings).
+    #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
+    pub set: Vec<String>,
+    /// Set a graph variable: NAME=VALUE (used as $NAME in parameters).
+    #[arg(long = "var", value_name = "NAME=VALUE")]
+    pub var: Vec<String>,
+    /// The input scan; sets the variable $input.
+    #[arg(long)]
+    pub input: Option<PathBuf>,
+    /// Load extra stages from a shared library (repeatable).
+    #[arg(long = "plugin", value_name = "LIB")]
+    pub plugins: Vec<PathBuf>,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run a graph.
+    Run {
+        #[command(flatten)]
+        graph: GraphArgs,
+        /// Output folder (default: out/<graph name>); sets the variable $out.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Validate a graph and print the plan (nodes in order, ports, types).
+    Check {
+        #[command(flatten)]
+        graph: GraphArgs,
+        /// Also print the effective graph (variants, overrides and defaults applied) as RON.
+        #[arg(long)]
+        effective: bool,
+    },
+    /// Print the graph in Graphviz DOT.
+    Dot {
+        #[command(flatten)]
+        graph: GraphArgs,
+    },
+    /// List the stages (built-in and loaded), or describe one.
+    Stages {
+        /// A stage name: show its ports and parameters.
+        name: Option<String>,
+        /// Load extra stages from a shared library (repeatable).
+        #[arg(long = "plugin", value_name = "LIB")]
+        plugins: Vec<PathBuf>,
+        /// Print as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn main() -> ExitCode {
+    seamflow_plugins::link();
+    let cli = Cli::parse();
+    logging::init(cli.log_format, cli.verbose, cli.quiet);
+    let result = match cli.command {
+        Command::Run { graph, out } => graph_cmds::run(&graph, out),
+        Command::Check { graph, effective } => graph_cmds::check(&graph, effective),
+        Command::Dot { graph } => graph_cmds::dot(&graph),
+        Command::Stages { name, plugins, json } => graph_cmds::stages(name.as_deref(), &plugins, json),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {}", e.message);
+            ExitCode::from(e.code)
+        }
+    }
+}
+
+/// A failed command: what to print and the exit code.
+#[derive(Debug)]
+pub struct Failure {
+    pub message: String,
+    pub code: u8,
+}
+
+impl Failure {
+    /// Bad usage or an invalid graph (exit 2).
+    pub fn usage(msg: impl std::fmt::Display) -> Self {
+        Self {
+            message: msg.to_string(),
+            code: 2,
+        }
+    }
+    /// A run that failed (exit 1).
+    pub fn run(msg: impl std::fmt::Display) -> Self {
+        Self {
+            message: msg.to_string(),
+            code: 1,
+        }
+    }
+}
