@@ -5,6 +5,7 @@
 //! - [`value`]: the typed values on graph edges and their [`value::PortType`]s.
 //! - [`curve`]: B-spline curves.
 //! - [`geom`]: covariance and PCA (f64).
+//! - [`io`]: point-cloud files (PLY, PCD, XYZ/CSV), read and written.
 //! - [`stage`]: the [`stage::Stage`] trait, ports, parameters, the run context.
 //! - [`params`]: the [`stage_params!`] macro that declares a built-in stage.
 //! - [`registry`]: stage lookup, built-in and loaded alike.
@@ -12,6 +13,7 @@
 pub mod cloud;
 pub mod curve;
 pub mod geom;
+pub mod io;
 pub mod params;
 pub mod registry;
 pub mod spatial;
