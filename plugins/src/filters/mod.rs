@@ -1,0 +1,214 @@
+//! Cloud filters (METHOD.md §2): down-sampling, cropping, outlier removal, table removal.
+//!
+//! - [`voxel`]: `VoxelGrid`, one centroid per occupied voxel (PCL `VoxelGrid`).
+//! - [`crop`]: `CropBox`, an axis-aligned box (and the pass-through filter as a special case).
+//!
+//! Every stage is also a plain library function over a [`PointCloud`] so that the CLI and other
+//! crates can call it without a graph.
+//!
+//! Bad input, the same in every stage: an empty input cloud is an error naming the port;
+//! points with a NaN or infinite coordinate are dropped before any geometry (they cannot be
+//! placed in a voxel or a kd-tree), counted as `non_finite_dropped` and warned about; an
+//! output that would be empty (nothing inside the box, a radius with no neighbours, ...) is a
+//! runtime error that says why, never a silent empty cloud.
+
+pub mod crop;
+pub mod voxel;
+
+use std::sync::Arc;
+
+use seamflow_core::PointCloud;
+use seamflow_core::stage::{Inputs, StageContext, StageError};
+
+/// Why a filter could not produce its output.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FilterError {
+    /// A parameter is out of range (also reported by the stages' `validate()`).
+    #[error("parameter `{param}`: {msg}")]
+    Param { param: &'static str, msg: String },
+    /// The data cannot give what the filter promises.
+    #[error("{0}")]
+    Data(String),
+}
+
+impl FilterError {
+    pub(crate) fn param(param: &'static str, msg: impl Into<String>) -> Self {
+        FilterError::Param {
+            param,
+            msg: msg.into(),
+        }
+    }
+
+    pub(crate) fn data(msg: impl Into<String>) -> Self {
+        FilterError::Data(msg.into())
+    }
+}
+
+impl From<FilterError> for StageError {
+    fn from(e: FilterError) -> Self {
+        StageError::Failed(e.to_string())
+    }
+}
+
+/// The non-empty cloud on `port` with non-finite points removed (counted and warned about).
+///
+/// Returns the input `Arc` itself when every point is finite, so the cached kd-tree is reused.
+pub(crate) fn finite_input(
+    inputs: &Inputs,
+    port: &str,
+    ctx: &mut StageContext,
+) -> Result<Arc<PointCloud>, StageError> {
+    let cloud = inputs.nonempty_cloud(port)?;
+    let (clean, dropped) = cloud.drop_non_finite();
+    if dropped == 0 {
+        return Ok(cloud.clone());
+    }
+    ctx.count("non_finite_dropped", dropped as u64);
+    ctx.warn(format!(
+        "input `{port}`: dropped {dropped} of {} points with a NaN or infinite coordinate",
+        cloud.len()
+    ));
+    if clean.is_empty() {
+        return Err(StageError::Input {
+            port: port.to_string(),
+            msg: format!(
+                "all {} points have a NaN or infinite coordinate",
+                cloud.len()
+            ),
+        });
+    }
+    Ok(Arc::new(clean))
+}
+
+/// Check that a parameter is a finite number > 0.
+pub(crate) fn positive(param: &'static str, v: f64, unit: &str) -> Result<(), FilterError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(FilterError::param(
+            param,
+            format!("must be a finite number > 0 {unit}, got {v}"),
+        ))
+    }
+}
+
+/// Median distance from a point to its nearest other point, over an evenly spaced sample of
+/// at most 1000 points: a scale hint for error messages ("the point spacing is about X mm").
+pub(crate) fn typical_spacing(cloud: &PointCloud) -> Option<f64> {
+    if cloud.len() < 2 {
+        return None;
+    }
+    let tree = cloud.kdtree();
+    let step = cloud.len().div_ceil(1000);
+    let mut buf = Vec::with_capacity(2);
+    let mut d: Vec<f64> = cloud
+        .points()
+        .iter()
+        .step_by(step)
+        .filter_map(|p| {
+            tree.knn(p, 2, &mut buf);
+            buf.get(1).map(|&(_, d2)| f64::from(d2).sqrt())
+        })
+        .collect();
+    if d.is_empty() {
+        return None;
+    }
+    let mid = d.len() / 2;
+    d.select_nth_unstable_by(mid, f64::total_cmp);
+    Some(d[mid])
+}
+
+/// SplitMix64 (Steele, Lea & Flood 2014): a tiny, fast, seeded generator. RANSAC draws its
+/// samples from one sequential stream, so results depend on the seed only, never on threads.
+#[derive(Debug, Clone)]
+pub struct SplitMix64(pub u64);
+
+impl SplitMix64 {
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in `0..n` (Lemire's multiply-shift; bias below 2^-32 for n < 2^32).
+    pub fn below(&mut self, n: usize) -> usize {
+        ((u128::from(self.next_u64()) * n as u128) >> 64) as usize
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod testutil {
+    //! Small deterministic generators for the filter tests.
+
+    use std::sync::Arc;
+
+    use nalgebra::Point3;
+    use seamflow_core::stage::{Inputs, Outputs, StageContext, StageError};
+    use seamflow_core::{PointCloud, Value};
+
+    /// A seeded test generator over [`SplitMix64`](super::SplitMix64).
+    pub struct Rng(pub u64);
+
+    impl Rng {
+        pub fn next_u64(&mut self) -> u64 {
+            let mut g = super::SplitMix64(self.0);
+            let v = g.next_u64();
+            self.0 = g.0;
+            v
+        }
+        /// Uniform in [0, 1).
+        pub fn uniform(&mut self) -> f64 {
+            (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+        }
+        pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
+            lo + (hi - lo) * self.uniform()
+        }
+        /// Standard normal (Box–Muller).
+        pub fn normal(&mut self) -> f64 {
+            let u = 1.0 - self.uniform();
+            let v = self.uniform();
+            (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+        }
+    }
+
+    pub fn cloud(points: Vec<Point3<f32>>) -> PointCloud {
+        PointCloud::from_points(points)
+    }
+
+    /// Run a registered stage with JSON parameters on one input cloud.
+    pub fn run_stage(
+        name: &str,
+        params: serde_json::Value,
+        input: PointCloud,
+    ) -> Result<(Outputs, StageContext), StageError> {
+        let reg = seamflow_core::registry::Registry::builtin();
+        let map = params.as_object().cloned().unwrap_or_default();
+        let stage = reg
+            .instantiate(name, &map)
+            .map_err(|e| StageError::failed(e.to_string()))?;
+        let inputs = Inputs::new().with("cloud", Value::Cloud(Arc::new(input)));
+        let mut ctx = StageContext::new("test", None);
+        let out = stage.run(&inputs, &mut ctx)?;
+        Ok((out, ctx))
+    }
+
+    /// The cloud on output `port`.
+    pub fn out_cloud(out: &Outputs, port: &str) -> Arc<PointCloud> {
+        match out.get(port) {
+            Some(Value::Cloud(c)) => c.clone(),
+            other => panic!("output `{port}` is not a cloud: {other:?}"),
+        }
+    }
+
+    /// The parameter error the registry gives for `params`, as text.
+    pub fn param_error(name: &str, params: serde_json::Value) -> String {
+        let reg = seamflow_core::registry::Registry::builtin();
+        let map = params.as_object().cloned().unwrap_or_default();
+        match reg.instantiate(name, &map) {
+            Ok(_) => panic!("{name} accepted {params}"),
+            Err(e) => e.to_string(),
+        }
+    }
+}
