@@ -2,6 +2,8 @@
 //!
 //! - [`voxel`]: `VoxelGrid`, one centroid per occupied voxel (PCL `VoxelGrid`).
 //! - [`crop`]: `CropBox`, an axis-aligned box (and the pass-through filter as a special case).
+//! - [`sor`]: `StatisticalOutlierRemoval` (PCL `StatisticalOutlierRemoval`).
+//! - [`ror`]: `RadiusOutlierRemoval` (PCL `RadiusOutlierRemoval`).
 //!
 //! Every stage is also a plain library function over a [`PointCloud`] so that the CLI and other
 //! crates can call it without a graph.
@@ -13,6 +15,8 @@
 //! runtime error that says why, never a silent empty cloud.
 
 pub mod crop;
+pub mod ror;
+pub mod sor;
 pub mod voxel;
 
 use std::sync::Arc;
