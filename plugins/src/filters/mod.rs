@@ -4,6 +4,7 @@
 //! - [`crop`]: `CropBox`, an axis-aligned box (and the pass-through filter as a special case).
 //! - [`sor`]: `StatisticalOutlierRemoval` (PCL `StatisticalOutlierRemoval`).
 //! - [`ror`]: `RadiusOutlierRemoval` (PCL `RadiusOutlierRemoval`).
+//! - [`ransac_plane`]: `RansacPlane`, the dominant plane (the work table) by seeded RANSAC.
 //!
 //! Every stage is also a plain library function over a [`PointCloud`] so that the CLI and other
 //! crates can call it without a graph.
@@ -15,6 +16,7 @@
 //! runtime error that says why, never a silent empty cloud.
 
 pub mod crop;
+pub mod ransac_plane;
 pub mod ror;
 pub mod sor;
 pub mod voxel;
