@@ -49,6 +49,24 @@ impl KdIndex {
         }
     }
 
+    /// Call `f(index, position, squared distance)` for every point within `radius` of `q`
+    /// (inclusive), unsorted, allocating nothing. Positions come from the tree's own leaves,
+    /// which are contiguous, so a hot loop (covariance, MLS) need not gather from the cloud.
+    pub fn visit_within(
+        &self,
+        q: &Point3<f32>,
+        radius: f32,
+        mut f: impl FnMut(u32, [f32; 3], f32),
+    ) {
+        if let Some(t) = &self.tree {
+            t.query(&[q.x, q.y, q.z])
+                .within::<SquaredEuclidean<f32>>(radius * radius)
+                .unsorted()
+                .with_points()
+                .visit(|r| f(r.item, r.point, r.distance));
+        }
+    }
+
     /// Number of points within `radius` of `q` (inclusive).
     pub fn count_within(&self, q: &Point3<f32>, radius: f32) -> usize {
         let mut n = 0;
@@ -114,6 +132,15 @@ mod tests {
             .collect();
         assert_eq!(got, want);
         assert_eq!(idx.count_within(&q, 1.5), want.len());
+        let mut visited = Vec::new();
+        idx.visit_within(&q, 1.5, |i, p, d2| {
+            let want_p = pts[i as usize];
+            assert_eq!(p, [want_p.x, want_p.y, want_p.z]);
+            assert!((d2 - (want_p - q).norm_squared()).abs() < 1e-5);
+            visited.push(i);
+        });
+        visited.sort();
+        assert_eq!(visited, want);
     }
 
     #[test]
