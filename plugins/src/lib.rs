@@ -2,8 +2,12 @@
 //! itself (see `seamflow_core::stage_params!`), so linking this crate makes them available.
 //!
 //! - [`merge`]: fan-in of clouds.
+//! - [`normals`]: `PcaNormals`, covariance normals, surface variation and orientation.
+//! - [`mls`]: `MlsSmooth`, moving-least-squares smoothing (PCL `MovingLeastSquares`).
 
 pub mod merge;
+pub mod mls;
+pub mod normals;
 
 /// Call from a binary to make sure the linker keeps this crate's stage registrations.
 pub fn link() {}

@@ -1,0 +1,542 @@
+//! `MlsSmooth`: moving-least-squares smoothing, as PCL's `MovingLeastSquares` with the
+//! default `SIMPLE` projection and no upsampling.
+//!
+//! For each point p with neighbours N (within `radius`, p included) — PCL's
+//! `MLSResult::computeMLSSurface` and `projectQueryPoint`:
+//! 1. the local plane: centroid and covariance of N, unweighted; normal n = the eigenvector
+//!    of the smallest eigenvalue; the origin o = p projected onto that plane;
+//! 2. in the frame (u, v, n) at o, a weighted least-squares fit of the height field
+//!    f(u, v) = c0 + c1 u + c2 v + c3 u² + c4 uv + c5 v² (order 2; order 1 keeps c0..c2) to
+//!    the heights of N, weights exp(−|q − o|² / h²) with h² = `sqr_gauss_param`;
+//! 3. p moves to o + c0 n (along the plane normal onto the polynomial) and its normal becomes
+//!    n − c1 u − c2 v, normalised (the polynomial's normal at the origin).
+//!
+//! Where the fit is not possible (fewer neighbours than coefficients, or a singular system)
+//! the point is projected onto the plane (PCL does the same); points with fewer than 3
+//! neighbours are dropped (as PCL drops them). Both are counted.
+//!
+//! Differences from PCL, all numerical: the fit is solved in coordinates scaled by 1/radius
+//! (better conditioned, same polynomial), moments are accumulated in f64 relative to the query
+//! point, and PCL treats order 1 as "plane only" while here order 1 fits a weighted plane.
+
+use nalgebra::{Matrix6, Point3, Vector3, Vector6};
+use rayon::prelude::*;
+use seamflow_core::PointCloud;
+use seamflow_core::geom::{Covariance, Pca};
+use seamflow_core::spatial::KdIndex;
+use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
+use seamflow_core::stage_params;
+
+use crate::normals::orient;
+
+/// Settings of [`smooth`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MlsSettings {
+    /// Neighbourhood radius (mm).
+    pub radius: f64,
+    /// Polynomial order 0 (plane projection), 1 or 2.
+    pub order: usize,
+    /// h² of the Gaussian weight exp(−d²/h²) (mm²).
+    pub sqr_gauss: f64,
+}
+
+/// How the fit of one point went.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MlsFit {
+    /// Projected onto the fitted polynomial.
+    Polynomial,
+    /// Projected onto the local PCA plane (order 0, too few neighbours or a singular fit).
+    Plane,
+    /// Fewer than 3 neighbours: no surface, the point is dropped.
+    Dropped,
+}
+
+/// The MLS projection of one point.
+#[derive(Debug, Clone, Copy)]
+pub struct MlsPoint {
+    pub point: Point3<f32>,
+    pub normal: Vector3<f32>,
+    /// λ0 / (λ0 + λ1 + λ2) of the local plane fit (PCL's MLS "curvature").
+    pub surface_variation: f32,
+    pub fit: MlsFit,
+}
+
+/// Smooth every point of `points` (indexed by `index`). Results are in input order; points
+/// with `fit == Dropped` keep their input position.
+pub fn smooth(points: &[Point3<f32>], index: &KdIndex, s: &MlsSettings) -> Vec<MlsPoint> {
+    (0..points.len())
+        .into_par_iter()
+        .map_init(Vec::new, |buf, i| smooth_one(points[i], index, s, buf))
+        .collect()
+}
+
+fn smooth_one(
+    q: Point3<f32>,
+    index: &KdIndex,
+    s: &MlsSettings,
+    nbrs: &mut Vec<[f64; 3]>,
+) -> MlsPoint {
+    // Pass 1: gather neighbours relative to q and their moments.
+    let (qx, qy, qz) = (q.x as f64, q.y as f64, q.z as f64);
+    let mut cov = Covariance::default();
+    nbrs.clear();
+    index.visit_within(&q, s.radius as f32, |_, p, _| {
+        let d = [p[0] as f64 - qx, p[1] as f64 - qy, p[2] as f64 - qz];
+        cov.add_f64(&Point3::from(d));
+        nbrs.push(d);
+    });
+    if nbrs.len() < 3 {
+        return MlsPoint {
+            point: q,
+            normal: Vector3::z(),
+            surface_variation: 0.0,
+            fit: MlsFit::Dropped,
+        };
+    }
+    let pca = Pca::from_covariance(cov.mean(), &cov.matrix());
+    let n = pca.normal().into_inner();
+    let sv = pca.surface_variation() as f32;
+    // Origin: q projected onto the plane (coordinates relative to q).
+    let o = -n * (-pca.centroid.coords).dot(&n);
+    let q64 = Vector3::new(qx, qy, qz);
+    let plane = |fit| MlsPoint {
+        point: Point3::from(q64 + o).cast(),
+        normal: n.cast(),
+        surface_variation: sv,
+        fit,
+    };
+    let ncoeff = (s.order + 1) * (s.order + 2) / 2;
+    if s.order == 0 || nbrs.len() < ncoeff {
+        return plane(MlsFit::Plane);
+    }
+
+    // Pass 2: weighted least squares for the height field in the Darboux frame at o, with
+    // tangent coordinates scaled by 1/radius.
+    let (ua, va) = tangent_frame(&n);
+    let inv_r = 1.0 / s.radius;
+    let inv_h2 = 1.0 / s.sqr_gauss;
+    let mut ata = [0.0f64; 21];
+    let mut atb = [0.0f64; 6];
+    for d in nbrs.iter() {
+        let d = Vector3::new(d[0], d[1], d[2]) - o;
+        let w = (-d.norm_squared() * inv_h2).exp();
+        let (u, v, f) = (d.dot(&ua) * inv_r, d.dot(&va) * inv_r, d.dot(&n));
+        let m = [1.0, u, v, u * u, u * v, v * v];
+        let mut t = 0;
+        for i in 0..6 {
+            let wm = w * m[i];
+            atb[i] += wm * f;
+            for mj in &m[..=i] {
+                ata[t] += wm * mj;
+                t += 1;
+            }
+        }
+    }
+    let Some(c) = solve_normal_equations(&ata, &atb, ncoeff) else {
+        return plane(MlsFit::Plane);
+    };
+    let normal = (n - ua * (c[1] * inv_r) - va * (c[2] * inv_r)).normalize();
+    if !(c[0].is_finite() && normal.iter().all(|x| x.is_finite())) {
+        return plane(MlsFit::Plane);
+    }
+    MlsPoint {
+        point: Point3::from(q64 + o + n * c[0]).cast(),
+        normal: normal.cast(),
+        surface_variation: sv,
+        fit: MlsFit::Polynomial,
+    }
+}
+
+/// Solve the leading `m`×`m` block (m = 3 or 6) of the packed lower-triangular normal
+/// equations by Cholesky; `None` if not positive definite.
+fn solve_normal_equations(ata: &[f64; 21], atb: &[f64; 6], m: usize) -> Option<Vector6<f64>> {
+    let mut a = Matrix6::<f64>::identity();
+    let mut t = 0;
+    for i in 0..6 {
+        for j in 0..=i {
+            if i < m {
+                a[(i, j)] = ata[t];
+                a[(j, i)] = ata[t];
+            }
+            t += 1;
+        }
+    }
+    let mut b = Vector6::from_column_slice(atb);
+    for x in b.iter_mut().skip(m) {
+        *x = 0.0;
+    }
+    // A relative pivot floor rejects numerically singular fits (all neighbours on a line).
+    let chol = a.cholesky()?;
+    let l = chol.l_dirty();
+    let dmax = (0..m).map(|i| l[(i, i)]).fold(0.0, f64::max);
+    if (0..m).any(|i| l[(i, i)] <= 1e-7 * dmax) {
+        return None;
+    }
+    Some(chol.solve(&b))
+}
+
+/// An orthonormal (u, v) completing the unit normal n to a right-handed frame.
+fn tangent_frame(n: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let helper = if n.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let u = n.cross(&helper).normalize();
+    (u, n.cross(&u))
+}
+
+stage_params! {
+    /// Moving-least-squares smoothing (PCL `MovingLeastSquares`, SIMPLE projection): each
+    /// point moves along its local plane normal onto a Gaussian-weighted quadratic height
+    /// field fitted to its neighbours; normals come from the polynomial.
+    pub struct MlsSmooth {
+        /// Neighbourhood radius (PCL `setSearchRadius`).
+        radius: f64 = 3.0, unit "mm",
+        /// Polynomial order: 0 = project onto the local plane, 1 = weighted plane fit,
+        /// 2 = quadratic (PCL `setPolynomialOrder`).
+        order: usize = 2, unit "",
+        /// h² of the weight exp(−d²/h²) (PCL `setSqrGaussParam`); default radius².
+        sqr_gauss_param: Option<f64> = None, unit "mm²",
+        /// Replace the normals with the polynomial's normals and add the scalar
+        /// `surface_variation` (PCL `setComputeNormals`). Otherwise input normals are kept.
+        compute_normals: bool = true, unit "",
+        /// Orientation of the computed normals: "none" (as fitted), "viewpoint", "outward" or
+        /// "mst" — the same rules as `PcaNormals`.
+        orient: String = "none", unit "",
+        /// Sensor position for `orient = "viewpoint"`, [x, y, z].
+        viewpoint: Vec<f64> = vec![0.0, 0.0, 0.0], unit "mm",
+    }
+}
+
+impl MlsSmooth {
+    fn settings(&self) -> MlsSettings {
+        MlsSettings {
+            radius: self.radius,
+            order: self.order,
+            sqr_gauss: self.sqr_gauss_param.unwrap_or(self.radius * self.radius),
+        }
+    }
+
+    /// Smooth `cloud` with this stage's parameters, logging counts into `ctx`.
+    pub fn apply(
+        &self,
+        cloud: &PointCloud,
+        ctx: &mut StageContext,
+    ) -> Result<PointCloud, StageError> {
+        let (cloud, bad) = cloud.drop_non_finite();
+        if bad > 0 {
+            ctx.count("non_finite_dropped", bad as u64);
+            ctx.warn(format!("dropped {bad} points with non-finite coordinates"));
+        }
+        let res = smooth(cloud.points(), &cloud.kdtree(), &self.settings());
+        let kept: Vec<u32> = (0..res.len() as u32)
+            .filter(|&i| res[i as usize].fit != MlsFit::Dropped)
+            .collect();
+        let dropped = res.len() - kept.len();
+        let plane = res.iter().filter(|r| r.fit == MlsFit::Plane).count();
+        if kept.is_empty() {
+            return Err(StageError::failed(format!(
+                "`radius` = {} mm is too small: no point has 3 neighbours within it",
+                self.radius
+            )));
+        }
+        if dropped > 0 {
+            ctx.count("sparse_dropped", dropped as u64);
+            ctx.warn(format!(
+                "dropped {dropped} points with fewer than 3 neighbours within {} mm",
+                self.radius
+            ));
+        }
+        if self.order > 0 && plane > 0 {
+            ctx.count("plane_fallback", plane as u64);
+            ctx.warn(format!(
+                "{plane} points had too few neighbours (or a degenerate neighbourhood) for the \
+                 order-{} fit and were projected onto their local plane",
+                self.order
+            ));
+        }
+        let shift = kept
+            .iter()
+            .map(|&i| (res[i as usize].point - cloud.points()[i as usize]).norm() as f64)
+            .sum::<f64>()
+            / kept.len() as f64;
+        ctx.metric("mean_shift", shift, "mm");
+
+        let sub = if dropped > 0 {
+            cloud.select(&kept)
+        } else {
+            cloud.clone()
+        };
+        let kept_res = || kept.iter().map(|&i| &res[i as usize]);
+        let points: Vec<Point3<f32>> = kept_res().map(|r| r.point).collect();
+        let mut out = PointCloud::from_points(points);
+        if let Some(c) = sub.colors() {
+            out = out.with_colors(c.to_vec())?;
+        }
+        for (name, values) in sub.scalars() {
+            out = out.with_scalar(name, values.to_vec())?;
+        }
+        if self.compute_normals {
+            let mut normals: Vec<Vector3<f32>> = kept_res().map(|r| r.normal).collect();
+            let flipped = match self.orient.as_str() {
+                "viewpoint" => {
+                    let v = Point3::new(self.viewpoint[0], self.viewpoint[1], self.viewpoint[2]);
+                    orient::toward_viewpoint(out.points(), &mut normals, &v)
+                }
+                "outward" => orient::outward(out.points(), &mut normals),
+                "mst" => {
+                    let r = orient::minimum_spanning_tree(
+                        out.points(),
+                        &mut normals,
+                        &out.kdtree(),
+                        10,
+                    );
+                    ctx.count("mst_components", r.components as u64);
+                    r.flipped
+                }
+                _ => 0,
+            };
+            if self.orient != "none" {
+                ctx.count("normals_flipped", flipped as u64);
+            }
+            let sv: Vec<f32> = kept_res().map(|r| r.surface_variation).collect();
+            out = out
+                .with_normals(normals)?
+                .with_scalar("surface_variation", sv)?;
+        } else if let Some(n) = sub.normals() {
+            out = out.with_normals(n.to_vec())?;
+        }
+        Ok(out)
+    }
+}
+
+const ORIENT_MODES: [&str; 4] = ["none", "viewpoint", "outward", "mst"];
+
+#[typetag::deserialize]
+impl Stage for MlsSmooth {
+    fn inputs(&self) -> Vec<PortSpec> {
+        vec![PortSpec::cloud(
+            "cloud",
+            "points (non-finite ones are dropped and counted)",
+        )]
+    }
+    fn outputs(&self) -> Vec<PortSpec> {
+        vec![PortSpec::cloud(
+            "cloud",
+            "the smoothed points (colours and scalars carried), with normals",
+        )]
+    }
+    fn validate(&self) -> Result<(), String> {
+        if !(self.radius.is_finite() && self.radius > 0.0) {
+            return Err(format!(
+                "`radius` must be a positive length in mm, got {}",
+                self.radius
+            ));
+        }
+        if self.order > 2 {
+            return Err(format!("`order` must be 0, 1 or 2, got {}", self.order));
+        }
+        if let Some(h2) = self.sqr_gauss_param
+            && !(h2.is_finite() && h2 > 0.0)
+        {
+            return Err(format!(
+                "`sqr_gauss_param` must be a positive squared length in mm², got {h2}"
+            ));
+        }
+        if !ORIENT_MODES.contains(&self.orient.as_str()) {
+            return Err(format!(
+                "`orient` must be one of \"none\", \"viewpoint\", \"outward\", \"mst\", got \"{}\"",
+                self.orient
+            ));
+        }
+        if self.viewpoint.len() != 3 || self.viewpoint.iter().any(|v| !v.is_finite()) {
+            return Err(format!(
+                "`viewpoint` must be three finite coordinates [x, y, z] in mm, got {:?}",
+                self.viewpoint
+            ));
+        }
+        Ok(())
+    }
+    fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
+        let cloud = inputs.nonempty_cloud("cloud")?;
+        Ok(Outputs::cloud(self.apply(cloud, ctx)?))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::f64::consts::PI;
+    use std::sync::Arc;
+
+    use seamflow_core::registry::Registry;
+    use seamflow_core::{Inputs, Value};
+    use serde_json::json;
+
+    use super::*;
+    use crate::normals::synth;
+
+    fn stage(params: serde_json::Value) -> Box<dyn Stage> {
+        let map = params.as_object().cloned().unwrap_or_default();
+        Registry::builtin().instantiate("MlsSmooth", &map).unwrap()
+    }
+
+    fn run(stage: &dyn Stage, cloud: PointCloud) -> (Result<PointCloud, StageError>, StageContext) {
+        let inputs = Inputs::new().with("cloud", Value::Cloud(Arc::new(cloud)));
+        let mut ctx = StageContext::new("mls", None);
+        let out = stage.run(&inputs, &mut ctx).map(|o| match o.get("cloud") {
+            Some(Value::Cloud(c)) => c.as_ref().clone(),
+            _ => panic!("no cloud output"),
+        });
+        (out, ctx)
+    }
+
+    /// Radial errors |p − axis| − R of points of the x-axis cylinder, away from its open ends.
+    fn radial_errors(c: &PointCloud, r: f64, x_range: (f64, f64)) -> Vec<f64> {
+        c.points()
+            .iter()
+            .filter(|p| (p.x as f64) > x_range.0 && (p.x as f64) < x_range.1)
+            .map(|p| (p.y as f64).hypot(p.z as f64) - r)
+            .collect()
+    }
+
+    fn rms(v: &[f64]) -> f64 {
+        (v.iter().map(|e| e * e).sum::<f64>() / v.len() as f64).sqrt()
+    }
+
+    fn mean(v: &[f64]) -> f64 {
+        v.iter().sum::<f64>() / v.len() as f64
+    }
+
+    /// σ = 0.1 mm isotropic noise on R = 50 mm, 1 mm grid, radius 3 mm (≈ 28 neighbours).
+    /// The weighted quadratic fit averages the heights of its neighbours: the RMS radial
+    /// error drops about 3×, and the quadratic follows the curvature so the radius is
+    /// unbiased.
+    #[test]
+    fn mls_shrinks_noise_on_a_cylinder_without_bias() {
+        let s = synth::cylinder(50.0, 60.0, (0.0, 2.0 * PI), 1.0, 0.1, 21);
+        let cloud = PointCloud::from_points(s.points);
+        let before = radial_errors(&cloud, 50.0, (5.0, 55.0));
+        let (out, ctx) = run(&*stage(json!({})), cloud);
+        let out = out.unwrap();
+        assert_eq!(out.len(), s.normals.len());
+        let after = radial_errors(&out, 50.0, (5.0, 55.0));
+        let gain = rms(&before) / rms(&after);
+        eprintln!(
+            "MLS: rms {:.4} -> {:.4} mm (x{gain:.2}), mean {:.4} -> {:.4} mm; {:?}",
+            rms(&before),
+            rms(&after),
+            mean(&before),
+            mean(&after),
+            ctx.log().metrics
+        );
+        assert!(gain > 2.3, "noise shrank only {gain}x");
+        assert!(
+            mean(&after).abs() < 0.01,
+            "radius biased by {}",
+            mean(&after)
+        );
+        // Normals from the polynomial are radial within about a degree.
+        let err = synth::mean_angle_deg(out.normals().unwrap(), &s.normals);
+        // The gradient of a quadratic fit is noisier than a PCA normal (≈ 0.9° here).
+        assert!(err < 1.5, "normal error {err} deg");
+        assert!(ctx.log().counts.is_empty(), "{:?}", ctx.log().counts);
+    }
+
+    /// Order 0 (plane only) is biased on a curved surface: each point lands on its local
+    /// tangent-ish plane, which lies inside the cylinder by about r²/(4R) on average.
+    #[test]
+    fn plane_projection_is_biased_inward_quadratic_is_not() {
+        let s = synth::cylinder(50.0, 40.0, (0.0, 2.0 * PI), 1.0, 0.0, 22);
+        let cloud = PointCloud::from_points(s.points);
+        let (o0, _) = run(&*stage(json!({"order": 0})), cloud.clone());
+        let (o2, _) = run(&*stage(json!({"order": 2})), cloud);
+        let e0 = radial_errors(&o0.unwrap(), 50.0, (5.0, 35.0));
+        let e2 = radial_errors(&o2.unwrap(), 50.0, (5.0, 35.0));
+        eprintln!(
+            "clean cylinder: order 0 mean {:.4e}, order 2 max {:.2e}",
+            mean(&e0),
+            e2.iter().fold(0f64, |a, e| a.max(e.abs()))
+        );
+        // The centroid of a disc of radius 3 on a cylinder of radius 50 sits about
+        // ⟨u²⟩/(2R) = 2.25/100 ≈ 0.02 mm inside; the point moves onto the plane through it.
+        assert!(mean(&e0) < -0.005, "{}", mean(&e0));
+        assert!(
+            e2.iter().all(|e| e.abs() < 2e-4),
+            "quadratic fit off the surface"
+        );
+    }
+
+    #[test]
+    fn sparse_points_are_dropped_or_projected_onto_the_plane() {
+        let mut pts = synth::plane(10.0, 1.0, 0.0, 0.0, 23);
+        pts.push(Point3::new(50.0, 50.0, 0.0)); // alone: dropped
+        pts.extend(
+            [[80.0, 0.0], [80.5, 0.0], [80.0, 0.5], [80.5, 0.5]]
+                .map(|[x, y]| Point3::new(x, y, 1.0)),
+        ); // 4: plane only
+        pts.push(Point3::new(f32::NAN, 0.0, 0.0));
+        let n = pts.len();
+        let cloud = PointCloud::from_points(pts)
+            .with_scalar("id", (0..n).map(|i| i as f32).collect())
+            .unwrap();
+        let (out, ctx) = run(&*stage(json!({"radius": 1.5})), cloud);
+        let out = out.unwrap();
+        assert_eq!(out.len(), n - 2);
+        let c = &ctx.log().counts;
+        // Plane fallback: the 4 grid corners (4 neighbours < 6), the 32 other border points
+        // (6 neighbours on two lines, where u² = u: a singular quadratic fit) and the square.
+        assert_eq!(
+            (
+                c["sparse_dropped"],
+                c["plane_fallback"],
+                c["non_finite_dropped"]
+            ),
+            (1, 40, 1)
+        );
+        // Scalars follow their points; the small square stays on its plane z = 1.
+        let id = out.scalar("id").unwrap();
+        assert_eq!(id[100], 101.0);
+        assert!((out.points()[100].z - 1.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn too_small_radius_and_empty_cloud_are_errors() {
+        let cloud = PointCloud::from_points(synth::plane(5.0, 1.0, 0.0, 0.0, 24));
+        let (out, _) = run(&*stage(json!({"radius": 0.3})), cloud);
+        let msg = out.unwrap_err().to_string();
+        assert!(msg.contains("too small"), "{msg}");
+        let (out, _) = run(&*stage(json!({})), PointCloud::default());
+        assert!(matches!(out, Err(StageError::Input { .. })));
+    }
+
+    #[test]
+    fn bad_parameters_are_refused_with_their_name() {
+        let reg = Registry::builtin();
+        for (p, name) in [
+            (json!({"radius": 0.0}), "radius"),
+            (json!({"order": 3}), "order"),
+            (json!({"sqr_gauss_param": -1.0}), "sqr_gauss_param"),
+            (json!({"orient": "sideways"}), "orient"),
+        ] {
+            let err = reg
+                .instantiate("MlsSmooth", p.as_object().unwrap())
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains(&format!("`{name}`")), "{err}");
+        }
+    }
+
+    #[test]
+    fn orientation_options_apply_to_mls_normals() {
+        let s = synth::sphere(Point3::new(0.0, 0.0, 0.0), 20.0, 1.0, 0.05, 25);
+        let (out, _) = run(
+            &*stage(json!({"orient": "outward"})),
+            PointCloud::from_points(s.points),
+        );
+        let out = out.unwrap();
+        for (n, t) in out.normals().unwrap().iter().zip(&s.normals) {
+            assert!(n.cast::<f64>().dot(t) > 0.9);
+        }
+    }
+}

@@ -1,0 +1,360 @@
+//! `PcaNormals`: covariance (PCA) normals and surface variation, optionally oriented.
+//!
+//! The normal of point p is the eigenvector of the smallest eigenvalue of the covariance of
+//! its neighbourhood (all points within `radius`, or its `k` nearest, p itself included) —
+//! PCL's `NormalEstimation` and Open3D's `estimate_normals`. The surface variation
+//! λ0 / (λ0 + λ1 + λ2) (Pauly, Gross, Kobbelt 2002; PCL calls it "curvature") is stored as
+//! the scalar `surface_variation`.
+//!
+//! Speed: the radius query visits the kd-tree's leaves and accumulates first and second
+//! moments on the fly (no neighbour list is built), in f64 and relative to the query point, so
+//! `E[xx'] − mm'` does not cancel far from the origin. 1M points × 750 neighbours is
+//! 750M visits; see `examples/bench_normals.rs`.
+
+pub mod orient;
+#[cfg(test)]
+pub(crate) mod synth;
+#[cfg(test)]
+mod tests;
+
+use nalgebra::{Point3, Vector3};
+use rayon::prelude::*;
+use seamflow_core::PointCloud;
+use seamflow_core::geom::{Covariance, Pca};
+use seamflow_core::spatial::KdIndex;
+use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
+use seamflow_core::stage_params;
+
+/// Which points make up a neighbourhood.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Neighborhood {
+    /// Every point within this distance (inclusive), PCL `setRadiusSearch`.
+    Radius(f64),
+    /// The k nearest points, the query included, PCL `setKSearch`.
+    Knn(usize),
+}
+
+/// Per-point result of [`estimate`].
+#[derive(Debug, Clone, Default)]
+pub struct PcaEstimate {
+    /// Unit normals, unoriented (sign as the eigen-solver left it).
+    pub normals: Vec<Vector3<f32>>,
+    /// λ0 / (λ0 + λ1 + λ2); 0 on a plane, 1/3 for isotropic scatter.
+    pub surface_variation: Vec<f32>,
+    /// Neighbourhood size, the point itself included.
+    pub neighbors: Vec<u32>,
+}
+
+/// PCA normals of every point of `points` (indexed by `index`, built over the same points).
+///
+/// A point whose neighbourhood is degenerate (a single point, or collinear points) still gets
+/// a unit vector, but it is arbitrary; callers check `neighbors`.
+pub fn estimate(points: &[Point3<f32>], index: &KdIndex, hood: Neighborhood) -> PcaEstimate {
+    estimate_subset(points, index, hood, None)
+}
+
+/// Like [`estimate`], for the points `subset` only (results in `subset` order).
+pub fn estimate_subset(
+    points: &[Point3<f32>],
+    index: &KdIndex,
+    hood: Neighborhood,
+    subset: Option<&[u32]>,
+) -> PcaEstimate {
+    let one = |buf: &mut Vec<(u32, f32)>, i: usize| -> (Vector3<f32>, f32, u32) {
+        let q = &points[i];
+        let cov = match hood {
+            Neighborhood::Radius(r) => radius_moments(index, q, r as f32),
+            Neighborhood::Knn(k) => {
+                index.knn(q, k, buf);
+                let origin = q.cast::<f64>();
+                let mut c = Covariance::default();
+                for &(j, _) in buf.iter() {
+                    c.add_f64(&Point3::from(points[j as usize].cast::<f64>() - origin));
+                }
+                c
+            }
+        };
+        let pca = Pca::from_covariance(cov.mean(), &cov.matrix());
+        (
+            pca.normal().into_inner().cast::<f32>(),
+            pca.surface_variation() as f32,
+            cov.len() as u32,
+        )
+    };
+    let rows: Vec<(Vector3<f32>, f32, u32)> = match subset {
+        None => (0..points.len())
+            .into_par_iter()
+            .map_init(Vec::new, one)
+            .collect(),
+        Some(s) => s
+            .par_iter()
+            .map_init(Vec::new, |buf, &i| one(buf, i as usize))
+            .collect(),
+    };
+    let mut out = PcaEstimate {
+        normals: Vec::with_capacity(rows.len()),
+        surface_variation: Vec::with_capacity(rows.len()),
+        neighbors: Vec::with_capacity(rows.len()),
+    };
+    for (n, s, c) in rows {
+        out.normals.push(n);
+        out.surface_variation.push(s);
+        out.neighbors.push(c);
+    }
+    out
+}
+
+/// Moments of the neighbours within `r` of `q`, relative to `q`, accumulated while the tree
+/// is walked.
+#[inline]
+fn radius_moments(index: &KdIndex, q: &Point3<f32>, r: f32) -> Covariance {
+    let (qx, qy, qz) = (q.x as f64, q.y as f64, q.z as f64);
+    let mut c = Covariance::default();
+    index.visit_within(q, r, |_, p, _| {
+        c.add_f64(&Point3::new(
+            p[0] as f64 - qx,
+            p[1] as f64 - qy,
+            p[2] as f64 - qz,
+        ));
+    });
+    c
+}
+
+const ORIENT_MODES: [&str; 4] = ["viewpoint", "none", "mst", "outward"];
+const SPARSE_MODES: [&str; 3] = ["knn", "drop", "fail"];
+
+stage_params! {
+    /// Covariance (PCA) normals with surface variation (PCL `NormalEstimation`, Open3D
+    /// `estimate_normals`), optionally oriented toward a viewpoint, outward, or consistently
+    /// along a minimum spanning tree (Hoppe et al. 1992). Adds normals and the scalar
+    /// `surface_variation` = λ0/(λ0+λ1+λ2).
+    pub struct PcaNormals {
+        /// Neighbourhood radius, used when `k` = 0.
+        radius: f64 = 3.0, unit "mm",
+        /// Use the k nearest neighbours (the point itself included) instead of a radius;
+        /// 0 = use `radius`. At least 3 otherwise.
+        k: usize = 0, unit "",
+        /// Fewest points (the query included) a radius neighbourhood needs; at least 3.
+        min_neighbors: usize = 3, unit "",
+        /// Points with fewer than `min_neighbors` within `radius`: "knn" = keep them, with the
+        /// normal of their `min_neighbors` nearest points; "drop" = remove them;
+        /// "fail" = stop with an error. Their number is reported as `sparse_points`.
+        sparse: String = "knn", unit "",
+        /// Orientation: "viewpoint" (toward `viewpoint`, PCL flipNormalTowardsViewpoint),
+        /// "mst" (consistent propagation over the k-NN graph, Hoppe et al. 1992; seed: highest
+        /// point faces +z), "outward" (away from the centroid; closed convex parts only), or
+        /// "none" (sign as computed).
+        orient: String = "viewpoint", unit "",
+        /// The sensor position for `orient = "viewpoint"`, [x, y, z].
+        viewpoint: Vec<f64> = vec![0.0, 0.0, 0.0], unit "mm",
+        /// Neighbours per point in the graph of `orient = "mst"`.
+        orient_k: usize = 10, unit "",
+    }
+}
+
+impl PcaNormals {
+    fn neighborhood(&self) -> Neighborhood {
+        if self.k == 0 {
+            Neighborhood::Radius(self.radius)
+        } else {
+            Neighborhood::Knn(self.k)
+        }
+    }
+
+    /// Normals for `cloud` with this stage's parameters, logging counts into `ctx`.
+    pub fn apply(
+        &self,
+        cloud: &PointCloud,
+        ctx: &mut StageContext,
+    ) -> Result<PointCloud, StageError> {
+        let (cloud, bad) = cloud.drop_non_finite();
+        if bad > 0 {
+            ctx.count("non_finite_dropped", bad as u64);
+            ctx.warn(format!("dropped {bad} points with non-finite coordinates"));
+        }
+        if cloud.len() < 3 {
+            return Err(StageError::failed(format!(
+                "PCA normals need at least 3 points, the cloud has {}",
+                cloud.len()
+            )));
+        }
+        let index = cloud.kdtree();
+        let hood = self.neighborhood();
+        let mut est = estimate(cloud.points(), &index, hood);
+
+        let sparse: Vec<u32> = match hood {
+            Neighborhood::Radius(_) => (0..cloud.len() as u32)
+                .filter(|&i| (est.neighbors[i as usize] as usize) < self.min_neighbors)
+                .collect(),
+            Neighborhood::Knn(_) => Vec::new(),
+        };
+        let mut cloud = cloud;
+        if !sparse.is_empty() {
+            if sparse.len() == cloud.len() {
+                let max = est.neighbors.iter().max().copied().unwrap_or(0);
+                return Err(StageError::failed(format!(
+                    "`radius` = {} mm is too small: no point has {} neighbours within it \
+                     (the most any point has is {max}); increase `radius` or lower `min_neighbors`",
+                    self.radius, self.min_neighbors
+                )));
+            }
+            ctx.count("sparse_points", sparse.len() as u64);
+            let share = 100.0 * sparse.len() as f64 / cloud.len() as f64;
+            match self.sparse.as_str() {
+                "fail" => {
+                    return Err(StageError::failed(format!(
+                        "{} points ({share:.2}%) have fewer than {} neighbours within {} mm \
+                         (sparse = \"fail\")",
+                        sparse.len(),
+                        self.min_neighbors,
+                        self.radius
+                    )));
+                }
+                "drop" => {
+                    ctx.warn(format!(
+                        "dropped {} points ({share:.2}%) with fewer than {} neighbours within {} mm",
+                        sparse.len(),
+                        self.min_neighbors,
+                        self.radius
+                    ));
+                    let mut keep = vec![true; cloud.len()];
+                    for &i in &sparse {
+                        keep[i as usize] = false;
+                    }
+                    let kept: Vec<u32> = (0..cloud.len() as u32)
+                        .filter(|&i| keep[i as usize])
+                        .collect();
+                    est = PcaEstimate {
+                        normals: kept.iter().map(|&i| est.normals[i as usize]).collect(),
+                        surface_variation: kept
+                            .iter()
+                            .map(|&i| est.surface_variation[i as usize])
+                            .collect(),
+                        neighbors: kept.iter().map(|&i| est.neighbors[i as usize]).collect(),
+                    };
+                    cloud = cloud.select(&kept);
+                }
+                _ => {
+                    ctx.warn(format!(
+                        "{} points ({share:.2}%) have fewer than {} neighbours within {} mm; \
+                         their normals come from their {} nearest points",
+                        sparse.len(),
+                        self.min_neighbors,
+                        self.radius,
+                        self.min_neighbors
+                    ));
+                    let fix = estimate_subset(
+                        cloud.points(),
+                        &index,
+                        Neighborhood::Knn(self.min_neighbors),
+                        Some(&sparse),
+                    );
+                    for (t, &i) in sparse.iter().enumerate() {
+                        est.normals[i as usize] = fix.normals[t];
+                        est.surface_variation[i as usize] = fix.surface_variation[t];
+                        est.neighbors[i as usize] = fix.neighbors[t];
+                    }
+                }
+            }
+        }
+        let mean_nbrs =
+            est.neighbors.iter().map(|&c| c as f64).sum::<f64>() / est.neighbors.len() as f64;
+        ctx.metric("mean_neighbors", mean_nbrs, "");
+
+        let mut normals = est.normals;
+        let flipped = match self.orient.as_str() {
+            "viewpoint" => {
+                let v = Point3::new(self.viewpoint[0], self.viewpoint[1], self.viewpoint[2]);
+                orient::toward_viewpoint(cloud.points(), &mut normals, &v)
+            }
+            "outward" => orient::outward(cloud.points(), &mut normals),
+            "mst" => {
+                let r = orient::minimum_spanning_tree(
+                    cloud.points(),
+                    &mut normals,
+                    &cloud.kdtree(),
+                    self.orient_k,
+                );
+                ctx.count("mst_components", r.components as u64);
+                r.flipped
+            }
+            _ => 0,
+        };
+        ctx.count("normals_flipped", flipped as u64);
+        Ok(cloud
+            .with_normals(normals)?
+            .with_scalar("surface_variation", est.surface_variation)?)
+    }
+}
+
+#[typetag::deserialize]
+impl Stage for PcaNormals {
+    fn inputs(&self) -> Vec<PortSpec> {
+        vec![PortSpec::cloud(
+            "cloud",
+            "points (non-finite ones are dropped and counted)",
+        )]
+    }
+    fn outputs(&self) -> Vec<PortSpec> {
+        vec![PortSpec::cloud(
+            "cloud",
+            "the points with normals and the scalar `surface_variation`",
+        )]
+    }
+    fn validate(&self) -> Result<(), String> {
+        if self.k == 0 && !(self.radius.is_finite() && self.radius > 0.0) {
+            return Err(format!(
+                "`radius` must be a positive length in mm, got {}",
+                self.radius
+            ));
+        }
+        if self.k != 0 && self.k < 3 {
+            return Err(format!(
+                "`k` must be 0 (use `radius`) or at least 3 (a plane needs 3 points), got {}",
+                self.k
+            ));
+        }
+        if self.min_neighbors < 3 {
+            return Err(format!(
+                "`min_neighbors` must be at least 3 (a plane needs 3 points), got {}",
+                self.min_neighbors
+            ));
+        }
+        if !SPARSE_MODES.contains(&self.sparse.as_str()) {
+            return Err(format!(
+                "`sparse` must be one of {}, got \"{}\"",
+                quoted(&SPARSE_MODES),
+                self.sparse
+            ));
+        }
+        if !ORIENT_MODES.contains(&self.orient.as_str()) {
+            return Err(format!(
+                "`orient` must be one of {}, got \"{}\"",
+                quoted(&ORIENT_MODES),
+                self.orient
+            ));
+        }
+        if self.viewpoint.len() != 3 || self.viewpoint.iter().any(|v| !v.is_finite()) {
+            return Err(format!(
+                "`viewpoint` must be three finite coordinates [x, y, z] in mm, got {:?}",
+                self.viewpoint
+            ));
+        }
+        if self.orient_k == 0 {
+            return Err("`orient_k` must be at least 1".into());
+        }
+        Ok(())
+    }
+    fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
+        let cloud = inputs.nonempty_cloud("cloud")?;
+        Ok(Outputs::cloud(self.apply(cloud, ctx)?))
+    }
+}
+
+fn quoted(modes: &[&str]) -> String {
+    modes
+        .iter()
+        .map(|m| format!("\"{m}\""))
+        .collect::<Vec<_>>()
+        .join(", ")
+}

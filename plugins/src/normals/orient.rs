@@ -1,0 +1,239 @@
+//! Orienting unoriented (±) normals: toward a viewpoint, away from the centroid, or by
+//! propagation over a minimum spanning tree of the neighbour graph (Hoppe et al. 1992).
+//!
+//! Each function flips normals in place and returns how many it flipped.
+
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
+
+use nalgebra::{Point3, Vector3};
+use rayon::prelude::*;
+use seamflow_core::spatial::KdIndex;
+
+/// Flip every normal so that it faces `viewpoint`: `n · (v − p) ≥ 0`, exactly PCL's
+/// `flipNormalTowardsViewpoint`. Right for single scans (the viewpoint is the sensor).
+pub fn toward_viewpoint(
+    points: &[Point3<f32>],
+    normals: &mut [Vector3<f32>],
+    viewpoint: &Point3<f64>,
+) -> usize {
+    normals
+        .par_iter_mut()
+        .zip(points.par_iter())
+        .map(|(n, p)| {
+            let to_view = viewpoint - p.cast::<f64>();
+            usize::from(flip_if(n, n.cast::<f64>().dot(&to_view) < 0.0))
+        })
+        .sum()
+}
+
+/// Flip every normal so that it points away from the cloud's centroid: `n · (p − c) ≥ 0`.
+///
+/// Correct for convex closed parts (a sphere, a capped pipe seen whole). On non-convex parts it
+/// is wrong wherever the surface faces the centroid — e.g. the inside of a saddle, or a branch
+/// pipe's wall near the main pipe, where "away from the centroid" is "into the material".
+pub fn outward(points: &[Point3<f32>], normals: &mut [Vector3<f32>]) -> usize {
+    let c = centroid(points);
+    normals
+        .par_iter_mut()
+        .zip(points.par_iter())
+        .map(|(n, p)| {
+            let out = p.cast::<f64>() - c;
+            usize::from(flip_if(n, n.cast::<f64>().dot(&out) < 0.0))
+        })
+        .sum()
+}
+
+/// What [`minimum_spanning_tree`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MstReport {
+    /// Normals flipped.
+    pub flipped: usize,
+    /// Connected components of the neighbour graph (one seed each).
+    pub components: usize,
+}
+
+/// Consistent orientation by propagation along a minimum spanning tree (Hoppe, DeRose, Duchamp,
+/// McDonald, Stuetzle, "Surface reconstruction from unorganized points", SIGGRAPH 1992, §3.3).
+///
+/// The graph joins every point to its `k` nearest neighbours (made symmetric); the edge weight
+/// `1 − |n_i · n_j|` is small between nearly parallel normals, so the tree prefers to travel
+/// along smooth surface and crosses creases last. Prim's algorithm with a binary heap grows the
+/// tree over each connected component; each newly reached point is flipped to agree with its
+/// tree parent (`n_j · n_parent ≥ 0`).
+///
+/// That makes each component consistent up to one sign, chosen afterwards by the divergence
+/// theorem: for outward normals of a closed surface `Σ (p_i − c) · n_i` (c = the component's
+/// centroid) approximates 3 × the enclosed volume, positive whether or not the part is convex;
+/// for open, curved scans (a half pipe, a tee seen from above) it is positive too. Only where
+/// it is negligible (|Σ| < 2 % of `Σ |p_i − c|`: a flat patch) does Hoppe's own rule decide:
+/// the normals face +z on average.
+///
+/// Memory: about `8 k` bytes per point for the graph. Time: O(n k log(n k)), sequential
+/// after the parallel k-NN queries.
+pub fn minimum_spanning_tree(
+    points: &[Point3<f32>],
+    normals: &mut [Vector3<f32>],
+    index: &KdIndex,
+    k: usize,
+) -> MstReport {
+    let n = points.len();
+    let mut report = MstReport {
+        flipped: 0,
+        components: 0,
+    };
+    if n == 0 {
+        return report;
+    }
+    let graph = SymmetricKnnGraph::build(points, index, k);
+
+    const UNSEEN: u32 = u32::MAX;
+    let mut component = vec![UNSEEN; n];
+    let mut flipped = vec![false; n];
+    let mut heap: BinaryHeap<Reverse<(u32, u32, u32)>> = BinaryHeap::new();
+    for seed in 0..n {
+        if component[seed] != UNSEEN {
+            continue;
+        }
+        let id = report.components as u32;
+        report.components += 1;
+        component[seed] = id;
+        push_edges(&graph, normals, &component, seed, &mut heap);
+        while let Some(Reverse((_, j, parent))) = heap.pop() {
+            let j = j as usize;
+            if component[j] != UNSEEN {
+                continue;
+            }
+            component[j] = id;
+            if normals[j].dot(&normals[parent as usize]) < 0.0 {
+                normals[j] = -normals[j];
+                flipped[j] = true;
+            }
+            push_edges(&graph, normals, &component, j, &mut heap);
+        }
+    }
+
+    // One sign per component.
+    let m = report.components;
+    let mut sum = vec![Vector3::<f64>::zeros(); m];
+    let mut count = vec![0usize; m];
+    for (p, &c) in points.iter().zip(&component) {
+        sum[c as usize] += p.coords.cast::<f64>();
+        count[c as usize] += 1;
+    }
+    let centre: Vec<Vector3<f64>> = sum.iter().zip(&count).map(|(s, &c)| s / c as f64).collect();
+    let mut flux = vec![0.0f64; m];
+    let mut scale = vec![0.0f64; m];
+    let mut up = vec![0.0f64; m];
+    for ((p, nrm), &c) in points.iter().zip(normals.iter()).zip(&component) {
+        let c = c as usize;
+        let d = p.coords.cast::<f64>() - centre[c];
+        flux[c] += d.dot(&nrm.cast::<f64>());
+        scale[c] += d.norm();
+        up[c] += nrm.z as f64;
+    }
+    let flip_component: Vec<bool> = (0..m)
+        .map(|c| {
+            if flux[c].abs() >= 0.02 * scale[c] {
+                flux[c] < 0.0
+            } else {
+                up[c] < 0.0
+            }
+        })
+        .collect();
+    for ((nrm, f), &c) in normals.iter_mut().zip(flipped.iter_mut()).zip(&component) {
+        if flip_component[c as usize] {
+            *nrm = -*nrm;
+            *f = !*f;
+        }
+    }
+    report.flipped = flipped.iter().filter(|&&f| f).count();
+    report
+}
+
+fn push_edges(
+    graph: &SymmetricKnnGraph,
+    normals: &[Vector3<f32>],
+    component: &[u32],
+    i: usize,
+    heap: &mut BinaryHeap<Reverse<(u32, u32, u32)>>,
+) {
+    let ni = normals[i];
+    for &j in graph.neighbours(i) {
+        if component[j as usize] != u32::MAX {
+            continue;
+        }
+        let w = (1.0 - ni.dot(&normals[j as usize]).abs()).max(0.0);
+        // Non-negative f32s order like their bit patterns: a cheap total order for the heap.
+        heap.push(Reverse((w.to_bits(), j, i as u32)));
+    }
+}
+
+/// The k-NN graph made symmetric (i ~ j if either is among the other's k nearest), as
+/// compressed adjacency lists.
+struct SymmetricKnnGraph {
+    offsets: Vec<u32>,
+    targets: Vec<u32>,
+}
+
+impl SymmetricKnnGraph {
+    fn build(points: &[Point3<f32>], index: &KdIndex, k: usize) -> Self {
+        let n = points.len();
+        let k = k.min(n.saturating_sub(1)).max(1);
+        // Row i holds i's k nearest others (u32::MAX where fewer exist).
+        let mut knn = vec![u32::MAX; n * k];
+        knn.par_chunks_mut(k)
+            .enumerate()
+            .for_each_init(Vec::new, |buf, (i, row)| {
+                // k + 1: the query point is its own nearest neighbour.
+                index.knn(&points[i], k + 1, buf);
+                let others = buf.iter().map(|&(j, _)| j).filter(|&j| j as usize != i);
+                for (slot, j) in row.iter_mut().zip(others) {
+                    *slot = j;
+                }
+            });
+        let edges = || {
+            knn.chunks(k).enumerate().flat_map(|(i, row)| {
+                row.iter()
+                    .filter(|&&j| j != u32::MAX)
+                    .map(move |&j| (i, j as usize))
+            })
+        };
+        let mut offsets = vec![0u32; n + 1];
+        for (i, j) in edges() {
+            offsets[i + 1] += 1;
+            offsets[j + 1] += 1;
+        }
+        for i in 0..n {
+            offsets[i + 1] += offsets[i];
+        }
+        let mut fill: Vec<u32> = offsets[..n].to_vec();
+        let mut targets = vec![0u32; offsets[n] as usize];
+        for (i, j) in edges() {
+            targets[fill[i] as usize] = j as u32;
+            fill[i] += 1;
+            targets[fill[j] as usize] = i as u32;
+            fill[j] += 1;
+        }
+        Self { offsets, targets }
+    }
+
+    fn neighbours(&self, i: usize) -> &[u32] {
+        &self.targets[self.offsets[i] as usize..self.offsets[i + 1] as usize]
+    }
+}
+
+fn centroid(points: &[Point3<f32>]) -> Point3<f64> {
+    let sum = points
+        .par_iter()
+        .map(|p| p.coords.cast::<f64>())
+        .reduce(Vector3::zeros, |a, b| a + b);
+    Point3::from(sum / points.len().max(1) as f64)
+}
+
+fn flip_if(n: &mut Vector3<f32>, flip: bool) -> bool {
+    if flip {
+        *n = -*n;
+    }
+    flip
+}
