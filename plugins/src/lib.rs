@@ -3,9 +3,13 @@
 //!
 //! - [`merge`]: fan-in of clouds.
 //! - [`filters`]: voxel grid, crop box, statistical / radius outlier removal, RANSAC plane.
+//! - [`normals`]: `PcaNormals`, covariance normals, surface variation and orientation.
+//! - [`mls`]: `MlsSmooth`, moving-least-squares smoothing (PCL `MovingLeastSquares`).
 
 pub mod filters;
 pub mod merge;
+pub mod mls;
+pub mod normals;
 
 /// Call from a binary to make sure the linker keeps this crate's stage registrations.
 pub fn link() {}
