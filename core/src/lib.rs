@@ -8,11 +8,13 @@
 //! - [`stage`]: the [`stage::Stage`] trait, ports, parameters, the run context.
 //! - [`params`]: the [`stage_params!`] macro that declares a built-in stage.
 //! - [`registry`]: stage lookup, built-in and loaded alike.
+//! - [`plugin`]: stages from shared libraries across a C ABI (loader, Rust SDK, C header).
 
 pub mod cloud;
 pub mod curve;
 pub mod geom;
 pub mod params;
+pub mod plugin;
 pub mod registry;
 pub mod spatial;
 pub mod stage;

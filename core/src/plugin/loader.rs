@@ -1,0 +1,923 @@
+//! The host side of the plugin ABI: open a library, check its declaration, and register its
+//! stages as ordinary [`StageFactory`]s, so graph files name plugin stages exactly like
+//! built-in ones.
+//!
+//! Loading a library runs its code in this process: only load libraries you trust. Everything a
+//! library *declares* is checked (versions, NULL pointers, UTF-8, names, parameter specs) and
+//! refused with a message naming the library; what its functions *do* cannot be checked.
+
+use std::collections::BTreeSet;
+use std::ffi::{CStr, CString, c_char, c_void};
+use std::fmt;
+use std::mem::ManuallyDrop;
+use std::path::{Path, PathBuf};
+use std::ptr;
+use std::sync::{Arc, Mutex, PoisonError};
+
+use nalgebra::{Point3, Vector3};
+use serde_json::{Map, Value as Json};
+
+use super::abi::{
+    SF_ABI_VERSION, SF_ENTRY_SYMBOL, SF_ERR, SF_OK, SF_STAGE_THREAD_SAFE, SfCloudView,
+    SfCreateFn, SfDestroyFn, SfEntryFn, SfError, SfOutput, SfPluginDecl, SfRunFn, SfScalarView,
+};
+use super::sdk::{CORE_VERSION, RUSTC_VERSION};
+use crate::cloud::PointCloud;
+use crate::registry::{Registry, RegistryError, StageFactory};
+use crate::stage::{
+    Inputs, Outputs, ParamSpec, PortSpec, Stage, StageContext, StageError, StageInfo, StageMeta,
+};
+
+/// A plugin library that was loaded and registered.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PluginInfo {
+    pub name: String,
+    pub version: String,
+    pub path: PathBuf,
+    pub abi_version: u32,
+    /// The seamflow-core version the plugin was built against.
+    pub core_version: String,
+    /// The compiler that built the plugin, as it says.
+    pub compiler: String,
+    /// The stage names it registered.
+    pub stages: Vec<String>,
+    /// Things worth telling the user (a different compiler than the host's, ...).
+    pub notes: Vec<String>,
+}
+
+impl fmt::Display for PluginInfo {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "plugin `{}` {} from {} (ABI {}, seamflow-core {}, {}): stages {}",
+            self.name,
+            self.version,
+            self.path.display(),
+            self.abi_version,
+            self.core_version,
+            self.compiler,
+            self.stages.join(", ")
+        )
+    }
+}
+
+/// Why a plugin library was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum PluginError {
+    #[error("plugin library `{}` does not exist", path.display())]
+    Missing { path: PathBuf },
+    #[error("cannot load plugin library `{}`: {msg}", path.display())]
+    Open { path: PathBuf, msg: String },
+    #[error(
+        "`{}` is not a seamflow plugin: it does not export the symbol `{SF_ENTRY_SYMBOL}` \
+         (Rust: use seamflow_core::declare_plugin!; C/C++: see seamflow_plugin.h)",
+        path.display()
+    )]
+    NoEntry { path: PathBuf },
+    #[error(
+        "plugin `{}`: `{SF_ENTRY_SYMBOL}()` returned NULL (the plugin failed to initialise)",
+        path.display()
+    )]
+    NullDecl { path: PathBuf },
+    #[error(
+        "plugin `{}` uses seamflow plugin ABI version {found}, but this seamflow expects version \
+         {expected}; rebuild the plugin against seamflow-core {host_core}",
+        path.display()
+    )]
+    AbiMismatch {
+        path: PathBuf,
+        expected: u32,
+        found: u32,
+        host_core: String,
+    },
+    #[error(
+        "plugin `{}` was built against seamflow-core {found}, which is not compatible with this \
+         seamflow's core {expected} (a plugin needs the same major version, and before 1.0 the \
+         same minor version); rebuild the plugin",
+        path.display()
+    )]
+    CoreMismatch {
+        path: PathBuf,
+        expected: String,
+        found: String,
+    },
+    #[error("plugin `{}` has an invalid declaration: {msg}", path.display())]
+    BadDecl { path: PathBuf, msg: String },
+    #[error("plugin `{}`: {source}", path.display())]
+    Registry {
+        path: PathBuf,
+        source: RegistryError,
+    },
+}
+
+/// A loaded library. Never unloaded (see the [`super::abi`] docs, "Lifetime"): the plugin's
+/// own threads and thread-local destructors may run its code after its last stage is gone.
+/// The `Arc`s held by factories and stages still say who needs it.
+pub(crate) struct LibHandle {
+    _lib: ManuallyDrop<libloading::Library>,
+}
+
+/// Load the plugin library at `path` and register its stages in `registry`.
+///
+/// The library's declaration is checked (ABI version first, then the core version, then every
+/// pointer, string and parameter spec) before anything is registered; either every stage it
+/// declares is registered or none is (a name that is already taken refuses the whole plugin).
+pub fn load_plugin(
+    path: impl AsRef<Path>,
+    registry: &mut Registry,
+) -> Result<PluginInfo, PluginError> {
+    let path = path.as_ref();
+    if !path.exists() {
+        return Err(PluginError::Missing {
+            path: path.to_path_buf(),
+        });
+    }
+    // An absolute path, so the dynamic linker does not search its library path instead.
+    let abs = std::fs::canonicalize(path).map_err(|e| PluginError::Open {
+        path: path.to_path_buf(),
+        msg: e.to_string(),
+    })?;
+    // SAFETY: loading runs the library's initialisers; the user asked for this library (see the
+    // module docs). Nothing else is assumed about it yet.
+    let lib = unsafe { libloading::Library::new(&abs) }.map_err(|e| PluginError::Open {
+        path: path.to_path_buf(),
+        msg: e.to_string(),
+    })?;
+    // SAFETY: the symbol's type is fixed by the ABI (frozen across versions).
+    let entry: SfEntryFn = match unsafe { lib.get::<SfEntryFn>(SF_ENTRY_SYMBOL.as_bytes()) } {
+        Ok(sym) => *sym,
+        Err(_) => {
+            return Err(PluginError::NoEntry {
+                path: path.to_path_buf(),
+            });
+        }
+    };
+    let keep = Arc::new(LibHandle {
+        _lib: ManuallyDrop::new(lib),
+    });
+    // SAFETY: calling the entry point as the ABI defines it; it must not unwind.
+    let decl = unsafe { entry() };
+    // SAFETY: `decl` comes from the library's entry point, which promises a declaration valid
+    // while the library is loaded (forever, here).
+    unsafe { register_decl(decl, path, Some(keep), registry) }
+}
+
+/// Check a declaration and register its stages. `keep` keeps the library loaded.
+///
+/// # Safety
+/// `decl` is NULL or points to a declaration whose first field is a `u32`, and which, if that
+/// field equals [`SF_ABI_VERSION`], is a valid [`SfPluginDecl`] whose pointers and function
+/// pointers stay valid while `keep` lives.
+pub(crate) unsafe fn register_decl(
+    decl: *const SfPluginDecl,
+    path: &Path,
+    keep: Option<Arc<LibHandle>>,
+    registry: &mut Registry,
+) -> Result<PluginInfo, PluginError> {
+    let bad = |msg: String| PluginError::BadDecl {
+        path: path.to_path_buf(),
+        msg,
+    };
+    if decl.is_null() {
+        return Err(PluginError::NullDecl {
+            path: path.to_path_buf(),
+        });
+    }
+    // Read only the version field until we know the layout.
+    // SAFETY: the caller guarantees a leading u32.
+    let found = unsafe { ptr::addr_of!((*decl).abi_version).read() };
+    if found != SF_ABI_VERSION {
+        return Err(PluginError::AbiMismatch {
+            path: path.to_path_buf(),
+            expected: SF_ABI_VERSION,
+            found,
+            host_core: CORE_VERSION.to_string(),
+        });
+    }
+    // SAFETY: same version, so the layout is ours.
+    let d = unsafe { &*decl };
+    // SAFETY (all `c_str` calls below): declaration strings are NULL or NUL-terminated.
+    let core_version = unsafe { c_str(d.core_version, "core_version") }.map_err(bad)?;
+    if !semver_compatible(&core_version, CORE_VERSION).map_err(bad)? {
+        return Err(PluginError::CoreMismatch {
+            path: path.to_path_buf(),
+            expected: CORE_VERSION.to_string(),
+            found: core_version,
+        });
+    }
+    let compiler = unsafe { c_str(d.compiler, "compiler") }.map_err(bad)?;
+    let name = unsafe { c_str(d.name, "name") }.map_err(bad)?;
+    let version = unsafe { c_str(d.version, "version") }.map_err(bad)?;
+    if d.stage_count > 100_000 {
+        return Err(bad(format!(
+            "stage_count is {} (garbage?)",
+            d.stage_count
+        )));
+    }
+    if d.stage_count > 0 && d.stages.is_null() {
+        return Err(bad(format!(
+            "stage_count is {} but stages is NULL",
+            d.stage_count
+        )));
+    }
+    let decls = if d.stage_count == 0 {
+        &[][..]
+    } else {
+        // SAFETY: non-NULL, `stage_count` entries promised by the declaration.
+        unsafe { std::slice::from_raw_parts(d.stages, d.stage_count) }
+    };
+
+    let origin = path.display().to_string();
+    let mut factories = Vec::with_capacity(decls.len());
+    let mut seen = BTreeSet::new();
+    for (i, s) in decls.iter().enumerate() {
+        let where_ = |msg: String| bad(format!("stage #{i}: {msg}"));
+        let stage_name = unsafe { c_str(s.name, "name") }.map_err(where_)?;
+        let in_stage = |msg: String| bad(format!("stage `{stage_name}`: {msg}"));
+        if !is_identifier(&stage_name) {
+            return Err(in_stage(
+                "the name must match [A-Za-z_][A-Za-z0-9_]* (graph files name it)".into(),
+            ));
+        }
+        if !seen.insert(stage_name.clone()) {
+            return Err(in_stage("declared twice".into()));
+        }
+        let doc = unsafe { c_str(s.doc, "doc") }.map_err(in_stage)?;
+        let params_json = unsafe { c_str(s.params_json, "params_json") }.map_err(in_stage)?;
+        let params = parse_param_specs(&params_json).map_err(in_stage)?;
+        if s.flags & !SF_STAGE_THREAD_SAFE != 0 {
+            return Err(in_stage(format!(
+                "unknown flags {:#x} (ABI version {SF_ABI_VERSION} knows only \
+                 SF_STAGE_THREAD_SAFE = {SF_STAGE_THREAD_SAFE:#x})",
+                s.flags & !SF_STAGE_THREAD_SAFE
+            )));
+        }
+        let (Some(create), Some(run)) = (s.create, s.run) else {
+            return Err(in_stage("create and run must not be NULL".into()));
+        };
+        if let Some(f) = registry.info(&stage_name) {
+            return Err(PluginError::Registry {
+                path: path.to_path_buf(),
+                source: RegistryError::Duplicate {
+                    stage: stage_name,
+                    first: f.origin.clone(),
+                    second: origin.clone(),
+                },
+            });
+        }
+        let info = StageInfo {
+            name: stage_name.clone(),
+            doc,
+            inputs: vec![PortSpec::cloud("cloud", "the cloud to process")],
+            outputs: vec![PortSpec::cloud(
+                "cloud",
+                "the input cloud with the plugin's scalars/normals added, or the points it emitted",
+            )],
+            params,
+            origin: origin.clone(),
+        };
+        factories.push(Arc::new(DynFactory {
+            shared: Arc::new(Shared {
+                info,
+                plugin: name.clone(),
+                create,
+                destroy: s.destroy,
+                run,
+                thread_safe: s.flags & SF_STAGE_THREAD_SAFE != 0,
+                _lib: keep.clone(),
+            }),
+        }));
+    }
+
+    let stages: Vec<String> = factories
+        .iter()
+        .map(|f| f.shared.info.name.clone())
+        .collect();
+    for f in factories {
+        registry
+            .register(f)
+            .map_err(|source| PluginError::Registry {
+                path: path.to_path_buf(),
+                source,
+            })?;
+    }
+    let mut notes = Vec::new();
+    if compiler != RUSTC_VERSION {
+        notes.push(format!(
+            "built with {compiler}; this seamflow was built with {RUSTC_VERSION} \
+             (fine: the boundary is a C ABI)"
+        ));
+    }
+    let info = PluginInfo {
+        name,
+        version,
+        path: path.to_path_buf(),
+        abi_version: found,
+        core_version,
+        compiler,
+        stages,
+        notes,
+    };
+    tracing::info!("loaded {info}");
+    for n in &info.notes {
+        tracing::info!(plugin = %info.name, "{n}");
+    }
+    Ok(info)
+}
+
+/// Read a declaration string.
+///
+/// # Safety
+/// `p` is NULL or a NUL-terminated string.
+unsafe fn c_str(p: *const c_char, what: &str) -> Result<String, String> {
+    if p.is_null() {
+        return Err(format!("`{what}` is NULL"));
+    }
+    // SAFETY: by the caller.
+    let s = unsafe { CStr::from_ptr(p) };
+    s.to_str()
+        .map(str::to_string)
+        .map_err(|e| format!("`{what}` is not UTF-8 ({e})"))
+}
+
+/// A string from a callback, copied; invalid UTF-8 is replaced rather than refused (it is only
+/// a message).
+///
+/// # Safety
+/// `p` is NULL or a NUL-terminated string.
+unsafe fn lossy(p: *const c_char) -> Option<String> {
+    if p.is_null() {
+        return None;
+    }
+    // SAFETY: by the caller.
+    Some(unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned())
+}
+
+fn is_identifier(s: &str) -> bool {
+    let mut c = s.chars();
+    c.next()
+        .is_some_and(|f| f.is_ascii_alphabetic() || f == '_')
+        && c.all(|ch| ch.is_ascii_alphanumeric() || ch == '_')
+}
+
+/// Cargo's compatibility rule: same major, and for 0.x the same minor.
+fn semver_compatible(plugin: &str, host: &str) -> Result<bool, String> {
+    let mm = |v: &str| -> Result<(u64, u64), String> {
+        let core = v.split(['-', '+']).next().unwrap_or(v);
+        let mut it = core.split('.');
+        let mut num = || -> Result<u64, String> {
+            it.next()
+                .and_then(|x| x.parse().ok())
+                .ok_or_else(|| format!("core_version `{v}` is not a version like 0.1.0"))
+        };
+        Ok((num()?, num()?))
+    };
+    let (pa, pb) = mm(plugin)?;
+    let (ha, hb) = mm(host)?;
+    Ok(pa == ha && (pa != 0 || pb == hb))
+}
+
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawParam {
+    name: String,
+    ty: String,
+    default: Json,
+    #[serde(default)]
+    unit: String,
+    #[serde(default)]
+    doc: String,
+}
+
+/// Parse and check a stage's `params_json`.
+fn parse_param_specs(json: &str) -> Result<Vec<ParamSpec>, String> {
+    let raw: Vec<RawParam> = serde_json::from_str(json).map_err(|e| {
+        format!(
+            "params_json is not a JSON array of {{name, ty, default, unit, doc}}: {e} \
+             (in `{json}`)"
+        )
+    })?;
+    let mut seen = BTreeSet::new();
+    raw.into_iter()
+        .map(|p| {
+            if !is_identifier(&p.name) {
+                return Err(format!(
+                    "parameter name `{}` must match [A-Za-z_][A-Za-z0-9_]*",
+                    p.name
+                ));
+            }
+            if !seen.insert(p.name.clone()) {
+                return Err(format!("parameter `{}` declared twice", p.name));
+            }
+            check_param_type(&p.name, &p.ty, &p.default).map_err(|e| format!("default: {e}"))?;
+            Ok(ParamSpec {
+                name: p.name,
+                ty: p.ty,
+                default: p.default,
+                unit: p.unit,
+                doc: p.doc,
+            })
+        })
+        .collect()
+}
+
+/// Check a parameter value against its declared type (unknown types pass unchecked).
+pub(crate) fn check_param_type(name: &str, ty: &str, v: &Json) -> Result<(), String> {
+    let (ok, what) = match ty {
+        "f64" => (v.is_number(), "a number"),
+        "usize" | "u64" => (v.is_u64(), "an integer >= 0"),
+        "i64" => (v.is_i64(), "an integer"),
+        "bool" => (v.is_boolean(), "true or false"),
+        "String" => (v.is_string(), "a string"),
+        "Vec<f64>" => (
+            v.as_array()
+                .is_some_and(|a| a.iter().all(Json::is_number)),
+            "a list of numbers",
+        ),
+        "Option<f64>" => (v.is_null() || v.is_number(), "a number or None"),
+        _ => (true, ""),
+    };
+    if ok {
+        Ok(())
+    } else {
+        Err(format!(
+            "parameter `{name}` ({ty}) must be {what}, found {v}"
+        ))
+    }
+}
+
+/// What every stage of one kind shares: its metadata and the plugin's functions.
+struct Shared {
+    info: StageInfo,
+    plugin: String,
+    create: SfCreateFn,
+    destroy: Option<SfDestroyFn>,
+    run: SfRunFn,
+    thread_safe: bool,
+    _lib: Option<Arc<LibHandle>>,
+}
+
+// SAFETY: `Shared` holds plain data and function pointers; the ABI requires `create` and
+// `destroy` to be callable from any thread.
+unsafe impl Send for Shared {}
+unsafe impl Sync for Shared {}
+
+struct DynFactory {
+    shared: Arc<Shared>,
+}
+
+impl StageFactory for DynFactory {
+    fn info(&self) -> &StageInfo {
+        &self.shared.info
+    }
+
+    fn create(&self, params: &Map<String, Json>) -> Result<Box<dyn Stage>, String> {
+        let sh = &self.shared;
+        // The effective parameters: every declared one, defaults filled in, types checked.
+        let mut eff = Map::new();
+        for spec in &sh.info.params {
+            let v = params.get(&spec.name).unwrap_or(&spec.default).clone();
+            check_param_type(&spec.name, &spec.ty, &v)?;
+            eff.insert(spec.name.clone(), v);
+        }
+        // serde_json escapes NUL inside strings, so the text has none.
+        let json = CString::new(Json::Object(eff.clone()).to_string())
+            .map_err(|e| format!("parameters: {e}"))?;
+        let mut slot = MessageSlot::default();
+        let err = slot.sf_error();
+        let mut handle: *mut c_void = ptr::null_mut();
+        // SAFETY: the ABI's create: a NUL-terminated JSON object, a place for the handle, and an
+        // error sink that outlives the call.
+        let status = unsafe { (sh.create)(json.as_ptr(), &mut handle, &err) };
+        if status != SF_OK || slot.msg.is_some() {
+            if let (SF_OK, Some(d)) = (status, sh.destroy) {
+                // It made a handle but also reported an error: free it, report the error.
+                // SAFETY: a handle from a successful create, destroyed once.
+                unsafe { d(handle) };
+            }
+            return Err(slot.msg.unwrap_or_else(|| {
+                format!(
+                    "plugin `{}` refused the parameters (create returned {status} without a \
+                     message)",
+                    sh.plugin
+                )
+            }));
+        }
+        Ok(Box::new(DynStage {
+            shared: sh.clone(),
+            handle,
+            params: eff,
+            lock: (!sh.thread_safe).then(|| Mutex::new(())),
+        }))
+    }
+}
+
+/// A stage instance living in a plugin: the plugin's handle plus the host-side metadata.
+///
+/// Ports: input `cloud` → output `cloud` (see the contract in [`super::abi`]). A stage that
+/// does not declare [`SF_STAGE_THREAD_SAFE`] runs under a mutex.
+pub struct DynStage {
+    shared: Arc<Shared>,
+    handle: *mut c_void,
+    params: Map<String, Json>,
+    lock: Option<Mutex<()>>,
+}
+
+// SAFETY: the ABI requires handles to be usable from any thread (not thread-affine), and `run`
+// is called concurrently on one handle only when the plugin declared it thread-safe; otherwise
+// `lock` serialises the calls.
+unsafe impl Send for DynStage {}
+unsafe impl Sync for DynStage {}
+
+impl fmt::Debug for DynStage {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("DynStage")
+            .field("stage", &self.shared.info.name)
+            .field("plugin", &self.shared.plugin)
+            .field("params", &self.params)
+            .finish()
+    }
+}
+
+impl Drop for DynStage {
+    fn drop(&mut self) {
+        if let Some(d) = self.shared.destroy {
+            // SAFETY: the handle came from a successful create and is destroyed exactly once;
+            // the library is still loaded (`shared` holds it).
+            unsafe { d(self.handle) };
+        }
+    }
+}
+
+impl StageMeta for DynStage {
+    fn stage_name(&self) -> &str {
+        &self.shared.info.name
+    }
+    fn params_json(&self) -> Json {
+        Json::Object(self.params.clone())
+    }
+}
+
+impl Stage for DynStage {
+    /// typetag's marker. A `DynStage` is not in typetag's registry (it cannot see plugin stages,
+    /// typetag #94); [`Registry::instantiate`] makes it through its factory instead.
+    fn typetag_deserialize(&self) {}
+
+    fn inputs(&self) -> Vec<PortSpec> {
+        self.shared.info.inputs.clone()
+    }
+
+    fn outputs(&self) -> Vec<PortSpec> {
+        self.shared.info.outputs.clone()
+    }
+
+    fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
+        let cloud = inputs.nonempty_cloud("cloud")?;
+        let names: Vec<CString> = cloud
+            .scalar_names()
+            .map(|n| {
+                CString::new(n).map_err(|_| StageError::Input {
+                    port: "cloud".into(),
+                    msg: format!("scalar name {n:?} contains a NUL byte"),
+                })
+            })
+            .collect::<Result<_, _>>()?;
+        let scalars: Vec<SfScalarView> = names
+            .iter()
+            .zip(cloud.scalars().values())
+            .map(|(n, v)| SfScalarView {
+                name: n.as_ptr(),
+                values: v.as_ptr(),
+            })
+            .collect();
+        let view = SfCloudView {
+            len: cloud.len(),
+            xyz: cloud.points().as_ptr().cast(),
+            normals: cloud.normals().map_or(ptr::null(), |n| n.as_ptr().cast()),
+            rgb: cloud.colors().map_or(ptr::null(), |c| c.as_ptr().cast()),
+            scalars: scalars.as_ptr(),
+            scalar_count: scalars.len(),
+        };
+
+        let mut sink = RunSink::new(cloud.len());
+        let mut slot = MessageSlot::default();
+        let status = {
+            let out = sink.sf_output();
+            let err = slot.sf_error();
+            let _guard = self
+                .lock
+                .as_ref()
+                .map(|m| m.lock().unwrap_or_else(PoisonError::into_inner));
+            // SAFETY: the ABI's run: the handle from create; a view whose arrays (`cloud`,
+            // `names`, `scalars`) outlive the call; sinks that outlive the call and are not
+            // touched by us until it returns.
+            unsafe { (self.shared.run)(self.handle, &view, &out, &err) }
+        };
+
+        for w in sink.warnings.drain(..) {
+            ctx.warn(w);
+        }
+        for (name, value, unit) in sink.metrics.drain(..) {
+            ctx.metric(&name, value, &unit);
+        }
+        if let Some(why) = sink.refused {
+            return Err(StageError::failed(match slot.msg {
+                Some(m) => format!("{why} (the plugin then reported: {m})"),
+                None => why,
+            }));
+        }
+        if status != SF_OK || slot.msg.is_some() {
+            return Err(StageError::failed(slot.msg.unwrap_or_else(|| {
+                format!(
+                    "plugin `{}` failed (run returned {status} without a message)",
+                    self.shared.plugin
+                )
+            })));
+        }
+
+        let mut out = match sink.points {
+            Some(p) => PointCloud::from_points(p),
+            None => (**cloud).clone(),
+        };
+        if let Some(n) = sink.normals {
+            out = out.with_normals(n)?;
+        }
+        for (name, values) in sink.scalars {
+            out = out.with_scalar(&name, values)?;
+        }
+        Ok(Outputs::cloud(out))
+    }
+}
+
+/// Receives the first error message set through an [`SfError`].
+#[derive(Default)]
+struct MessageSlot {
+    msg: Option<String>,
+}
+
+impl MessageSlot {
+    /// The C view of this slot; valid while `self` is neither moved nor otherwise used.
+    fn sf_error(&mut self) -> SfError {
+        SfError {
+            ctx: (self as *mut Self).cast(),
+            set: host_set_error,
+        }
+    }
+}
+
+unsafe extern "C" fn host_set_error(ctx: *mut c_void, msg: *const c_char) {
+    // SAFETY: `ctx` is the MessageSlot of this call (see `sf_error`); `msg` a C string.
+    let slot = unsafe { &mut *ctx.cast::<MessageSlot>() };
+    if slot.msg.is_none() {
+        slot.msg = Some(unsafe { lossy(msg) }.unwrap_or_else(|| "(NULL error message)".into()));
+    }
+}
+
+/// Collects what a plugin's `run` emits, checking the contract as it goes.
+struct RunSink {
+    /// Points in the output cloud: the input's, or as many as were emitted.
+    len: usize,
+    points: Option<Vec<Point3<f32>>>,
+    normals: Option<Vec<Vector3<f32>>>,
+    scalars: Vec<(String, Vec<f32>)>,
+    warnings: Vec<String>,
+    metrics: Vec<(String, f64, String)>,
+    /// The first contract violation; fails the run.
+    refused: Option<String>,
+}
+
+impl RunSink {
+    fn new(len: usize) -> Self {
+        Self {
+            len,
+            points: None,
+            normals: None,
+            scalars: Vec::new(),
+            warnings: Vec::new(),
+            metrics: Vec::new(),
+            refused: None,
+        }
+    }
+
+    /// The C view of this sink; valid while `self` is neither moved nor otherwise used.
+    fn sf_output(&mut self) -> SfOutput {
+        SfOutput {
+            ctx: (self as *mut Self).cast(),
+            emit_points: host_emit_points,
+            emit_normals: host_emit_normals,
+            emit_scalar: host_emit_scalar,
+            warn: host_warn,
+            metric: host_metric,
+        }
+    }
+
+    fn refuse(&mut self, why: String) -> i32 {
+        if self.refused.is_none() {
+            self.refused = Some(why);
+        }
+        SF_ERR
+    }
+
+    fn check_len(&mut self, what: &str, n: usize) -> Result<(), i32> {
+        if n != self.len {
+            let whose = if self.points.is_some() {
+                "emitted"
+            } else {
+                "input"
+            };
+            return Err(self.refuse(format!(
+                "{what}: {n} values, but the output cloud has {} points (the {whose} points)",
+                self.len
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Copy `n` float triples from a plugin.
+///
+/// # Safety
+/// `p` is NULL or points to `3 * n` readable, aligned floats.
+unsafe fn triples<'a>(p: *const f32, n: usize, what: &str) -> Result<&'a [[f32; 3]], String> {
+    if n == 0 {
+        return Ok(&[]);
+    }
+    if p.is_null() {
+        return Err(format!("{what}: NULL pointer for {n} values"));
+    }
+    if n.checked_mul(12).is_none_or(|b| b > isize::MAX as usize) {
+        return Err(format!("{what}: {n} points is impossibly many"));
+    }
+    // SAFETY: by the caller; the slice is used only during the callback.
+    Ok(unsafe { std::slice::from_raw_parts(p.cast::<[f32; 3]>(), n) })
+}
+
+/// # Safety
+/// `ctx` is the [`RunSink`] of the current run.
+unsafe fn sink<'a>(ctx: *mut c_void) -> &'a mut RunSink {
+    // SAFETY: by the caller.
+    unsafe { &mut *ctx.cast::<RunSink>() }
+}
+
+unsafe extern "C" fn host_emit_points(ctx: *mut c_void, xyz: *const f32, n: usize) -> i32 {
+    // SAFETY: the host passed its sink as ctx; the plugin promises 3n floats at xyz.
+    let s = unsafe { sink(ctx) };
+    if s.refused.is_some() {
+        return SF_ERR;
+    }
+    if s.points.is_some() {
+        return s.refuse("emit_points was called twice".into());
+    }
+    if s.normals.is_some() || !s.scalars.is_empty() {
+        return s.refuse("emit_points must come before emit_normals and emit_scalar".into());
+    }
+    let t = match unsafe { triples(xyz, n, "emit_points") } {
+        Ok(t) => t,
+        Err(e) => return s.refuse(e),
+    };
+    if let Some(i) = t.iter().position(|p| !p.iter().all(|c| c.is_finite())) {
+        let [x, y, z] = t[i];
+        return s.refuse(format!(
+            "emit_points: point {i} is not finite ({x}, {y}, {z})"
+        ));
+    }
+    s.points = Some(t.iter().map(|&[x, y, z]| Point3::new(x, y, z)).collect());
+    s.len = n;
+    SF_OK
+}
+
+unsafe extern "C" fn host_emit_normals(ctx: *mut c_void, xyz: *const f32, n: usize) -> i32 {
+    // SAFETY: as in host_emit_points.
+    let s = unsafe { sink(ctx) };
+    if s.refused.is_some() {
+        return SF_ERR;
+    }
+    if s.normals.is_some() {
+        return s.refuse("emit_normals was called twice".into());
+    }
+    if let Err(code) = s.check_len("emit_normals", n) {
+        return code;
+    }
+    match unsafe { triples(xyz, n, "emit_normals") } {
+        Ok(t) => {
+            s.normals = Some(t.iter().map(|&[x, y, z]| Vector3::new(x, y, z)).collect());
+            SF_OK
+        }
+        Err(e) => s.refuse(e),
+    }
+}
+
+unsafe extern "C" fn host_emit_scalar(
+    ctx: *mut c_void,
+    name: *const c_char,
+    values: *const f32,
+    n: usize,
+) -> i32 {
+    // SAFETY: as in host_emit_points; `name` a C string, `values` n floats.
+    let s = unsafe { sink(ctx) };
+    if s.refused.is_some() {
+        return SF_ERR;
+    }
+    let Some(name) = (unsafe { lossy(name) }).filter(|n| !n.is_empty()) else {
+        return s.refuse("emit_scalar: the name is NULL or empty".into());
+    };
+    let what = format!("emit_scalar(`{name}`)");
+    if s.scalars.iter().any(|(n, _)| *n == name) {
+        return s.refuse(format!("{what} was called twice"));
+    }
+    if let Err(code) = s.check_len(&what, n) {
+        return code;
+    }
+    if n > 0 && values.is_null() {
+        return s.refuse(format!("{what}: NULL pointer for {n} values"));
+    }
+    let v = if n == 0 {
+        Vec::new()
+    } else {
+        // SAFETY: non-NULL, n floats (n equals a real cloud's length, so it is not absurd).
+        unsafe { std::slice::from_raw_parts(values, n) }.to_vec()
+    };
+    s.scalars.push((name, v));
+    SF_OK
+}
+
+unsafe extern "C" fn host_warn(ctx: *mut c_void, msg: *const c_char) {
+    // SAFETY: as in host_emit_points.
+    let s = unsafe { sink(ctx) };
+    s.warnings
+        .push(unsafe { lossy(msg) }.unwrap_or_else(|| "(NULL warning)".into()));
+}
+
+unsafe extern "C" fn host_metric(
+    ctx: *mut c_void,
+    name: *const c_char,
+    value: f64,
+    unit: *const c_char,
+) {
+    // SAFETY: as in host_emit_points.
+    let s = unsafe { sink(ctx) };
+    let Some(name) = (unsafe { lossy(name) }).filter(|n| !n.is_empty()) else {
+        s.warnings
+            .push("the plugin sent a metric without a name (ignored)".into());
+        return;
+    };
+    let unit = unsafe { lossy(unit) }.unwrap_or_default();
+    s.metrics.push((name, value, unit));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn semver_rule_is_cargos() {
+        assert!(semver_compatible("0.1.0", "0.1.7").unwrap());
+        assert!(!semver_compatible("0.2.0", "0.1.0").unwrap());
+        assert!(semver_compatible("1.2.0", "1.9.3").unwrap());
+        assert!(!semver_compatible("2.0.0", "1.0.0").unwrap());
+        assert!(semver_compatible("0.1.0-alpha.1", "0.1.0").unwrap());
+        assert!(semver_compatible("garbage", "0.1.0").is_err());
+    }
+
+    #[test]
+    fn param_specs_are_parsed_and_checked() {
+        let p = parse_param_specs(
+            r#"[{"name":"k","ty":"usize","default":16,"doc":"neighbours"},
+                {"name":"r","ty":"f64","default":2.5,"unit":"mm"}]"#,
+        )
+        .unwrap();
+        assert_eq!(p[0].name, "k");
+        assert_eq!(p[0].unit, "");
+        assert_eq!(p[1].unit, "mm");
+        let e = parse_param_specs(r#"[{"name":"k","ty":"usize","default":-1}]"#).unwrap_err();
+        assert!(e.contains("`k`") && e.contains("-1"), "{e}");
+        let e = parse_param_specs(r#"[{"name":"k","ty":"f64","default":1},{"name":"k","ty":"f64","default":1}]"#).unwrap_err();
+        assert!(e.contains("twice"), "{e}");
+        assert!(parse_param_specs("{").is_err());
+        assert!(parse_param_specs(r#"[{"name":"a b","ty":"f64","default":1}]"#).is_err());
+    }
+
+    #[test]
+    fn param_types() {
+        use serde_json::json;
+        assert!(check_param_type("k", "usize", &json!(3)).is_ok());
+        assert!(check_param_type("k", "usize", &json!(3.5)).is_err());
+        assert!(check_param_type("k", "usize", &json!(-3)).is_err());
+        assert!(check_param_type("x", "f64", &json!(3)).is_ok());
+        assert!(check_param_type("x", "f64", &json!("3")).is_err());
+        assert!(check_param_type("v", "Vec<f64>", &json!([1, 2.5])).is_ok());
+        assert!(check_param_type("v", "Vec<f64>", &json!([1, "a"])).is_err());
+        assert!(check_param_type("o", "Option<f64>", &json!(null)).is_ok());
+        assert!(check_param_type("s", "String", &json!(true)).is_err());
+        assert!(check_param_type("z", "Whatever", &json!({"a": 1})).is_ok());
+    }
+
+    #[test]
+    fn identifiers() {
+        assert!(is_identifier("KnnDensity"));
+        assert!(is_identifier("_x1"));
+        assert!(!is_identifier("1x"));
+        assert!(!is_identifier(""));
+        assert!(!is_identifier("a-b"));
+    }
+}
