@@ -1,0 +1,101 @@
+//! An out-of-tree seamflow plugin: a `cdylib` that `seamflow` loads at run time
+//! (`seamflow run --plugin target/release/libseamflow_example_plugin.so`, or
+//! `plugins: [...]` in a graph file), across the C ABI of `seamflow_core::plugin`.
+//!
+//! - [`KnnDensity`]: local point density from the k-th nearest neighbour's distance.
+//! - [`KnnSurfaceVariation`]: PCA surface variation of the k nearest neighbours (and,
+//!   optionally, their normals).
+//!
+//! The unit tests register the stages in-process through the same ABI path
+//! (`seamflow_core::plugin::sdk::register_local`); `core/tests/plugin_load.rs` builds the
+//! library and loads it for real.
+
+mod density;
+mod variation;
+
+pub use density::KnnDensity;
+pub use variation::KnnSurfaceVariation;
+
+seamflow_core::declare_plugin! {
+    name: "seamflow-example-plugin",
+    version: env!("CARGO_PKG_VERSION"),
+    stages: [KnnDensity, KnnSurfaceVariation],
+}
+
+/// Refuse clouds the kd-tree cannot index.
+pub(crate) fn check_finite(cloud: &seamflow_core::plugin::sdk::CloudView<'_>) -> Result<(), String> {
+    match cloud
+        .points()
+        .iter()
+        .position(|p| !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite()))
+    {
+        None => Ok(()),
+        Some(i) => {
+            let p = cloud.points()[i];
+            Err(format!(
+                "point {i} is not finite ({}, {}, {}); drop non-finite points first",
+                p.x, p.y, p.z
+            ))
+        }
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod testutil {
+    use nalgebra::Point3;
+    use seamflow_core::plugin::sdk::{PluginDecl, StageDecl, register_local};
+    use seamflow_core::registry::Registry;
+    use seamflow_core::stage::{Inputs, StageContext};
+    use seamflow_core::{PointCloud, Value};
+    use std::sync::Arc;
+
+    /// A registry with this plugin's stages registered through the ABI path.
+    pub fn registry() -> Registry {
+        let decl = PluginDecl::new(
+            "seamflow-example-plugin",
+            env!("CARGO_PKG_VERSION"),
+            vec![
+                StageDecl::of::<super::KnnDensity>(),
+                StageDecl::of::<super::KnnSurfaceVariation>(),
+            ],
+        );
+        let mut r = Registry::builtin();
+        register_local(&decl, &mut r).unwrap();
+        r
+    }
+
+    /// Run `stage` with `params` (JSON object text) on `cloud`.
+    pub fn run(
+        stage: &str,
+        params: &str,
+        cloud: PointCloud,
+    ) -> Result<(PointCloud, StageContext), String> {
+        let params: serde_json::Map<String, serde_json::Value> =
+            serde_json::from_str(params).unwrap();
+        let s = registry()
+            .instantiate(stage, &params)
+            .map_err(|e| e.to_string())?;
+        let mut ctx = StageContext::new("t", None);
+        let out = s
+            .run(&Inputs::new().with("cloud", Value::Cloud(Arc::new(cloud))), &mut ctx)
+            .map_err(|e| e.to_string())?;
+        match out.get("cloud") {
+            Some(Value::Cloud(c)) => Ok(((**c).clone(), ctx)),
+            other => panic!("no cloud output: {other:?}"),
+        }
+    }
+
+    /// Deterministic pseudo-random points in a box (a 64-bit LCG).
+    pub fn random_points(n: usize, seed: u64) -> Vec<Point3<f32>> {
+        let mut s = seed;
+        let mut next = move || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((s >> 40) as f32) / (1u64 << 24) as f32
+        };
+        (0..n)
+            .map(|_| Point3::new(next() * 10.0, next() * 10.0, next() * 10.0))
+            .collect()
+    }
+}
