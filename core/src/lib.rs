@@ -12,6 +12,7 @@
 //! - [`graph`]: RON graph files, variants, validation, the typed DAG ([`graph::Plan`]).
 //! - [`run`]: execution, per-stage timing, all-or-nothing outputs, `report.json`.
 //! - [`fsutil`]: atomic file writes.
+//! - [`plugin`]: stages from shared libraries across a C ABI (loader, Rust SDK, C header).
 
 pub mod cloud;
 pub mod curve;
@@ -20,6 +21,7 @@ pub mod geom;
 pub mod graph;
 pub mod io;
 pub mod params;
+pub mod plugin;
 pub mod registry;
 pub mod run;
 pub mod spatial;
