@@ -1,0 +1,403 @@
+//! `ResampleArcLength`: points along a curve at a fixed arc-length step (the robot wants a
+//! path point every millimetre or so), with the key points' surface normals carried over.
+//!
+//! The step is adjusted to `L / round(L / step)` so the points are exactly evenly spaced and
+//! an open curve ends on its end point (a closed one closes with a full step; its last point is
+//! not a repeat of the first). Arc length is exact to ~1e-12 of the curve's size
+//! ([`ArcLength`]).
+//!
+//! **Normals.** A curve carries no normals; the torch-pose stage needs the main- and
+//! branch-pipe normals at every path point. When `keypoints` is connected and carries
+//! `normals_main` / `normals_branch`, each key point is projected onto the curve (nearest
+//! point, Newton-refined) to get its parameter, and the normal at a path point is the
+//! normalised linear blend of the normals of the two key points bracketing it by parameter
+//! (cyclically on a closed curve; the end key point's normal beyond the ends of an open one).
+//! For the small angles between neighbouring key points this equals slerp to second order.
+
+use std::sync::Arc;
+
+use nalgebra::{Point3, Vector3};
+use rayon::prelude::*;
+use seamflow_core::curve::BSpline;
+use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
+use seamflow_core::value::Polyline;
+use seamflow_core::{PortType, Value, stage_params};
+
+use super::CurveError;
+use super::arclength::ArcLength;
+use super::basis::Evaluator;
+
+/// The resampled points and what they were sampled at.
+#[derive(Debug, Clone)]
+pub struct Resampled {
+    pub polyline: Polyline,
+    /// Curve parameter of each point.
+    pub params: Vec<f64>,
+    /// The step actually used (mm).
+    pub step: f64,
+    /// The curve's length (mm).
+    pub length: f64,
+}
+
+/// Most points a resampling may produce (a guard against `step = 1e-9`).
+pub const MAX_POINTS: usize = 10_000_000;
+
+/// Sample `curve` every `step` (adjusted, see the module doc); carry normals from `keypoints`.
+pub fn resample(
+    curve: &BSpline,
+    step: f64,
+    keypoints: Option<&Polyline>,
+) -> Result<Resampled, CurveError> {
+    if !(step.is_finite() && step > 0.0) {
+        return Err(CurveError::BadParams(format!(
+            "a positive step (got {step})"
+        )));
+    }
+    let e = Evaluator::new(curve)?;
+    let arc = ArcLength::new(e.clone());
+    let length = arc.length();
+    if length.is_nan() || length <= 0.0 {
+        return Err(CurveError::BadSpline("the curve has zero length".into()));
+    }
+    let segs = (length / step).round().max(1.0);
+    if segs > MAX_POINTS as f64 {
+        return Err(CurveError::BadParams(format!(
+            "a step that gives at most {MAX_POINTS} points ({length:.1} mm / {step} mm is too many)"
+        )));
+    }
+    let segs = segs as usize;
+    let step = length / segs as f64;
+    let count = if curve.closed { segs } else { segs + 1 };
+    let params: Vec<f64> = (0..count)
+        .into_par_iter()
+        .map(|k| {
+            if !curve.closed && k == segs {
+                e.domain().1
+            } else {
+                arc.u_at(k as f64 * step)
+            }
+        })
+        .collect();
+    let points: Vec<Point3<f64>> = params.par_iter().map(|&u| e.point(u)).collect();
+    let mut polyline = Polyline::new(points, curve.closed);
+    if let Some(kp) = keypoints {
+        let keys = project_all(&e, &kp.points);
+        polyline.normals_main = kp
+            .normals_main
+            .as_ref()
+            .map(|n| blend(&e, &keys, n, &params))
+            .transpose()?;
+        polyline.normals_branch = kp
+            .normals_branch
+            .as_ref()
+            .map(|n| blend(&e, &keys, n, &params))
+            .transpose()?;
+    }
+    Ok(Resampled {
+        polyline,
+        params,
+        step,
+        length,
+    })
+}
+
+/// Parameter of the point of the curve nearest to `p`, starting from a dense scan and refined
+/// by Newton's method on `(C(u) - p) · C'(u) = 0`.
+pub fn project(e: &Evaluator<'_>, scan: &[(f64, Point3<f64>)], p: &Point3<f64>) -> f64 {
+    let (mut best, mut best_d) = (0, f64::INFINITY);
+    for (i, (_, q)) in scan.iter().enumerate() {
+        let d = (q - p).norm_squared();
+        if d < best_d {
+            best = i;
+            best_d = d;
+        }
+    }
+    let (lo, hi) = e.domain();
+    let n = scan.len();
+    let closed = e.spline().closed;
+    // Newton stays between the scan neighbours (across the seam point of a closed curve)
+    let (a, b) = if closed {
+        let period = hi - lo;
+        let a = if best == 0 {
+            scan[n - 2].0 - period
+        } else {
+            scan[best - 1].0
+        };
+        let b = if best + 1 == n {
+            scan[1].0 + period
+        } else {
+            scan[best + 1].0
+        };
+        (a, b)
+    } else {
+        (
+            scan[best.saturating_sub(1)].0,
+            scan[(best + 1).min(n - 1)].0,
+        )
+    };
+    let mut u = scan[best].0;
+    for _ in 0..8 {
+        let d = e.ders(u, 2);
+        let r = d[0] - p.coords;
+        let f = r.dot(&d[1]);
+        let fp = d[1].norm_squared() + r.dot(&d[2]);
+        if fp.is_nan() || fp <= 0.0 {
+            break;
+        }
+        let next = (u - f / fp).clamp(a, b);
+        let done = (next - u).abs() < 1e-15 * (1.0 + u.abs());
+        u = next;
+        if done {
+            break;
+        }
+    }
+    e.normalize(u)
+}
+
+/// A dense scan of the curve for [`project`]: 16 samples per polynomial piece.
+pub fn scan(e: &Evaluator<'_>) -> Vec<(f64, Point3<f64>)> {
+    let b = e.breaks();
+    let mut out = Vec::with_capacity(16 * b.len());
+    for w in b.windows(2) {
+        for q in 0..16 {
+            let u = w[0] + (w[1] - w[0]) * q as f64 / 16.0;
+            out.push((u, e.point(u)));
+        }
+    }
+    let end = b[b.len() - 1];
+    out.push((end, e.point(end)));
+    out
+}
+
+fn project_all(e: &Evaluator<'_>, points: &[Point3<f64>]) -> Vec<f64> {
+    let sc = scan(e);
+    points.par_iter().map(|p| project(e, &sc, p)).collect()
+}
+
+/// Normals at `params` blended from the key points' normals at parameters `keys`.
+fn blend(
+    e: &Evaluator<'_>,
+    keys: &[f64],
+    normals: &[Vector3<f64>],
+    params: &[f64],
+) -> Result<Vec<Vector3<f64>>, CurveError> {
+    if normals.len() != keys.len() {
+        return Err(CurveError::BadParams(format!(
+            "one normal per key point ({} key points, {} normals)",
+            keys.len(),
+            normals.len()
+        )));
+    }
+    let mut k: Vec<(f64, Vector3<f64>)> = keys
+        .iter()
+        .zip(normals)
+        .filter_map(|(&u, n)| {
+            let len = n.norm();
+            (len.is_finite() && len > 0.0).then(|| (u, n / len))
+        })
+        .collect();
+    if k.is_empty() {
+        return Err(CurveError::BadParams(
+            "at least one finite, non-zero key-point normal".into(),
+        ));
+    }
+    k.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let closed = e.spline().closed;
+    let (lo, hi) = e.domain();
+    let period = hi - lo;
+    Ok(params
+        .iter()
+        .map(|&u| {
+            let j = k.partition_point(|x| x.0 <= u);
+            let (a, b, w) = if closed {
+                let a = &k[(j + k.len() - 1) % k.len()];
+                let b = &k[j % k.len()];
+                let span = (b.0 - a.0).rem_euclid(period);
+                let off = (u - a.0).rem_euclid(period);
+                let w = if span > 0.0 { off / span } else { 0.0 };
+                (a, b, w)
+            } else if j == 0 {
+                (&k[0], &k[0], 0.0)
+            } else if j == k.len() {
+                (&k[j - 1], &k[j - 1], 0.0)
+            } else {
+                let (a, b) = (&k[j - 1], &k[j]);
+                let span = b.0 - a.0;
+                (a, b, if span > 0.0 { (u - a.0) / span } else { 0.0 })
+            };
+            let w = w.clamp(0.0, 1.0);
+            let n = a.1 * (1.0 - w) + b.1 * w;
+            let len = n.norm();
+            if len > 1e-9 {
+                n / len
+            } else if w < 0.5 {
+                a.1
+            } else {
+                b.1
+            }
+        })
+        .collect())
+}
+
+stage_params! {
+    /// Points along a curve at a fixed arc-length step (adjusted to divide the length evenly);
+    /// carries the main/branch surface normals over from the key points when connected.
+    pub struct ResampleArcLength {
+        /// Distance between neighbouring path points along the curve.
+        step: f64 = 1.0, unit "mm",
+    }
+}
+
+#[typetag::deserialize]
+impl Stage for ResampleArcLength {
+    fn inputs(&self) -> Vec<PortSpec> {
+        vec![
+            PortSpec::new("curve", PortType::Curve, "the curve to sample"),
+            PortSpec::new(
+                "keypoints",
+                PortType::Polyline,
+                "key points with normals_main/normals_branch, blended onto the path points",
+            )
+            .optional(),
+        ]
+    }
+    fn outputs(&self) -> Vec<PortSpec> {
+        vec![PortSpec::new(
+            "points",
+            PortType::Polyline,
+            "evenly spaced path points (closed flag kept; no repeated end point)",
+        )]
+    }
+    fn validate(&self) -> Result<(), String> {
+        if self.step.is_finite() && self.step > 0.0 {
+            Ok(())
+        } else {
+            Err(format!("step must be > 0 mm (got {})", self.step))
+        }
+    }
+    fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
+        let curve = inputs.curve("curve")?;
+        let kp = inputs.polyline_opt("keypoints")?;
+        if let Some(kp) = kp
+            && kp.normals_main.is_none()
+            && kp.normals_branch.is_none()
+        {
+            ctx.warn("`keypoints` carry no normals: the path points get none");
+        }
+        let r = resample(curve, self.step, kp.map(|k| k.as_ref()))
+            .map_err(|e| super::interpolate::stage_error("curve", e))?;
+        ctx.metric("length", r.length, "mm");
+        ctx.metric("step", r.step, "mm");
+        ctx.count("points", r.polyline.points.len() as u64);
+        Ok(Outputs::new().with("points", Value::Polyline(Arc::new(r.polyline))))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::f64::consts::TAU;
+
+    use seamflow_core::registry::Registry;
+
+    use super::*;
+    use crate::curves::interpolate::{interpolate_closed, interpolate_open};
+
+    fn circle(m: usize, r: f64) -> Vec<Point3<f64>> {
+        (0..m)
+            .map(|i| {
+                let a = TAU * i as f64 / m as f64;
+                Point3::new(r * a.cos(), r * a.sin(), 5.0 * (2.0 * a).cos())
+            })
+            .collect()
+    }
+
+    #[test]
+    fn closed_resampling_has_equal_steps_and_no_repeated_end() {
+        let f = interpolate_closed(&circle(24, 50.0)).unwrap();
+        let r = resample(&f.spline, 1.0, None).unwrap();
+        let pts = &r.polyline.points;
+        assert!(r.polyline.closed);
+        assert!((r.step - 1.0).abs() < 0.5 / pts.len() as f64 + 1e-12);
+        assert_eq!(pts.len() as f64, (r.length / r.step).round());
+        // chord = arc - O(step³ κ²): with R ≈ 50 that is ~2e-5 mm
+        for i in 0..pts.len() {
+            let c = (pts[(i + 1) % pts.len()] - pts[i]).norm();
+            assert!((c - r.step).abs() < 1e-3, "step {i}: {c}");
+        }
+        assert!((pts[0] - pts[pts.len() - 1]).norm() > 0.5);
+        // the points are on the curve, in order of parameter
+        assert!(r.params.windows(2).all(|w| w[1] > w[0]));
+    }
+
+    #[test]
+    fn open_resampling_ends_on_the_end_point_and_matches_the_polyline_length() {
+        let pts: Vec<_> = (0..8)
+            .map(|i| Point3::new(10.0 * i as f64, 3.0 * (i as f64).sin(), 0.5 * i as f64))
+            .collect();
+        let f = interpolate_open(&pts).unwrap();
+        let r = resample(&f.spline, 0.5, None).unwrap();
+        let out = &r.polyline.points;
+        assert!((out[0] - pts[0]).norm() < 1e-9);
+        assert!((out[out.len() - 1] - pts[7]).norm() < 1e-9);
+        let poly_len = Polyline::new(out.clone(), false).length();
+        assert!(
+            (poly_len - r.length).abs() < 1e-3,
+            "{poly_len} vs {}",
+            r.length
+        );
+        for w in out.windows(2) {
+            assert!(((w[1] - w[0]).norm() - r.step).abs() < 1e-3);
+        }
+    }
+
+    #[test]
+    fn normals_are_blended_from_the_key_points() {
+        // key points on a circle, normals_main radial, normals_branch constant +z
+        let m = 12;
+        let pts = circle(m, 40.0);
+        let radial: Vec<_> = pts
+            .iter()
+            .map(|p| Vector3::new(p.x, p.y, 0.0).normalize())
+            .collect();
+        let mut kp = Polyline::new(pts, true);
+        kp.normals_main = Some(radial);
+        kp.normals_branch = Some(vec![Vector3::z(); m]);
+        let f = interpolate_closed(&kp.points).unwrap();
+        let r = resample(&f.spline, 2.0, Some(&kp)).unwrap();
+        let n1 = r.polyline.normals_main.as_ref().unwrap();
+        let n2 = r.polyline.normals_branch.as_ref().unwrap();
+        assert_eq!(n1.len(), r.polyline.points.len());
+        for (p, n) in r.polyline.points.iter().zip(n1) {
+            let want = Vector3::new(p.x, p.y, 0.0).normalize();
+            // linear blend of radial directions 30° apart: within ~1° of the true radial
+            assert!(n.dot(&want) > (1.0f64).to_radians().cos(), "{n} vs {want}");
+            assert!((n.norm() - 1.0).abs() < 1e-12);
+        }
+        assert!(n2.iter().all(|n| (n - Vector3::z()).norm() < 1e-12));
+        // at a key point the normal is that key point's own
+        let (u0, n0) = (r.params[0], n1[0]);
+        assert!(u0.abs() < 1e-12 && (n0 - Vector3::x()).norm() < 1e-9);
+    }
+
+    #[test]
+    fn stage_checks_step_and_reports_length() {
+        let reg = Registry::builtin();
+        let mut p = serde_json::Map::new();
+        p.insert("step".into(), 0.0.into());
+        assert!(reg.instantiate("ResampleArcLength", &p).is_err());
+        p.insert("step".into(), 1.0.into());
+        let st = reg.instantiate("ResampleArcLength", &p).unwrap();
+        let f = interpolate_closed(&circle(16, 30.0)).unwrap();
+        let mut ctx = StageContext::new("rs", None);
+        let out = st
+            .run(
+                &Inputs::new().with("curve", Value::Curve(Arc::new(f.spline))),
+                &mut ctx,
+            )
+            .unwrap();
+        let n = out.get("points").unwrap().size();
+        let len = ctx.log().metrics.get("length").unwrap();
+        assert_eq!(n as f64, len.round());
+        assert!(len > TAU * 30.0);
+    }
+}
