@@ -1,0 +1,208 @@
+//! `EvaluateAgainstTruth`: the Table-1 evaluation as a graph stage.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
+use seamflow_core::{PortType, Value, stage_params};
+
+use super::{EvalError, EvalOptions, evaluate, read_curve_csv};
+
+stage_params! {
+    /// Seam accuracy against ground truth by the paper's protocol (§4.3, Table 1: per-axis ME
+    /// and RMSE over random seam points), plus 3-D distances, coverage and Hausdorff distance.
+    pub struct EvaluateAgainstTruth {
+        /// Random points on the seam (the paper: 300).
+        samples: usize = 300, unit "",
+        /// Seed of the random points.
+        seed: u64 = 1, unit "",
+        /// Truth length within this distance of the seam counts as covered.
+        coverage_tolerance: f64 = 1.0, unit "mm",
+        /// Spacing of the dense samples for coverage and Hausdorff (exact to half of it).
+        dense_step: f64 = 0.05, unit "mm",
+        /// Truth curve CSV (`x,y,z`), read when the `truth` port is not connected.
+        truth_path: String = "", unit "",
+    }
+}
+
+impl EvaluateAgainstTruth {
+    fn options(&self) -> EvalOptions {
+        EvalOptions {
+            samples: self.samples,
+            seed: self.seed,
+            coverage_tolerance_mm: self.coverage_tolerance,
+            dense_step_mm: self.dense_step,
+        }
+    }
+}
+
+#[typetag::deserialize]
+impl Stage for EvaluateAgainstTruth {
+    fn inputs(&self) -> Vec<PortSpec> {
+        vec![
+            PortSpec::new("seam", PortType::Polyline, "the extracted seam (dense)"),
+            PortSpec::new(
+                "truth",
+                PortType::Polyline,
+                "the ground-truth curve (else `truth_path`)",
+            )
+            .optional(),
+        ]
+    }
+    fn outputs(&self) -> Vec<PortSpec> {
+        vec![PortSpec::new(
+            "metrics",
+            PortType::Metrics,
+            "Table-1 figures, 3-D distances, coverage, Hausdorff (mm)",
+        )]
+    }
+    fn validate(&self) -> Result<(), String> {
+        if self.samples == 0 {
+            return Err("samples must be at least 1".into());
+        }
+        if !(self.coverage_tolerance.is_finite() && self.coverage_tolerance > 0.0) {
+            return Err(format!(
+                "coverage_tolerance must be > 0 mm (got {})",
+                self.coverage_tolerance
+            ));
+        }
+        if !(self.dense_step.is_finite() && self.dense_step > 0.0) {
+            return Err(format!(
+                "dense_step must be > 0 mm (got {})",
+                self.dense_step
+            ));
+        }
+        Ok(())
+    }
+    fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
+        let seam = inputs.polyline("seam")?;
+        let from_file;
+        let truth = match inputs.polyline_opt("truth")? {
+            Some(t) => {
+                if !self.truth_path.is_empty() {
+                    ctx.warn(format!(
+                        "`truth` is connected: truth_path {:?} is ignored",
+                        self.truth_path
+                    ));
+                }
+                t.as_ref()
+            }
+            None if self.truth_path.is_empty() => {
+                return Err(StageError::Input {
+                    port: "truth".into(),
+                    msg: "not connected and no truth_path given".into(),
+                });
+            }
+            None => {
+                let path = Path::new(&self.truth_path);
+                from_file = read_curve_csv(path).map_err(|e| file_error(path, e))?;
+                &from_file
+            }
+        };
+        let report = evaluate(truth, seam, &self.options()).map_err(|e| match e {
+            EvalError::Curve { which, msg } => StageError::Input {
+                port: which.to_string(),
+                msg,
+            },
+            other => StageError::failed(other.to_string()),
+        })?;
+        let metrics = report.to_metrics();
+        for (name, m) in &metrics.values {
+            ctx.metric(name, m.value, &m.unit);
+        }
+        Ok(Outputs::new().with("metrics", Value::Metrics(Arc::new(metrics))))
+    }
+}
+
+fn file_error(path: &Path, e: EvalError) -> StageError {
+    match e {
+        EvalError::Io { source, .. } => StageError::file(path, source),
+        EvalError::Parse { line, msg, .. } => StageError::file(path, format!("line {line}: {msg}")),
+        EvalError::File { msg, .. } => StageError::file(path, msg),
+        other => StageError::failed(other.to_string()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::f64::consts::TAU;
+
+    use nalgebra::Point3;
+    use seamflow_core::registry::Registry;
+    use seamflow_core::value::Polyline;
+
+    use super::*;
+    use crate::eval::write_curve_csv;
+
+    fn circle(r: f64) -> Polyline {
+        Polyline::new(
+            (0..1000)
+                .map(|i| {
+                    let a = TAU * i as f64 / 1000.0;
+                    Point3::new(r * a.cos(), r * a.sin(), 10.0)
+                })
+                .collect(),
+            true,
+        )
+    }
+
+    #[test]
+    fn port_or_file_truth_and_metrics_logged() {
+        let reg = Registry::builtin();
+        let st = reg
+            .instantiate("EvaluateAgainstTruth", &Default::default())
+            .unwrap();
+        let seam = Value::Polyline(Arc::new(circle(30.1)));
+        let mut ctx = StageContext::new("eval", None);
+        let out = st
+            .run(
+                &Inputs::new()
+                    .with("seam", seam.clone())
+                    .with("truth", Value::Polyline(Arc::new(circle(30.0)))),
+                &mut ctx,
+            )
+            .unwrap();
+        let Some(Value::Metrics(m)) = out.get("metrics") else {
+            panic!("no metrics")
+        };
+        assert!((m.get("max_3d_mm").unwrap() - 0.1).abs() < 1e-4);
+        assert_eq!(ctx.log().metrics.get("coverage"), Some(1.0));
+
+        // no truth at all: a clear error naming the port
+        let err = st
+            .run(
+                &Inputs::new().with("seam", seam.clone()),
+                &mut StageContext::new("eval", None),
+            )
+            .unwrap_err();
+        assert!(err.to_string().contains("truth"), "{err}");
+
+        // truth from a file
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("truth.csv");
+        write_curve_csv(&path, &circle(30.0)).unwrap();
+        let mut p = serde_json::Map::new();
+        p.insert(
+            "truth_path".into(),
+            path.to_string_lossy().into_owned().into(),
+        );
+        p.insert("samples".into(), 50.into());
+        let st = reg.instantiate("EvaluateAgainstTruth", &p).unwrap();
+        let mut ctx = StageContext::new("eval", None);
+        st.run(&Inputs::new().with("seam", seam.clone()), &mut ctx)
+            .unwrap();
+        assert_eq!(ctx.log().metrics.get("samples"), Some(50.0));
+
+        std::fs::write(&path, "x,y,z\n1,2\n").unwrap();
+        let err = st
+            .run(
+                &Inputs::new().with("seam", seam),
+                &mut StageContext::new("eval", None),
+            )
+            .unwrap_err();
+        assert!(err.to_string().contains("line 2"), "{err}");
+
+        p.insert("coverage_tolerance".into(), 0.0.into());
+        assert!(reg.instantiate("EvaluateAgainstTruth", &p).is_err());
+    }
+}
