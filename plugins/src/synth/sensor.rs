@@ -1,0 +1,238 @@
+//! The simulated sensor: pinhole cameras on a regular pixel grid, one ray per pixel, the first
+//! hit of each ray (so visibility and self-occlusion are exact), range noise along the ray,
+//! per-view misregistration, outliers.
+//!
+//! Casting rays rather than sampling surfaces and testing visibility gives a scanner's density
+//! pattern for free: points thin out with distance and at grazing incidence, overlapping views
+//! add up, and each view sees only what faces it and is not hidden.
+
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use rayon::prelude::*;
+
+use super::geometry::{Joint, Label};
+use super::rng::{Rng, gaussian_from, hash3};
+
+/// One camera view in the part frame.
+#[derive(Debug, Clone)]
+pub struct View {
+    pub camera: Point3<f64>,
+    /// The point it aims at.
+    pub target: Point3<f64>,
+    fwd: Vector3<f64>,
+    right: Vector3<f64>,
+    up: Vector3<f64>,
+    /// The view's registration error, applied to its points (part frame).
+    pub misreg: Isometry3<f64>,
+    pub misreg_angle_deg: f64,
+    pub misreg_shift: f64,
+}
+
+/// One measured point (part frame) before the pose.
+#[derive(Debug, Clone, Copy)]
+pub struct Sample {
+    pub p: Point3<f64>,
+    pub n: Vector3<f64>,
+    pub label: Label,
+    /// Index of the view, or `u32::MAX` for a box outlier.
+    pub view: u32,
+}
+
+/// How the camera set is laid out.
+#[derive(Debug, Clone)]
+pub struct Rig {
+    pub views: usize,
+    pub distance: f64,
+    pub elevation_deg: f64,
+    pub span_deg: f64,
+    pub jitter_deg: f64,
+    pub fov_deg: f64,
+    pub misreg_rot_deg: f64,
+    pub misreg_trans: f64,
+}
+
+impl View {
+    fn new(camera: Point3<f64>, target: Point3<f64>) -> Self {
+        let fwd = (target - camera).normalize();
+        let hint = if fwd.cross(&Vector3::z()).norm() > 1e-6 {
+            Vector3::z()
+        } else {
+            Vector3::x()
+        };
+        let right = fwd.cross(&hint).normalize();
+        let up = right.cross(&fwd);
+        Self {
+            camera,
+            target,
+            fwd,
+            right,
+            up,
+            misreg: Isometry3::identity(),
+            misreg_angle_deg: 0.0,
+            misreg_shift: 0.0,
+        }
+    }
+}
+
+/// Place the cameras around `target` (up = +z, the table normal) and draw each view's
+/// misregistration. `cams` and `misreg` are independent streams.
+pub fn place_views(rig: &Rig, target: Point3<f64>, cams: &mut Rng, misreg: &mut Rng) -> Vec<View> {
+    let n = rig.views;
+    let a0 = cams.range(0.0, 360.0);
+    (0..n)
+        .map(|i| {
+            let step = if rig.span_deg >= 360.0 {
+                360.0 / n as f64
+            } else if n > 1 {
+                rig.span_deg / (n - 1) as f64
+            } else {
+                0.0
+            };
+            let az = (a0 + step * i as f64 + rig.jitter_deg * cams.gaussian()).to_radians();
+            let el = (rig.elevation_deg + rig.jitter_deg * cams.gaussian())
+                .clamp(5.0, 90.0)
+                .to_radians();
+            let dir = Vector3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
+            let mut view = View::new(target + dir * rig.distance, target);
+            let angle = rig.misreg_rot_deg * misreg.range(0.5, 1.0);
+            let axis = misreg.unit_vector();
+            let shift = rig.misreg_trans * misreg.range(0.5, 1.0);
+            let t = misreg.unit_vector() * shift;
+            let rot = UnitQuaternion::from_scaled_axis(axis * angle.to_radians());
+            // Rotate about the target, then shift: p ↦ target + R(p − target) + t.
+            let about = Translation3::from(target.coords);
+            view.misreg = Translation3::from(t)
+                * about
+                * Isometry3::from_parts(Translation3::identity(), rot)
+                * about.inverse();
+            view.misreg_angle_deg = angle;
+            view.misreg_shift = shift;
+            view
+        })
+        .collect()
+}
+
+/// Pixels per image side at pixel footprint `spacing` (mm at `distance`).
+pub fn pixels_per_side(rig: &Rig, spacing: f64) -> usize {
+    (2.0 * (0.5 * rig.fov_deg.to_radians()).tan() * rig.distance / spacing).ceil() as usize
+}
+
+/// The ray of pixel (row, col) of an n × n image.
+fn pixel_ray(view: &View, n: usize, pitch: f64, row: usize, col: usize) -> Vector3<f64> {
+    let half = 0.5 * n as f64;
+    let x = (col as f64 + 0.5 - half) * pitch;
+    let y = (row as f64 + 0.5 - half) * pitch;
+    (view.fwd + view.right * x + view.up * y).normalize()
+}
+
+/// Number of rays that would return a point at pixel footprint `spacing` (no noise needed).
+pub fn count_hits(joint: &Joint, views: &[View], rig: &Rig, spacing: f64) -> usize {
+    let n = pixels_per_side(rig, spacing);
+    let pitch = spacing / rig.distance;
+    (0..views.len() * n)
+        .into_par_iter()
+        .map(|idx| {
+            let view = &views[idx / n];
+            let row = idx % n;
+            (0..n)
+                .filter(|&col| {
+                    joint
+                        .raycast(&view.camera, &pixel_ray(view, n, pitch, row, col))
+                        .is_some()
+                })
+                .count()
+        })
+        .sum()
+}
+
+/// Scan every view: first hits, range noise N(0, σ) along each ray (seeded per pixel), then the
+/// view's misregistration. Points come out ordered by view, row, column.
+pub fn scan(
+    joint: &Joint,
+    views: &[View],
+    rig: &Rig,
+    spacing: f64,
+    sigma: f64,
+    noise_seed: u64,
+) -> Vec<Sample> {
+    let n = pixels_per_side(rig, spacing);
+    let pitch = spacing / rig.distance;
+    let rows: Vec<Vec<Sample>> = (0..views.len() * n)
+        .into_par_iter()
+        .map(|idx| {
+            let vi = idx / n;
+            let view = &views[vi];
+            let row = idx % n;
+            let mut out = Vec::new();
+            for col in 0..n {
+                let dir = pixel_ray(view, n, pitch, row, col);
+                let Some((s, label, normal)) = joint.raycast(&view.camera, &dir) else {
+                    continue;
+                };
+                let pixel = (row * n + col) as u64;
+                let noise = if sigma > 0.0 {
+                    let h = hash3(noise_seed, vi as u64, pixel);
+                    sigma * gaussian_from(h, hash3(h, 1, 2))
+                } else {
+                    0.0
+                };
+                let p = view.camera + dir * (s + noise);
+                out.push(Sample {
+                    p: view.misreg * p,
+                    n: view.misreg.rotation * normal,
+                    label,
+                    view: vi as u32,
+                });
+            }
+            out
+        })
+        .collect();
+    let total = rows.iter().map(Vec::len).sum();
+    let mut all = Vec::with_capacity(total);
+    for r in rows {
+        all.extend(r);
+    }
+    all
+}
+
+/// Outliers, `count` in all: half uniform in the samples' bounding box grown by 5 mm, half
+/// "mixed pixels" — a random sample displaced 2–20 mm (either way) along its view's ray.
+pub fn outliers(samples: &[Sample], views: &[View], count: usize, rng: &mut Rng) -> Vec<Sample> {
+    if samples.is_empty() || count == 0 {
+        return Vec::new();
+    }
+    let (mut lo, mut hi) = (samples[0].p, samples[0].p);
+    for s in samples {
+        lo = lo.inf(&s.p);
+        hi = hi.sup(&s.p);
+    }
+    let grow = Vector3::repeat(5.0);
+    let (lo, hi) = (lo - grow, hi + grow);
+    let n_box = count / 2;
+    let mut out = Vec::with_capacity(count);
+    for _ in 0..n_box {
+        let p = Point3::new(
+            rng.range(lo.x, hi.x),
+            rng.range(lo.y, hi.y),
+            rng.range(lo.z, hi.z),
+        );
+        out.push(Sample {
+            p,
+            n: rng.unit_vector(),
+            label: Label::Outlier,
+            view: u32::MAX,
+        });
+    }
+    for _ in n_box..count {
+        let src = samples[rng.below(samples.len())];
+        let cam = views[src.view as usize].misreg * views[src.view as usize].camera;
+        let ray = (src.p - cam).normalize();
+        let sign = if rng.uniform() < 0.5 { -1.0 } else { 1.0 };
+        out.push(Sample {
+            p: src.p + ray * (sign * rng.range(2.0, 20.0)),
+            n: -ray,
+            label: Label::Outlier,
+            view: src.view,
+        });
+    }
+    out
+}
