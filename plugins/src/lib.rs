@@ -7,6 +7,7 @@
 //! - [`filters`]: voxel grid, crop box, statistical / radius outlier removal, RANSAC plane.
 //! - [`normals`]: `PcaNormals`, covariance normals, surface variation and orientation.
 //! - [`mls`]: `MlsSmooth`, moving-least-squares smoothing (PCL `MovingLeastSquares`).
+//! - [`synth`]: synthetic scans with analytic ground truth (`seamflow synth`, `SynthScan`).
 
 pub mod filters;
 pub mod curves;
@@ -14,6 +15,7 @@ pub mod eval;
 pub mod merge;
 pub mod mls;
 pub mod normals;
+pub mod synth;
 
 /// Call from a binary to make sure the linker keeps this crate's stage registrations.
 pub fn link() {}
