@@ -466,4 +466,39 @@ mod tests {
         let e = eval_files(&dir.path().join("nope.csv"), &sp, &EvalOptions::default());
         assert!(e.unwrap_err().to_string().contains("nope.csv"));
     }
+
+    #[test]
+    fn saddle_key_points_through_spline_and_resampling() {
+        // the tee's seam: main pipe y² + z² = R², branch x² + y² = r²
+        let (big, small) = (50.0, 30.0);
+        let saddle = |a: f64| {
+            let (x, y) = (small * a.cos(), small * a.sin());
+            Point3::new(x, y, (big * big - y * y).sqrt())
+        };
+        let truth = Polyline::new(
+            (0..36000)
+                .map(|i| saddle(TAU * i as f64 / 36000.0))
+                .collect(),
+            true,
+        );
+        // measured (0.1 mm resampling, so the polyline's own chord error is ~4e-5 mm):
+        // 12 key points → max 0.040 mm, 18 → 0.017 mm, 36 → 0.001 mm. At a 1 mm step the
+        // chords alone cost s²κ/8 ≈ 0.004 mm on this r = 30 branch.
+        for (keys, lo, hi) in [(12, 0.02, 0.06), (36, 0.0, 0.002)] {
+            let kp: Vec<_> = (0..keys)
+                .map(|i| saddle(TAU * i as f64 / keys as f64))
+                .collect();
+            let fit = crate::curves::interpolate_closed(&kp).unwrap();
+            let seam = crate::curves::resample(&fit.spline, 0.1, None)
+                .unwrap()
+                .polyline;
+            let r = evaluate(&truth, &seam, &EvalOptions::default()).unwrap();
+            assert!(r.max_3d_mm > lo && r.max_3d_mm < hi, "{keys} keys: {r:#?}");
+            assert!(r.hausdorff_mm < hi + 0.001, "{keys} keys: {r:#?}");
+            assert_eq!(r.coverage, 1.0);
+            // lengths agree to about the error (12 keys: 0.047 mm of 193.6 mm)
+            let dl = (r.seam_length_mm - r.truth_length_mm).abs();
+            assert!(dl < 1.5 * hi, "{keys} keys: length differs by {dl}");
+        }
+    }
 }
