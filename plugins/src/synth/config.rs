@@ -124,10 +124,10 @@ pub struct SynthConfig {
     /// Range noise: standard deviation along each ray (mm). Default 0.05.
     pub noise_sigma: f64,
     /// Per-view misregistration: rotation angle about a random axis through the joint's centre,
-    /// drawn uniformly in [0.5, 1] × this (deg). Default 0.03.
+    /// drawn uniformly in [0.5, 1] × this (deg), i.e. 0.025–0.05° by default. Default 0.05.
     pub misreg_rot_deg: f64,
     /// Per-view misregistration: translation in a random direction, length uniform in
-    /// [0.5, 1] × this (mm). Default 0.03.
+    /// [0.5, 1] × this (mm), i.e. 0.025–0.05 mm by default. Default 0.05.
     pub misreg_trans: f64,
     /// Outliers added, as a fraction of the surface points: half uniform in the scan's bounding
     /// box, half "mixed pixels" displaced 2–20 mm along their ray. In [0, 0.5]. Default 0.002.
@@ -174,8 +174,8 @@ impl Default for SynthConfig {
             point_spacing: 0.6,
             target_points: 0,
             noise_sigma: 0.05,
-            misreg_rot_deg: 0.03,
-            misreg_trans: 0.03,
+            misreg_rot_deg: 0.05,
+            misreg_trans: 0.05,
             outlier_fraction: 0.002,
             truth_spacing: 0.1,
             labels: false,

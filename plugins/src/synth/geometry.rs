@@ -188,7 +188,7 @@ impl Joint {
         j.dmd = j.form(&d, &d);
         // Every generator must meet the main pipe: its projection on the y–z plane is the line
         // y = offset + r sin φ, which meets the ellipse iff |y| ≤ the ellipse's half-width.
-        let half_width = (a * a * m.y * m.y + b * b * k.y * k.y).sqrt();
+        let half_width = j.half_width_y();
         let reach = cfg.axis_offset.abs() + cfg.branch_radius;
         if reach > half_width * (1.0 + 1e-12) {
             let field = if cfg.axis_offset == 0.0 {
@@ -339,7 +339,37 @@ impl Joint {
                 out.push(sp);
             }
         }
+        // Where a generator is tangent to the main pipe (|offset| + r = its half-width, e.g.
+        // r = R) the seam has a corner: keep the corner itself as a vertex, so no chord cuts it.
+        for phi in self.corner_phis() {
+            let at = out.partition_point(|s| s.phi < phi);
+            let dup = [at.checked_sub(1), Some(at)]
+                .into_iter()
+                .flatten()
+                .any(|i| out.get(i).is_some_and(|s| (s.phi - phi).abs() < 1e-12));
+            if let (false, Some(sp)) = (dup, self.seam(phi)) {
+                out.insert(at, sp);
+            }
+        }
         out
+    }
+
+    /// Half-width of the main pipe's cross-section along y (the support function at ±y).
+    pub fn half_width_y(&self) -> f64 {
+        (self.a * self.a * self.m.y * self.m.y + self.b * self.b * self.k.y * self.k.y).sqrt()
+    }
+
+    /// The angles φ in [0, 2π) at which a branch generator only touches the main pipe: its
+    /// y–z projection `y = offset + r sin φ` reaches the ellipse's half-width.
+    fn corner_phis(&self) -> Vec<f64> {
+        let w = self.half_width_y();
+        let e = self.c.y;
+        [w, -w]
+            .into_iter()
+            .map(|y| (y - e) / self.r)
+            .filter(|s| s.abs() >= 1.0 - 1e-9 && s.abs() <= 1.0 + 1e-9)
+            .map(|s| s.clamp(-1.0, 1.0).asin().rem_euclid(std::f64::consts::TAU))
+            .collect()
     }
 
     /// Whether a point of the main pipe's surface lies in the bore under the branch: inside

@@ -89,7 +89,7 @@ pub fn suite(seed: u64) -> Vec<(String, SynthConfig)> {
         }),
         case(seed, "tee_two_views", |c| {
             c.views = 2;
-            c.view_azimuth_span_deg = 90.0;
+            c.view_azimuth_span_deg = 150.0;
             c.target_points = 250_000;
         }),
         case(seed, "tee_dn200_dn100", |c| {

@@ -192,6 +192,19 @@ fn tee_truth_matches_the_closed_form() {
             assert!((p.z - z).abs() < tol, "r {r} φ {phi}: z {} vs {z}", p.z);
             phis.push(phi.rem_euclid(std::f64::consts::TAU));
         }
+        if r == big_r {
+            // The tangent flanks are corners, kept as exact vertices.
+            let lowest = case
+                .truth
+                .points
+                .iter()
+                .map(|p| p.z)
+                .fold(f64::INFINITY, f64::min);
+            assert!(
+                lowest.abs() < 1e-9,
+                "corner vertex missing: lowest z {lowest}"
+            );
+        }
         phis.sort_by(f64::total_cmp);
         let gap = phis.windows(2).map(|w| w[1] - w[0]).fold(0.0, f64::max);
         assert!(
@@ -210,7 +223,7 @@ fn tee_truth_matches_the_closed_form() {
         };
         let len: f64 = (0..n).map(|i| (q(i + 1) - q(i)).norm()).sum();
         // At r = R the flanks are corners (the surfaces are tangent), which a 0.1 mm chord cuts.
-        let tol = if r == big_r { 2e-4 } else { 1e-5 };
+        let tol = if r == big_r { 2e-5 } else { 1e-5 };
         assert!(
             (case.meta.truth.length - len).abs() / len < tol,
             "r {r}: {} vs {len}",
