@@ -8,8 +8,8 @@
 //! - [`config`]: the config and its checks.
 //! - [`geometry`]: the joint, the seam solver, the ray caster.
 //! - [`sensor`]: cameras, noise, misregistration, outliers.
-//! - [`suite`]: the named benchmark cases.
-//! - [`write`]: `truth.csv`, `meta.json`, a case folder.
+//! - [`mod@suite`]: the named benchmark cases.
+//! - [`mod@write`]: `truth.csv`, `meta.json`, a case folder.
 //! - [`stage`]: the `SynthScan` source stage.
 //!
 //! **The truth is the root line.** With a fit-up gap the branch's coped end stands off the
