@@ -18,7 +18,9 @@ pub fn registry_with(plugins: &[PathBuf]) -> Result<Registry, Failure> {
 }
 
 fn load_plugin(_path: &Path, _reg: &mut Registry) -> Result<(), Failure> {
-    Err(Failure::usage("plugins are not supported by this build yet"))
+    Err(Failure::usage(
+        "plugins are not supported by this build yet",
+    ))
 }
 
 /// Load a graph with its overrides and plugins, and plan it.
@@ -26,7 +28,8 @@ pub fn plan(args: &GraphArgs, out: Option<&Path>) -> Result<(Plan, LoadedGraph),
     let mut g = LoadedGraph::load(&args.graph).map_err(Failure::usage)?;
     let mut o = Overrides::default();
     for s in &args.set {
-        o.set.push(Overrides::parse_set(s).map_err(|e| Failure::usage(format!("--set {e}")))?);
+        o.set
+            .push(Overrides::parse_set(s).map_err(|e| Failure::usage(format!("--set {e}")))?);
     }
     for v in &args.var {
         let (k, val) = v
@@ -67,7 +70,10 @@ pub fn run(args: &GraphArgs, out: Option<PathBuf>) -> Result<(), Failure> {
             println!("outputs and report.json written to {}", out.display());
             Ok(())
         }
-        Err(e) => Err(Failure::run(format!("{e}\n(report.json with the failure written to {})", out.display()))),
+        Err(e) => Err(Failure::run(format!(
+            "{e}\n(report.json with the failure written to {})",
+            out.display()
+        ))),
     }
 }
 
@@ -93,8 +99,14 @@ pub fn stages(name: Option<&str>, plugins: &[PathBuf], json: bool) -> Result<(),
         Some(n) => {
             let info = reg.info(n).ok_or_else(|| {
                 let s = seamflow_core::registry::nearest(n, reg.names());
-                let hint = if s.is_empty() { String::new() } else { format!(" (did you mean `{}`?)", s.join("` or `")) };
-                Failure::usage(format!("unknown stage `{n}`{hint}; `seamflow stages` lists them"))
+                let hint = if s.is_empty() {
+                    String::new()
+                } else {
+                    format!(" (did you mean `{}`?)", s.join("` or `"))
+                };
+                Failure::usage(format!(
+                    "unknown stage `{n}`{hint}; `seamflow stages` lists them"
+                ))
             })?;
             if json {
                 println!("{}", serde_json::to_string_pretty(info).unwrap_or_default());
@@ -105,13 +117,30 @@ pub fn stages(name: Option<&str>, plugins: &[PathBuf], json: bool) -> Result<(),
         None => {
             let infos: Vec<_> = reg.infos().collect();
             if json {
-                println!("{}", serde_json::to_string_pretty(&infos).unwrap_or_default());
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&infos).unwrap_or_default()
+                );
             } else {
                 let w = infos.iter().map(|i| i.name.len()).max().unwrap_or(0);
                 for i in infos {
-                    let ins: Vec<String> = i.inputs.iter().map(|p| format!("{}:{}", p.name, p.ty)).collect();
-                    let outs: Vec<String> = i.outputs.iter().map(|p| format!("{}:{}", p.name, p.ty)).collect();
-                    println!("{:<w$}  ({}) -> ({})  {}", i.name, ins.join(", "), outs.join(", "), first_sentence(&i.doc));
+                    let ins: Vec<String> = i
+                        .inputs
+                        .iter()
+                        .map(|p| format!("{}:{}", p.name, p.ty))
+                        .collect();
+                    let outs: Vec<String> = i
+                        .outputs
+                        .iter()
+                        .map(|p| format!("{}:{}", p.name, p.ty))
+                        .collect();
+                    println!(
+                        "{:<w$}  ({}) -> ({})  {}",
+                        i.name,
+                        ins.join(", "),
+                        outs.join(", "),
+                        first_sentence(&i.doc)
+                    );
                 }
             }
         }

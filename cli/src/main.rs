@@ -2,6 +2,7 @@
 //!
 //! Exit codes: 0 success, 1 a run failed, 2 bad usage or an invalid graph.
 
+mod data_cmds;
 mod graph_cmds;
 mod logging;
 mod render;
@@ -81,6 +82,61 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Run one cloud-to-cloud stage on a file, like PCL's command-line tools.
+    Apply {
+        /// The stage, e.g. VoxelGrid.
+        stage: String,
+        /// Stage parameters, PARAM=VALUE (mm and degrees).
+        params: Vec<String>,
+        /// Input cloud (PLY, PCD, XYZ/CSV).
+        #[arg(long)]
+        input: PathBuf,
+        /// Output cloud; the format follows the extension.
+        #[arg(long)]
+        output: PathBuf,
+        /// Units of the files' coordinates (mm, cm, m, in); stages work in mm.
+        #[arg(long, default_value = "mm")]
+        units: String,
+        /// Load extra stages from a shared library (repeatable).
+        #[arg(long = "plugin", value_name = "LIB")]
+        plugins: Vec<PathBuf>,
+    },
+    /// Write synthetic saddle-joint scans with exact ground truth.
+    Synth {
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Write the first N cases of the built-in suite (one folder each, plus suite.json).
+        #[arg(long)]
+        cases: Option<usize>,
+        /// Random seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// A single case from a JSON config (fields as in `SynthConfig`).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Override a config field of a single case, KEY=VALUE (mm, degrees).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+    /// Compare a seam against ground truth (the paper's Table 1, plus coverage and Hausdorff).
+    Eval {
+        /// Ground-truth curve CSV (x,y,z; mm).
+        #[arg(long)]
+        truth: PathBuf,
+        /// Extracted seam CSV (x,y,z; mm).
+        #[arg(long)]
+        seam: PathBuf,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+        /// Random points on the seam (the paper: 300).
+        #[arg(long, default_value_t = 300)]
+        samples: usize,
+        /// Seed of the sampling.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
 }
 
 fn main() -> ExitCode {
@@ -91,7 +147,33 @@ fn main() -> ExitCode {
         Command::Run { graph, out } => graph_cmds::run(&graph, out),
         Command::Check { graph, effective } => graph_cmds::check(&graph, effective),
         Command::Dot { graph } => graph_cmds::dot(&graph),
-        Command::Stages { name, plugins, json } => graph_cmds::stages(name.as_deref(), &plugins, json),
+        Command::Stages {
+            name,
+            plugins,
+            json,
+        } => graph_cmds::stages(name.as_deref(), &plugins, json),
+        Command::Apply {
+            stage,
+            params,
+            input,
+            output,
+            units,
+            plugins,
+        } => data_cmds::apply(&stage, &params, &input, &output, &units, &plugins),
+        Command::Synth {
+            out,
+            cases,
+            seed,
+            config,
+            set,
+        } => data_cmds::synth(&out, cases, seed, config.as_deref(), &set),
+        Command::Eval {
+            truth,
+            seam,
+            json,
+            samples,
+            seed,
+        } => data_cmds::eval(&truth, &seam, json, samples, seed),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -7,13 +7,35 @@ use seamflow_core::stage::StageInfo;
 pub fn run_summary(r: &RunReport) -> String {
     let mut s = String::new();
     let w = r.nodes.iter().map(|n| n.id.len()).max().unwrap_or(4).max(4);
-    let ws = r.nodes.iter().map(|n| n.stage.len()).max().unwrap_or(5).max(5);
-    s.push_str(&format!("{:<w$}  {:<ws$}  {:>9}  outputs\n", "node", "stage", "time"));
+    let ws = r
+        .nodes
+        .iter()
+        .map(|n| n.stage.len())
+        .max()
+        .unwrap_or(5)
+        .max(5);
+    s.push_str(&format!(
+        "{:<w$}  {:<ws$}  {:>9}  outputs\n",
+        "node", "stage", "time"
+    ));
     for n in &r.nodes {
-        let outs: Vec<String> = n.outputs.iter().map(|(k, o)| format!("{k}: {} {}", o.size, o.unit)).collect();
-        s.push_str(&format!("{:<w$}  {:<ws$}  {:>7.3} s  {}\n", n.id, n.stage, n.wall_s, outs.join(", ")));
+        let outs: Vec<String> = n
+            .outputs
+            .iter()
+            .map(|(k, o)| format!("{k}: {} {}", o.size, o.unit))
+            .collect();
+        s.push_str(&format!(
+            "{:<w$}  {:<ws$}  {:>7.3} s  {}\n",
+            n.id,
+            n.stage,
+            n.wall_s,
+            outs.join(", ")
+        ));
     }
-    s.push_str(&format!("{:<w$}  {:<ws$}  {:>7.3} s\n", "total", "", r.wall_s));
+    s.push_str(&format!(
+        "{:<w$}  {:<ws$}  {:>7.3} s\n",
+        "total", "", r.wall_s
+    ));
     for n in &r.nodes {
         for warn in &n.warnings {
             s.push_str(&format!("warning: node `{}`: {warn}\n", n.id));
@@ -24,7 +46,11 @@ pub fn run_summary(r: &RunReport) -> String {
         .iter()
         .flat_map(|n| {
             n.metrics.values.iter().map(move |(k, m)| {
-                let unit = if m.unit.is_empty() { String::new() } else { format!(" {}", m.unit) };
+                let unit = if m.unit.is_empty() {
+                    String::new()
+                } else {
+                    format!(" {}", m.unit)
+                };
                 format!("  {}.{k} = {}{unit}", n.id, fmt_num(m.value))
             })
         })
@@ -63,23 +89,44 @@ pub fn stage_detail(i: &StageInfo) -> String {
         if p.optional {
             flags.push("optional");
         }
-        let f = if flags.is_empty() { String::new() } else { format!(" [{}]", flags.join(", ")) };
-        s.push_str(&format!("  {:<12} {:<10}{f}  {}\n", p.name, p.ty.to_string(), p.doc));
+        let f = if flags.is_empty() {
+            String::new()
+        } else {
+            format!(" [{}]", flags.join(", "))
+        };
+        s.push_str(&format!(
+            "  {:<12} {:<10}{f}  {}\n",
+            p.name,
+            p.ty.to_string(),
+            p.doc
+        ));
     }
     s.push_str("outputs:\n");
     if i.outputs.is_empty() {
         s.push_str("  (none)\n");
     }
     for p in &i.outputs {
-        s.push_str(&format!("  {:<12} {:<10}  {}\n", p.name, p.ty.to_string(), p.doc));
+        s.push_str(&format!(
+            "  {:<12} {:<10}  {}\n",
+            p.name,
+            p.ty.to_string(),
+            p.doc
+        ));
     }
     s.push_str("parameters:\n");
     if i.params.is_empty() {
         s.push_str("  (none)\n");
     }
     for p in &i.params {
-        let unit = if p.unit.is_empty() { String::new() } else { format!(" {}", p.unit) };
-        s.push_str(&format!("  {:<20} {:<12} = {}{unit}\n      {}\n", p.name, p.ty, p.default, p.doc));
+        let unit = if p.unit.is_empty() {
+            String::new()
+        } else {
+            format!(" {}", p.unit)
+        };
+        s.push_str(&format!(
+            "  {:<20} {:<12} = {}{unit}\n      {}\n",
+            p.name, p.ty, p.default, p.doc
+        ));
     }
     s
 }

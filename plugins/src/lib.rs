@@ -9,9 +9,9 @@
 //! - [`mls`]: `MlsSmooth`, moving-least-squares smoothing (PCL `MovingLeastSquares`).
 //! - [`synth`]: synthetic scans with analytic ground truth (`seamflow synth`, `SynthScan`).
 
-pub mod filters;
 pub mod curves;
 pub mod eval;
+pub mod filters;
 pub mod merge;
 pub mod mls;
 pub mod normals;

@@ -18,8 +18,8 @@ use nalgebra::{Point3, Vector3};
 use serde_json::{Map, Value as Json};
 
 use super::abi::{
-    SF_ABI_VERSION, SF_ENTRY_SYMBOL, SF_ERR, SF_OK, SF_STAGE_THREAD_SAFE, SfCloudView,
-    SfCreateFn, SfDestroyFn, SfEntryFn, SfError, SfOutput, SfPluginDecl, SfRunFn, SfScalarView,
+    SF_ABI_VERSION, SF_ENTRY_SYMBOL, SF_ERR, SF_OK, SF_STAGE_THREAD_SAFE, SfCloudView, SfCreateFn,
+    SfDestroyFn, SfEntryFn, SfError, SfOutput, SfPluginDecl, SfRunFn, SfScalarView,
 };
 use super::sdk::{CORE_VERSION, RUSTC_VERSION};
 use crate::cloud::PointCloud;
@@ -209,10 +209,7 @@ pub(crate) unsafe fn register_decl(
     let name = unsafe { c_str(d.name, "name") }.map_err(bad)?;
     let version = unsafe { c_str(d.version, "version") }.map_err(bad)?;
     if d.stage_count > 100_000 {
-        return Err(bad(format!(
-            "stage_count is {} (garbage?)",
-            d.stage_count
-        )));
+        return Err(bad(format!("stage_count is {} (garbage?)", d.stage_count)));
     }
     if d.stage_count > 0 && d.stages.is_null() {
         return Err(bad(format!(
@@ -430,8 +427,7 @@ pub(crate) fn check_param_type(name: &str, ty: &str, v: &Json) -> Result<(), Str
         "bool" => (v.is_boolean(), "true or false"),
         "String" => (v.is_string(), "a string"),
         "Vec<f64>" => (
-            v.as_array()
-                .is_some_and(|a| a.iter().all(Json::is_number)),
+            v.as_array().is_some_and(|a| a.iter().all(Json::is_number)),
             "a list of numbers",
         ),
         "Option<f64>" => (v.is_null() || v.is_number(), "a number or None"),
@@ -891,7 +887,10 @@ mod tests {
         assert_eq!(p[1].unit, "mm");
         let e = parse_param_specs(r#"[{"name":"k","ty":"usize","default":-1}]"#).unwrap_err();
         assert!(e.contains("`k`") && e.contains("-1"), "{e}");
-        let e = parse_param_specs(r#"[{"name":"k","ty":"f64","default":1},{"name":"k","ty":"f64","default":1}]"#).unwrap_err();
+        let e = parse_param_specs(
+            r#"[{"name":"k","ty":"f64","default":1},{"name":"k","ty":"f64","default":1}]"#,
+        )
+        .unwrap_err();
         assert!(e.contains("twice"), "{e}");
         assert!(parse_param_specs("{").is_err());
         assert!(parse_param_specs(r#"[{"name":"a b","ty":"f64","default":1}]"#).is_err());
