@@ -55,8 +55,14 @@ impl LoadedGraph {
 
     /// Parse `text` as if read from `path` (bases resolve relative to `path`'s folder).
     pub fn from_text(text: &str, path: &Path) -> Result<Self, GraphError> {
+        Self::from_text_with(text, path, &|p: &Path| std::fs::read_to_string(p))
+    }
+
+    /// As [`Self::from_text`], reading base graphs through `read` (e.g. graphs embedded in
+    /// the binary, for `seamflow demo`).
+    pub fn from_text_with(text: &str, path: &Path, read: &dyn Fn(&Path) -> std::io::Result<String>) -> Result<Self, GraphError> {
         let mut sources = Vec::new();
-        let def = resolve(text, path, &mut sources, 0)?;
+        let def = resolve(text, path, &mut sources, 0, read)?;
         Ok(Self {
             def,
             path: path.to_path_buf(),
@@ -128,6 +134,7 @@ fn resolve(
     path: &Path,
     sources: &mut Vec<(PathBuf, String)>,
     depth: usize,
+    read: &dyn Fn(&Path) -> std::io::Result<String>,
 ) -> Result<GraphDef, GraphError> {
     if depth > MAX_VARIANT_DEPTH || sources.iter().any(|(p, _)| same_file(p, path)) {
         let chain: Vec<String> = sources
@@ -153,7 +160,7 @@ fn resolve(
         }
         GraphFile::Variant(v) => {
             let base_path = dir.join(&v.base);
-            let base_text = std::fs::read_to_string(&base_path).map_err(|source| {
+            let base_text = read(&base_path).map_err(|source| {
                 let loc = file::locate(text, &format!("\"{}\"", v.base), 0);
                 match loc {
                     Some((line, col)) => GraphError::Invalid(vec![Problem {
@@ -171,7 +178,7 @@ fn resolve(
                     },
                 }
             })?;
-            let base = resolve(&base_text, &base_path, sources, depth + 1)?;
+            let base = resolve(&base_text, &base_path, sources, depth + 1, read)?;
             apply_variant(base, v, text, path, &dir)
         }
     }
