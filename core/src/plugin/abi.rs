@@ -199,8 +199,12 @@ pub struct SfOutput {
     /// A warning for the run log.
     pub warn: unsafe extern "C" fn(ctx: *mut c_void, msg: *const c_char),
     /// A named number with a unit (`""` for none) for the run report.
-    pub metric:
-        unsafe extern "C" fn(ctx: *mut c_void, name: *const c_char, value: f64, unit: *const c_char),
+    pub metric: unsafe extern "C" fn(
+        ctx: *mut c_void,
+        name: *const c_char,
+        value: f64,
+        unit: *const c_char,
+    ),
 }
 
 /// Host callback that receives an error message (the first one set is kept).

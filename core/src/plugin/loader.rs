@@ -18,8 +18,8 @@ use nalgebra::{Point3, Vector3};
 use serde_json::{Map, Value as Json};
 
 use super::abi::{
-    SF_ABI_VERSION, SF_ENTRY_SYMBOL, SF_ERR, SF_OK, SF_STAGE_THREAD_SAFE, SfCloudView,
-    SfCreateFn, SfDestroyFn, SfEntryFn, SfError, SfOutput, SfPluginDecl, SfRunFn, SfScalarView,
+    SF_ABI_VERSION, SF_ENTRY_SYMBOL, SF_ERR, SF_OK, SF_STAGE_THREAD_SAFE, SfCloudView, SfCreateFn,
+    SfDestroyFn, SfEntryFn, SfError, SfOutput, SfPluginDecl, SfRunFn, SfScalarView,
 };
 use super::sdk::{CORE_VERSION, RUSTC_VERSION};
 use crate::cloud::PointCloud;
@@ -159,10 +159,13 @@ pub fn load_plugin(
     let decl = unsafe { entry() };
     // SAFETY: `decl` comes from the library's entry point, which promises a declaration valid
     // while the library is loaded (forever, here).
-    unsafe { register_decl(decl, path, Some(keep), registry) }
+    let origin = abs.display().to_string();
+    unsafe { register_decl(decl, path, &origin, Some(keep), registry) }
 }
 
-/// Check a declaration and register its stages. `keep` keeps the library loaded.
+/// Check a declaration and register its stages as coming from `origin`. `keep` keeps the
+/// library loaded; for a real library (`keep` set), a second load of the same file (same
+/// `origin`) into the same registry changes nothing and says so in the notes.
 ///
 /// # Safety
 /// `decl` is NULL or points to a declaration whose first field is a `u32`, and which, if that
@@ -171,6 +174,7 @@ pub fn load_plugin(
 pub(crate) unsafe fn register_decl(
     decl: *const SfPluginDecl,
     path: &Path,
+    origin: &str,
     keep: Option<Arc<LibHandle>>,
     registry: &mut Registry,
 ) -> Result<PluginInfo, PluginError> {
@@ -209,10 +213,7 @@ pub(crate) unsafe fn register_decl(
     let name = unsafe { c_str(d.name, "name") }.map_err(bad)?;
     let version = unsafe { c_str(d.version, "version") }.map_err(bad)?;
     if d.stage_count > 100_000 {
-        return Err(bad(format!(
-            "stage_count is {} (garbage?)",
-            d.stage_count
-        )));
+        return Err(bad(format!("stage_count is {} (garbage?)", d.stage_count)));
     }
     if d.stage_count > 0 && d.stages.is_null() {
         return Err(bad(format!(
@@ -227,9 +228,10 @@ pub(crate) unsafe fn register_decl(
         unsafe { std::slice::from_raw_parts(d.stages, d.stage_count) }
     };
 
-    let origin = path.display().to_string();
     let mut factories = Vec::with_capacity(decls.len());
     let mut seen = BTreeSet::new();
+    let mut names = Vec::new();
+    let mut already: Vec<String> = Vec::new();
     for (i, s) in decls.iter().enumerate() {
         let where_ = |msg: String| bad(format!("stage #{i}: {msg}"));
         let stage_name = unsafe { c_str(s.name, "name") }.map_err(where_)?;
@@ -242,6 +244,7 @@ pub(crate) unsafe fn register_decl(
         if !seen.insert(stage_name.clone()) {
             return Err(in_stage("declared twice".into()));
         }
+        names.push(stage_name.clone());
         let doc = unsafe { c_str(s.doc, "doc") }.map_err(in_stage)?;
         let params_json = unsafe { c_str(s.params_json, "params_json") }.map_err(in_stage)?;
         let params = parse_param_specs(&params_json).map_err(in_stage)?;
@@ -256,12 +259,16 @@ pub(crate) unsafe fn register_decl(
             return Err(in_stage("create and run must not be NULL".into()));
         };
         if let Some(f) = registry.info(&stage_name) {
+            if keep.is_some() && f.origin == origin {
+                already.push(stage_name);
+                continue;
+            }
             return Err(PluginError::Registry {
                 path: path.to_path_buf(),
                 source: RegistryError::Duplicate {
                     stage: stage_name,
                     first: f.origin.clone(),
-                    second: origin.clone(),
+                    second: origin.to_string(),
                 },
             });
         }
@@ -274,7 +281,7 @@ pub(crate) unsafe fn register_decl(
                 "the input cloud with the plugin's scalars/normals added, or the points it emitted",
             )],
             params,
-            origin: origin.clone(),
+            origin: origin.to_string(),
         };
         factories.push(Arc::new(DynFactory {
             shared: Arc::new(Shared {
@@ -289,10 +296,24 @@ pub(crate) unsafe fn register_decl(
         }));
     }
 
-    let stages: Vec<String> = factories
-        .iter()
-        .map(|f| f.shared.info.name.clone())
-        .collect();
+    let mut notes = Vec::new();
+    if let Some(stage) = already.first() {
+        if !factories.is_empty() {
+            // Some of this file's stages are registered and some are not (a different build
+            // at the same path?): refuse rather than mix.
+            return Err(PluginError::Registry {
+                path: path.to_path_buf(),
+                source: RegistryError::Duplicate {
+                    stage: stage.clone(),
+                    first: origin.to_string(),
+                    second: origin.to_string(),
+                },
+            });
+        }
+        notes.push(format!(
+            "already loaded from {origin}; nothing new registered"
+        ));
+    }
     for f in factories {
         registry
             .register(f)
@@ -301,7 +322,6 @@ pub(crate) unsafe fn register_decl(
                 source,
             })?;
     }
-    let mut notes = Vec::new();
     if compiler != RUSTC_VERSION {
         notes.push(format!(
             "built with {compiler}; this seamflow was built with {RUSTC_VERSION} \
@@ -315,7 +335,7 @@ pub(crate) unsafe fn register_decl(
         abi_version: found,
         core_version,
         compiler,
-        stages,
+        stages: names,
         notes,
     };
     tracing::info!("loaded {info}");
@@ -430,8 +450,7 @@ pub(crate) fn check_param_type(name: &str, ty: &str, v: &Json) -> Result<(), Str
         "bool" => (v.is_boolean(), "true or false"),
         "String" => (v.is_string(), "a string"),
         "Vec<f64>" => (
-            v.as_array()
-                .is_some_and(|a| a.iter().all(Json::is_number)),
+            v.as_array().is_some_and(|a| a.iter().all(Json::is_number)),
             "a list of numbers",
         ),
         "Option<f64>" => (v.is_null() || v.is_number(), "a number or None"),
@@ -891,7 +910,10 @@ mod tests {
         assert_eq!(p[1].unit, "mm");
         let e = parse_param_specs(r#"[{"name":"k","ty":"usize","default":-1}]"#).unwrap_err();
         assert!(e.contains("`k`") && e.contains("-1"), "{e}");
-        let e = parse_param_specs(r#"[{"name":"k","ty":"f64","default":1},{"name":"k","ty":"f64","default":1}]"#).unwrap_err();
+        let e = parse_param_specs(
+            r#"[{"name":"k","ty":"f64","default":1},{"name":"k","ty":"f64","default":1}]"#,
+        )
+        .unwrap_err();
         assert!(e.contains("twice"), "{e}");
         assert!(parse_param_specs("{").is_err());
         assert!(parse_param_specs(r#"[{"name":"a b","ty":"f64","default":1}]"#).is_err());

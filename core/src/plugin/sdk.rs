@@ -171,7 +171,10 @@ impl<'a> CloudView<'a> {
     }
 
     pub fn scalar(&self, name: &str) -> Option<&'a [f32]> {
-        self.scalars.iter().find(|(n, _)| *n == name).map(|(_, v)| *v)
+        self.scalars
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, v)| *v)
     }
 
     pub fn scalar_names(&self) -> impl Iterator<Item = &'a str> + '_ {
@@ -461,7 +464,15 @@ pub fn register_local(
 ) -> Result<PluginInfo, PluginError> {
     // SAFETY: a declaration built by this module, alive for the call; its function pointers
     // are this program's own and live forever.
-    unsafe { register_decl(decl.as_ptr(), Path::new("(in-process)"), None, registry) }
+    unsafe {
+        register_decl(
+            decl.as_ptr(),
+            Path::new("(in-process)"),
+            "(in-process)",
+            None,
+            registry,
+        )
+    }
 }
 
 /// Export a plugin's stages from a `cdylib` crate: writes `seamflow_plugin_v1`.
@@ -598,7 +609,8 @@ mod tests {
         assert!(!decl.is_null());
         assert_eq!(decl, seamflow_plugin_v1(), "built once");
         // SAFETY: our own declaration, alive forever (a static).
-        let info = unsafe { register_decl(decl, Path::new("(test)"), None, &mut r) }.unwrap();
+        let info =
+            unsafe { register_decl(decl, Path::new("(test)"), "(test)", None, &mut r) }.unwrap();
         assert_eq!(info.stages, ["Boom", "Emitter"]);
         assert_eq!(info.compiler, RUSTC_VERSION);
         r
@@ -610,13 +622,21 @@ mod tests {
             .unwrap()
     }
 
-    fn run(r: &Registry, stage: &str, p: Json, c: PointCloud) -> Result<(PointCloud, StageContext), String> {
+    fn run(
+        r: &Registry,
+        stage: &str,
+        p: Json,
+        c: PointCloud,
+    ) -> Result<(PointCloud, StageContext), String> {
         let s = r
             .instantiate(stage, p.as_object().unwrap())
             .map_err(|e| e.to_string())?;
         let mut ctx = StageContext::new("n", None);
         let out = s
-            .run(&Inputs::new().with("cloud", Value::Cloud(Arc::new(c))), &mut ctx)
+            .run(
+                &Inputs::new().with("cloud", Value::Cloud(Arc::new(c))),
+                &mut ctx,
+            )
             .map_err(|e| e.to_string())?;
         match out.get("cloud") {
             Some(Value::Cloud(c)) => Ok(((**c).clone(), ctx)),
@@ -685,7 +705,10 @@ mod tests {
                 "late_points",
                 "emit_points must come before emit_normals and emit_scalar",
             ),
-            ("nan_points", "emit_points: point 1 is not finite (1, NaN, 1)"),
+            (
+                "nan_points",
+                "emit_points: point 1 is not finite (1, NaN, 1)",
+            ),
             (
                 "ignore_refusal",
                 "emit_scalar(`s`): 1 values, but the output cloud has 6 points (the input points)",

@@ -28,7 +28,13 @@ impl CloudPlugin for KnnDensity {
 
     fn params() -> Vec<ParamSpec> {
         vec![
-            param("k", "usize", 8, "", "Neighbours, not counting the point itself."),
+            param(
+                "k",
+                "usize",
+                8,
+                "",
+                "Neighbours, not counting the point itself.",
+            ),
             param(
                 "dim",
                 "usize",
@@ -86,7 +92,11 @@ impl CloudPlugin for KnnDensity {
                 } else {
                     4.0 / 3.0 * std::f64::consts::PI * r2 * r2.sqrt()
                 };
-                if v > 0.0 { (kf / v) as f32 } else { f32::INFINITY }
+                if v > 0.0 {
+                    (kf / v) as f32
+                } else {
+                    f32::INFINITY
+                }
             })
             .collect();
         let dup = density.iter().filter(|d| d.is_infinite()).count();
@@ -140,7 +150,11 @@ mod tests {
         let d = c.scalar("density").unwrap();
         let want = 4.0 / (std::f64::consts::PI * f64::from(h * h));
         let centre = (m / 2) * m + m / 2;
-        assert!((f64::from(d[centre]) - want).abs() < 1e-4 * want, "{}", d[centre]);
+        assert!(
+            (f64::from(d[centre]) - want).abs() < 1e-4 * want,
+            "{}",
+            d[centre]
+        );
         // A corner point has 2 at h, 1 at h√2, the 4th at 2h: 4 / (π 4h²).
         assert!((f64::from(d[0]) - want / 4.0).abs() < 1e-4 * want);
         assert!(ctx.log().metrics.values.contains_key("density_mean"));
@@ -179,14 +193,26 @@ mod tests {
 
     #[test]
     fn bad_parameters_and_inputs_are_refused() {
-        let e = run("KnnDensity", r#"{"k": 0}"#, PointCloud::from_points(grid(1.0, 3)))
-            .unwrap_err();
+        let e = run(
+            "KnnDensity",
+            r#"{"k": 0}"#,
+            PointCloud::from_points(grid(1.0, 3)),
+        )
+        .unwrap_err();
         assert!(e.contains("`k`"), "{e}");
-        let e = run("KnnDensity", r#"{"dim": 4}"#, PointCloud::from_points(grid(1.0, 3)))
-            .unwrap_err();
+        let e = run(
+            "KnnDensity",
+            r#"{"dim": 4}"#,
+            PointCloud::from_points(grid(1.0, 3)),
+        )
+        .unwrap_err();
         assert!(e.contains("`dim`"), "{e}");
-        let e = run("KnnDensity", r#"{"k": 9}"#, PointCloud::from_points(grid(1.0, 3)))
-            .unwrap_err();
+        let e = run(
+            "KnnDensity",
+            r#"{"k": 9}"#,
+            PointCloud::from_points(grid(1.0, 3)),
+        )
+        .unwrap_err();
         assert!(e.contains("9 points"), "{e}");
         let mut pts = grid(1.0, 3);
         pts[4].y = f32::NAN;

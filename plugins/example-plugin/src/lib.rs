@@ -23,7 +23,9 @@ seamflow_core::declare_plugin! {
 }
 
 /// Refuse clouds the kd-tree cannot index.
-pub(crate) fn check_finite(cloud: &seamflow_core::plugin::sdk::CloudView<'_>) -> Result<(), String> {
+pub(crate) fn check_finite(
+    cloud: &seamflow_core::plugin::sdk::CloudView<'_>,
+) -> Result<(), String> {
     match cloud
         .points()
         .iter()
@@ -77,7 +79,10 @@ pub(crate) mod testutil {
             .map_err(|e| e.to_string())?;
         let mut ctx = StageContext::new("t", None);
         let out = s
-            .run(&Inputs::new().with("cloud", Value::Cloud(Arc::new(cloud))), &mut ctx)
+            .run(
+                &Inputs::new().with("cloud", Value::Cloud(Arc::new(cloud))),
+                &mut ctx,
+            )
             .map_err(|e| e.to_string())?;
         match out.get("cloud") {
             Some(Value::Cloud(c)) => Ok(((**c).clone(), ctx)),

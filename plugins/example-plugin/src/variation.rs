@@ -82,7 +82,10 @@ impl CloudPlugin for KnnSurfaceVariation {
             .map_init(Vec::new, |buf, p| {
                 tree.knn(p, k, buf);
                 let pca = knn_pca(pts, p, buf.iter().map(|&(i, _)| i));
-                (pca.surface_variation() as f32, pca.normal().into_inner().cast::<f32>())
+                (
+                    pca.surface_variation() as f32,
+                    pca.normal().into_inner().cast::<f32>(),
+                )
             })
             .collect();
         let sv: Vec<f32> = per_point.iter().map(|&(s, _)| s).collect();
@@ -129,7 +132,11 @@ mod tests {
         )
         .unwrap();
         let sv = c.scalar("surface_variation").unwrap();
-        assert!(sv.iter().all(|&s| s < 1e-5), "{:?}", sv.iter().cloned().fold(0.0, f32::max));
+        assert!(
+            sv.iter().all(|&s| s < 1e-5),
+            "{:?}",
+            sv.iter().cloned().fold(0.0, f32::max)
+        );
         let normals = c.normals().unwrap();
         assert!(normals.iter().all(|m| m.dot(&n).abs() > 1.0 - 1e-4));
     }
@@ -157,7 +164,11 @@ mod tests {
                 .map(|&(_, j)| pts[j].cast::<f64>())
                 .collect();
             let want = Pca::of_points(&nb).unwrap().surface_variation();
-            assert!((f64::from(got[i]) - want).abs() < 1e-5, "{i}: {} vs {want}", got[i]);
+            assert!(
+                (f64::from(got[i]) - want).abs() < 1e-5,
+                "{i}: {} vs {want}",
+                got[i]
+            );
         }
         // Isotropic scatter: well above a plane's 0, at most 1/3.
         let mean = got.iter().map(|&s| f64::from(s)).sum::<f64>() / got.len() as f64;
