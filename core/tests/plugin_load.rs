@@ -29,14 +29,16 @@ fn tmp() -> PathBuf {
     d
 }
 
-/// The example plugin, built once per test run in its own target directory (the outer cargo
-/// holds the lock on the workspace's).
-fn example_plugin() -> &'static Path {
-    static LIB: OnceLock<PathBuf> = OnceLock::new();
-    LIB.get_or_init(|| {
+/// The example plugin and the panicking test plugin (an example of the same package), built
+/// by one cargo call per test run in their own target directory (the outer cargo holds the
+/// lock on the workspace's). The first build compiles the dependencies once more.
+fn rust_plugins() -> &'static (PathBuf, PathBuf) {
+    static LIBS: OnceLock<(PathBuf, PathBuf)> = OnceLock::new();
+    LIBS.get_or_init(|| {
         let target = Path::new(env!("CARGO_TARGET_TMPDIR")).join("plugin-build");
         let o = Command::new(env!("CARGO"))
-            .args(["build", "-p", "seamflow-example-plugin", "--manifest-path"])
+            .args(["build", "-p", "seamflow-example-plugin", "--lib"])
+            .args(["--example", "panicking_plugin", "--manifest-path"])
             .arg(root().join("Cargo.toml"))
             .env("CARGO_TARGET_DIR", &target)
             .output()
@@ -46,11 +48,15 @@ fn example_plugin() -> &'static Path {
             "building the example plugin failed:\n{}",
             String::from_utf8_lossy(&o.stderr)
         );
-        let lib = target
-            .join("debug")
-            .join(format!("{DLL_PREFIX}seamflow_example_plugin{DLL_SUFFIX}"));
-        assert!(lib.exists(), "{} was not built", lib.display());
-        lib
+        let debug = target.join("debug");
+        let lib = debug.join(format!("{DLL_PREFIX}seamflow_example_plugin{DLL_SUFFIX}"));
+        let panicking = debug
+            .join("examples")
+            .join(format!("{DLL_PREFIX}panicking_plugin{DLL_SUFFIX}"));
+        for l in [&lib, &panicking] {
+            assert!(l.exists(), "{} was not built", l.display());
+        }
+        (lib, panicking)
     })
 }
 
@@ -112,7 +118,7 @@ fn random_points(n: usize, seed: u64) -> Vec<Point3<f32>> {
 
 #[test]
 fn the_example_plugin_loads_and_computes_the_real_density() {
-    let lib = example_plugin();
+    let lib = &rust_plugins().0;
     let mut reg = Registry::builtin();
     let info = load_plugin(lib, &mut reg).unwrap();
     assert_eq!(info.name, "seamflow-example-plugin");
@@ -234,6 +240,30 @@ fn the_example_plugin_loads_and_computes_the_real_density() {
     let mut other = Registry::builtin();
     load_plugin(lib, &mut other).unwrap();
     assert!(other.info("KnnSurfaceVariation").is_some());
+}
+
+#[test]
+fn a_panic_in_a_loaded_plugin_is_an_error_not_an_abort() {
+    let lib = &rust_plugins().1;
+    let mut reg = Registry::builtin();
+    load_plugin(lib, &mut reg).unwrap();
+    let e = reg
+        .instantiate("Panicker", &params(json!({"at": "create"})))
+        .unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "stage `Panicker`: the plugin panicked: panicking in create, as asked"
+    );
+    let stage = reg.instantiate("Panicker", &Map::new()).unwrap();
+    for _ in 0..3 {
+        let e = run(&*stage, PointCloud::from_points(random_points(4, 5))).unwrap_err();
+        assert!(
+            e.starts_with(
+                "the plugin panicked: index out of bounds: the len is 4 but the index is 5"
+            ),
+            "{e}"
+        );
+    }
 }
 
 #[test]
