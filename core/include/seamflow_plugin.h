@@ -8,6 +8,8 @@
  *
  * returning a pointer to a static declaration (or NULL if it cannot initialise). Load it with
  * `seamflow run --plugin libmyplugin.so` or `plugins: ["libmyplugin.so"]` in a graph file.
+ * A complete example: core/tests/c_plugin/plugin.c (build with
+ * `cc -shared -fPIC -I core/include plugin.c -o libmyplugin.so`).
  *
  * VERSIONING
  *   The entry symbol's name and signature and `abi_version` being the FIRST field of

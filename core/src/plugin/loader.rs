@@ -157,9 +157,9 @@ pub fn load_plugin(
     });
     // SAFETY: calling the entry point as the ABI defines it; it must not unwind.
     let decl = unsafe { entry() };
+    let origin = abs.display().to_string();
     // SAFETY: `decl` comes from the library's entry point, which promises a declaration valid
     // while the library is loaded (forever, here).
-    let origin = abs.display().to_string();
     unsafe { register_decl(decl, path, &origin, Some(keep), registry) }
 }
 

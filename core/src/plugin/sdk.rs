@@ -130,6 +130,9 @@ impl<'a> CloudView<'a> {
             // SAFETY: `scalar_count` entries.
             let raw = unsafe { std::slice::from_raw_parts(v.scalars, v.scalar_count) };
             for s in raw {
+                if s.name.is_null() || (v.len > 0 && s.values.is_null()) {
+                    return Err("the host passed a scalar with a NULL name or values".into());
+                }
                 // SAFETY: NUL-terminated names, `len` floats each.
                 let name = unsafe { CStr::from_ptr(s.name) }
                     .to_str()
