@@ -4,6 +4,8 @@
 //!   its versioning, memory, threading and stage-contract rules.
 //! - [`loader`]: the host side: [`load_plugin`] opens a library, checks its declaration and
 //!   registers each of its stages in a [`crate::registry::Registry`].
+//!   Its stages are [`DynStage`]s; the host's callbacks (where results land, with the stage
+//!   contract checked) live in a private `host` module.
 //! - [`sdk`]: the plugin author's side in Rust: the [`sdk::CloudPlugin`] trait and the
 //!   [`crate::declare_plugin!`] macro that writes the exported symbol and every shim.
 //!
@@ -23,7 +25,10 @@
 //! `core/include/seamflow_plugin.h` and the test plugin `core/tests/c_plugin/plugin.c`.
 
 pub mod abi;
+mod dyn_stage;
+mod host;
 pub mod loader;
 pub mod sdk;
 
+pub use dyn_stage::DynStage;
 pub use loader::{PluginError, PluginInfo, load_plugin};
