@@ -130,6 +130,9 @@ impl<'a> CloudView<'a> {
             // SAFETY: `scalar_count` entries.
             let raw = unsafe { std::slice::from_raw_parts(v.scalars, v.scalar_count) };
             for s in raw {
+                if s.name.is_null() || (v.len > 0 && s.values.is_null()) {
+                    return Err("the host passed a scalar with a NULL name or values".into());
+                }
                 // SAFETY: NUL-terminated names, `len` floats each.
                 let name = unsafe { CStr::from_ptr(s.name) }
                     .to_str()
@@ -464,7 +467,15 @@ pub fn register_local(
 ) -> Result<PluginInfo, PluginError> {
     // SAFETY: a declaration built by this module, alive for the call; its function pointers
     // are this program's own and live forever.
-    unsafe { register_decl(decl.as_ptr(), Path::new("(in-process)"), None, registry) }
+    unsafe {
+        register_decl(
+            decl.as_ptr(),
+            Path::new("(in-process)"),
+            "(in-process)",
+            None,
+            registry,
+        )
+    }
 }
 
 /// Export a plugin's stages from a `cdylib` crate: writes `seamflow_plugin_v1`.
@@ -601,7 +612,8 @@ mod tests {
         assert!(!decl.is_null());
         assert_eq!(decl, seamflow_plugin_v1(), "built once");
         // SAFETY: our own declaration, alive forever (a static).
-        let info = unsafe { register_decl(decl, Path::new("(test)"), None, &mut r) }.unwrap();
+        let info =
+            unsafe { register_decl(decl, Path::new("(test)"), "(test)", None, &mut r) }.unwrap();
         assert_eq!(info.stages, ["Boom", "Emitter"]);
         assert_eq!(info.compiler, RUSTC_VERSION);
         r
