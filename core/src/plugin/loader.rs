@@ -16,10 +16,6 @@ use std::sync::Arc;
 
 use serde_json::Value as Json;
 
-use super::abi::{
-    SF_ABI_VERSION, SF_ENTRY_SYMBOL, SF_ERR, SF_OK, SF_STAGE_THREAD_SAFE, SfCloudView, SfCreateFn,
-    SfDestroyFn, SfEntryFn, SfError, SfOutput, SfPluginDecl, SfRunFn, SfScalarView,
-};
 use super::abi::{SF_ABI_VERSION, SF_ENTRY_SYMBOL, SF_STAGE_THREAD_SAFE, SfEntryFn, SfPluginDecl};
 use super::dyn_stage::{DynFactory, Shared};
 use super::sdk::{CORE_VERSION, RUSTC_VERSION};
