@@ -2,8 +2,10 @@
 //! itself (see `seamflow_core::stage_params!`), so linking this crate makes them available.
 //!
 //! - [`merge`]: fan-in of clouds.
+//! - [`stitch`]: `Transform` (robot pose × hand-eye) and `Icp` (point-to-plane / point-to-point).
 
 pub mod merge;
+pub mod stitch;
 
 /// Call from a binary to make sure the linker keeps this crate's stage registrations.
 pub fn link() {}
