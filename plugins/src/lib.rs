@@ -3,7 +3,9 @@
 //!
 //! - [`merge`]: fan-in of clouds.
 //! - [`stitch`]: `Transform` (robot pose × hand-eye) and `Icp` (point-to-plane / point-to-point).
+//! - [`calib`]: hand-eye calibration (Tsai–Lenz, Park–Martin) and pose files.
 
+pub mod calib;
 pub mod merge;
 pub mod stitch;
 
