@@ -686,66 +686,8 @@ mod tests {
     use serde_json::json;
 
     use super::*;
-    use crate::stitch::testing::Rng;
+    use crate::stitch::testing::{Rng, noisy, tee, tee_random};
 
-    /// Main pipe radius (axis x) and branch pipe radius (axis z), mm.
-    const R_MAIN: f64 = 40.0;
-    const R_BRANCH: f64 = 20.0;
-    const HALF_LENGTH: f64 = 80.0;
-    const BRANCH_TOP: f64 = 80.0;
-
-    /// A pipe tee: the upper half of the main pipe (|x| ≤ 80 mm) outside the branch, and the
-    /// branch from the intersection up to z = 80 mm; points with their outward normals, sampled
-    /// on a grid of step `h` in arc length, kept when `keep(point)`.
-    fn tee(h: f64, keep: impl Fn(&Point3<f64>) -> bool) -> Vec<(Point3<f64>, Vector3<f64>)> {
-        let mut v = Vec::new();
-        let na = (std::f64::consts::PI * R_MAIN / h).round() as usize;
-        let nx = (2.0 * HALF_LENGTH / h).round() as usize;
-        for i in 0..=nx {
-            let x = -HALF_LENGTH + i as f64 * h;
-            for j in 0..=na {
-                let phi = -std::f64::consts::FRAC_PI_2 + j as f64 * h / R_MAIN;
-                let n = Vector3::new(0.0, phi.sin(), phi.cos());
-                let p = Point3::new(x, R_MAIN * n.y, R_MAIN * n.z);
-                if x * x + p.y * p.y >= R_BRANCH * R_BRANCH && keep(&p) {
-                    v.push((p, n));
-                }
-            }
-        }
-        let nb = (std::f64::consts::TAU * R_BRANCH / h).round() as usize;
-        for j in 0..nb {
-            let psi = j as f64 * std::f64::consts::TAU / nb as f64;
-            let n = Vector3::new(psi.cos(), psi.sin(), 0.0);
-            let (x, y) = (R_BRANCH * n.x, R_BRANCH * n.y);
-            let z0 = (R_MAIN * R_MAIN - y * y).sqrt();
-            let mut z = z0;
-            while z <= BRANCH_TOP {
-                let p = Point3::new(x, y, z);
-                if keep(&p) {
-                    v.push((p, n));
-                }
-                z += h;
-            }
-        }
-        v
-    }
-
-    /// Gaussian noise σ on every coordinate; subsample to a share `keep` of the points.
-    fn noisy(
-        samples: &[(Point3<f64>, Vector3<f64>)],
-        sigma: f64,
-        keep: f64,
-        rng: &mut Rng,
-    ) -> Vec<(Point3<f64>, Vector3<f64>)> {
-        let mut out = Vec::new();
-        for (p, n) in samples {
-            if rng.uniform(0.0, 1.0) < keep {
-                let e = Vector3::new(rng.normal(), rng.normal(), rng.normal());
-                out.push((p + e * sigma, *n));
-            }
-        }
-        out
-    }
     fn cloud(samples: &[(Point3<f64>, Vector3<f64>)], moved_by: &Isometry3<f64>) -> PointCloud {
         PointCloud::from_points(samples.iter().map(|(p, _)| (moved_by * p).cast()).collect())
             .with_normals(samples.iter().map(|(_, n)| (moved_by * n).cast()).collect())
@@ -780,16 +722,6 @@ mod tests {
             trim_ratio: trim,
             ..IcpOptions::default()
         }
-    }
-
-    /// A random quarter of the tee sampled at `h`/2 (about one point per `h`² mm²): not a
-    /// lattice, so sliding the source by one grid step does not look like a fit.
-    fn tee_random(
-        h: f64,
-        rng: &mut Rng,
-        keep: impl Fn(&Point3<f64>) -> bool,
-    ) -> Vec<(Point3<f64>, Vector3<f64>)> {
-        noisy(&tee(h / 2.0, keep), 0.0, 0.25, rng)
     }
 
     #[test]
