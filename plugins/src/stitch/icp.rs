@@ -33,6 +33,8 @@ const CHUNK: usize = 4096;
 /// Eigenvalues of the (scaled) point-to-plane system below this fraction of the largest are
 /// directions the geometry does not constrain (a plane, a bare cylinder).
 const DEGENERATE_EIGEN_RATIO: f64 = 1e-10;
+/// Below this fitness the stage warns that the result rests on few points.
+const LOW_FITNESS: f64 = 0.1;
 
 stage_params! {
     /// Iterative closest point: align `source` onto `target` (point-to-plane or point-to-point,
@@ -296,6 +298,14 @@ impl Stage for Icp {
                 res.last_rmse_change,
                 opts.relative_fitness,
                 opts.relative_rmse
+            ));
+        }
+        if res.fitness < LOW_FITNESS {
+            ctx.warn(format!(
+                "only {:.1}% of the source points have a target point within {} mm: the clouds \
+                 barely overlap at this alignment, so the result rests on few points",
+                100.0 * res.fitness,
+                opts.max_correspondence_distance
             ));
         }
         if res.degenerate_iterations > 0 {
@@ -929,6 +939,30 @@ mod tests {
             .unwrap();
         let (_, ctx) = run_stage(json!({}), with_normals.clone(), target).unwrap();
         assert!(ctx.log().warnings.iter().any(|w| w.contains("non-finite")));
+    }
+
+    #[test]
+    fn low_overlap_is_warned_about() {
+        let mut rng = Rng(8);
+        let source = cloud(
+            &tee_random(1.0, &mut rng, |p| p.x >= 50.0),
+            &Isometry3::identity(),
+        );
+        let target = cloud(
+            &tee_random(1.0, &mut rng, |p| p.x <= 50.5),
+            &Isometry3::identity(),
+        );
+        let (out, ctx) =
+            run_stage(json!({"max_correspondence_distance": 1.0}), source, target).unwrap();
+        assert!(metrics(&out).get("fitness").unwrap() < 0.1);
+        assert!(
+            ctx.log()
+                .warnings
+                .iter()
+                .any(|w| w.contains("barely overlap")),
+            "{:?}",
+            ctx.log().warnings
+        );
     }
 
     /// A bare cylinder leaves the slide along and the turn about its axis free: point-to-plane
