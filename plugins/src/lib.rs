@@ -16,6 +16,12 @@ pub mod merge;
 pub mod mls;
 pub mod normals;
 pub mod synth;
+//! - [`stitch`]: `Transform` (robot pose × hand-eye) and `Icp` (point-to-plane / point-to-point).
+//! - [`calib`]: hand-eye calibration (Tsai–Lenz, Park–Martin) and pose files.
+
+pub mod calib;
+pub mod merge;
+pub mod stitch;
 
 /// Call from a binary to make sure the linker keeps this crate's stage registrations.
 pub fn link() {}
