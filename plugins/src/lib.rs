@@ -1,27 +1,25 @@
 //! seamflow-plugins: the built-in stages. Each module is one family; each stage registers
 //! itself (see `seamflow_core::stage_params!`), so linking this crate makes them available.
 //!
+//! - [`calib`]: hand-eye calibration (Tsai–Lenz, Park–Martin) and pose files.
 //! - [`curves`]: B-spline interpolation / approximation and arc-length resampling.
 //! - [`eval`]: evaluation against ground truth (Table 1, coverage, Hausdorff), curve CSV.
-//! - [`merge`]: fan-in of clouds.
 //! - [`filters`]: voxel grid, crop box, statistical / radius outlier removal, RANSAC plane.
-//! - [`normals`]: `PcaNormals`, covariance normals, surface variation and orientation.
+//! - [`merge`]: fan-in of clouds.
 //! - [`mls`]: `MlsSmooth`, moving-least-squares smoothing (PCL `MovingLeastSquares`).
+//! - [`normals`]: `PcaNormals`, covariance normals, surface variation and orientation.
+//! - [`stitch`]: `Transform` (robot pose × hand-eye) and `Icp` (point-to-plane / point-to-point).
 //! - [`synth`]: synthetic scans with analytic ground truth (`seamflow synth`, `SynthScan`).
 
+pub mod calib;
 pub mod curves;
 pub mod eval;
 pub mod filters;
 pub mod merge;
 pub mod mls;
 pub mod normals;
-pub mod synth;
-//! - [`stitch`]: `Transform` (robot pose × hand-eye) and `Icp` (point-to-plane / point-to-point).
-//! - [`calib`]: hand-eye calibration (Tsai–Lenz, Park–Martin) and pose files.
-
-pub mod calib;
-pub mod merge;
 pub mod stitch;
+pub mod synth;
 
 /// Call from a binary to make sure the linker keeps this crate's stage registrations.
 pub fn link() {}
