@@ -119,6 +119,11 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
+    /// Calibration tools.
+    Calib {
+        #[command(subcommand)]
+        what: CalibCommand,
+    },
     /// Compare a seam against ground truth (the paper's Table 1, plus coverage and Hausdorff).
     Eval {
         /// Ground-truth curve CSV (x,y,z; mm).
@@ -136,6 +141,25 @@ enum Command {
         /// Seed of the sampling.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+enum CalibCommand {
+    /// Hand-eye calibration (eye-in-hand, AX = XB): X = flange_T_camera.
+    HandEye {
+        /// Robot poses base_T_flange, one per station (x y z qw qx qy qz, or 16 values row-major).
+        #[arg(long)]
+        robot_poses: PathBuf,
+        /// Target poses camera_T_target, one per station, same format.
+        #[arg(long)]
+        target_poses: PathBuf,
+        /// Solver: tsai-lenz (the paper's) or park-martin.
+        #[arg(long, default_value = "tsai-lenz")]
+        method: String,
+        /// Scale of the files' translations to mm (1000 for metres).
+        #[arg(long, default_value_t = 1.0)]
+        scale: f64,
     },
 }
 
@@ -167,6 +191,17 @@ fn main() -> ExitCode {
             config,
             set,
         } => data_cmds::synth(&out, cases, seed, config.as_deref(), &set),
+        Command::Calib {
+            what:
+                CalibCommand::HandEye {
+                    robot_poses,
+                    target_poses,
+                    method,
+                    scale,
+                },
+        } => seamflow_plugins::calib::hand_eye_report(&robot_poses, &target_poses, &method, scale)
+            .map(|r| print!("{r}"))
+            .map_err(Failure::usage),
         Command::Eval {
             truth,
             seam,
