@@ -76,6 +76,24 @@ impl KdIndex {
         );
     }
 
+    /// At most `k` nearest points within `radius` (inclusive) as (index, squared distance),
+    /// nearest first. Far cheaper than [`Self::knn`] for isolated points: the search stops at
+    /// the radius instead of growing until it has found `k` points.
+    pub fn knn_within(&self, q: &Point3<f32>, k: usize, radius: f32, out: &mut Vec<(u32, f32)>) {
+        out.clear();
+        let (Some(t), Some(k)) = (&self.tree, NonZeroUsize::new(k)) else {
+            return;
+        };
+        out.extend(
+            t.query(&[q.x, q.y, q.z])
+                .nearest_n::<SquaredEuclidean<f32>>(k)
+                .within(radius * radius)
+                .execute()
+                .into_iter()
+                .map(|r| (r.item, r.distance)),
+        );
+    }
+
     /// The nearest point as (index, distance — not squared); `None` for an empty tree.
     pub fn nearest(&self, q: &Point3<f32>) -> Option<(u32, f32)> {
         let t = self.tree.as_ref()?;
@@ -127,6 +145,22 @@ mod tests {
         let (i, d) = idx.nearest(&Point3::new(9.0, 9.0, 2.0)).unwrap();
         assert_eq!(i, 99);
         assert!((d - 2.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn knn_within_stops_at_the_radius() {
+        let pts = grid();
+        let idx = KdIndex::build(&pts);
+        let mut out = Vec::new();
+        // Around (0, 0): (0,0) at 0, (1,0) and (0,1) at 1, (1,1) at sqrt 2.
+        idx.knn_within(&Point3::new(0.0, 0.0, 0.0), 10, 1.0, &mut out);
+        assert_eq!(out.len(), 3);
+        assert_eq!(out[0], (0, 0.0));
+        assert!(out.iter().all(|&(_, d2)| d2 <= 1.0));
+        idx.knn_within(&Point3::new(0.0, 0.0, 0.0), 2, 5.0, &mut out);
+        assert_eq!(out.len(), 2);
+        idx.knn_within(&Point3::new(50.0, 50.0, 0.0), 2, 5.0, &mut out);
+        assert!(out.is_empty());
     }
 
     #[test]
