@@ -9,8 +9,10 @@
 //! (PCL before 1.11 counted the point itself as one of the neighbours.)
 //!
 //! Speed: instead of listing every neighbour within the radius, each point asks the kd-tree
-//! for its `min_neighbors + 1` nearest points (itself included) and checks that the last of
-//! them is within the radius — the same test, bounded work per point however dense the cloud.
+//! for at most `min_neighbors + 1` nearest points (itself included) *within* the radius and
+//! checks it got them all — the same test, with work bounded both by the count (however dense
+//! the cloud) and by the radius (an isolated point costs almost nothing; an unbounded k-NN
+//! search for it would grow until it reached the rest of the cloud).
 
 use std::sync::Arc;
 
@@ -18,7 +20,7 @@ use rayon::prelude::*;
 use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
 use seamflow_core::{PointCloud, Value, stage_params};
 
-use super::{FilterError, finite_input, positive, typical_spacing};
+use super::{FilterError, finite_input, positive, scatter, spatial_order, typical_spacing};
 
 stage_params! {
     /// Radius outlier removal as PCL's `RadiusOutlierRemoval` and Open3D's
@@ -83,19 +85,19 @@ pub fn radius_outliers(
     check_params(radius, min_neighbors)?;
     let k = min_neighbors + 1;
     let tree = cloud.kdtree();
-    // The squared radius in f32, as the kd-tree compares it.
-    let r2 = (radius as f32) * (radius as f32);
-    let keep: Vec<bool> = cloud
-        .points()
+    let pts = cloud.points();
+    let order = spatial_order(cloud);
+    let keep: Vec<bool> = order
         .par_iter()
         .map_init(
             || Vec::with_capacity(k),
-            |buf, p| {
-                tree.knn(p, k, buf);
-                buf.len() == k && buf[k - 1].1 <= r2
+            |buf, &i| {
+                tree.knn_within(&pts[i as usize], k, radius as f32, buf);
+                buf.len() == k
             },
         )
         .collect();
+    let keep = scatter(&order, keep);
     let (mut inl, mut outl) = (Vec::with_capacity(keep.len()), Vec::new());
     for (i, &kp) in keep.iter().enumerate() {
         if kp {

@@ -22,7 +22,7 @@ use rayon::prelude::*;
 use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
 use seamflow_core::{PointCloud, Value, stage_params};
 
-use super::{FilterError, finite_input};
+use super::{FilterError, finite_input, scatter, spatial_order};
 
 stage_params! {
     /// Statistical outlier removal as PCL's `StatisticalOutlierRemoval`: mean distance to the
@@ -114,13 +114,14 @@ pub fn mean_knn_distances(cloud: &PointCloud, k: usize) -> Result<Vec<f64>, Filt
         )));
     }
     let tree = cloud.kdtree();
-    Ok(cloud
-        .points()
+    let pts = cloud.points();
+    let order = spatial_order(cloud);
+    let d: Vec<f64> = order
         .par_iter()
         .map_init(
             || Vec::with_capacity(k + 1),
-            |buf, p| {
-                tree.knn(p, k + 1, buf);
+            |buf, &i| {
+                tree.knn(&pts[i as usize], k + 1, buf);
                 // The first result is the point itself (or a duplicate at distance 0).
                 let sum: f64 = buf
                     .iter()
@@ -130,7 +131,8 @@ pub fn mean_knn_distances(cloud: &PointCloud, k: usize) -> Result<Vec<f64>, Filt
                 sum / k as f64
             },
         )
-        .collect())
+        .collect();
+    Ok(scatter(&order, d))
 }
 
 /// Split `cloud` into inliers and outliers by PCL's statistical rule (see the module doc).

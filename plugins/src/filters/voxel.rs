@@ -19,11 +19,11 @@
 //! - Coordinates are divided by `leaf` in f64 (PCL multiplies by 1/leaf in f32), so boundary
 //!   cases are decided more exactly.
 //!
-//! Speed: keys are computed in parallel, (key, index) pairs sorted with rayon's parallel
-//! unstable sort (the index makes every pair distinct, so the order — and every float sum —
-//! is the same on any number of threads), then each run of equal keys is reduced in parallel.
-//! On 1M points this beats a `HashMap<u64, accumulator>` (see the ignored test
-//! `sort_vs_hashmap_timing`).
+//! Speed: keys are computed in parallel, (key, index) pairs sorted — by a stable LSD radix
+//! sort for `u64` keys, rayon's parallel unstable sort otherwise (the index makes every pair
+//! distinct, so the order — and every float sum — is the same on any number of threads) —
+//! then each run of equal keys is reduced in parallel. On 1M points this beats a
+//! `HashMap<u64, accumulator>` (see the ignored test `sort_vs_hashmap_timing`).
 
 use nalgebra::{Point3, Vector3};
 use rayon::prelude::*;
@@ -171,18 +171,19 @@ pub fn voxel_downsample(
     let grid = Grid::covering(lo, hi, leaf)?;
     let [dx, dy, dz] = grid.dims;
     let runs = if dx.checked_mul(dy).and_then(|v| v.checked_mul(dz)).is_some() {
-        sorted_runs(cloud, &grid, min_points, |[x, y, z]| (z * dy + y) * dx + x)
+        let key = |[x, y, z]: [u64; 3]| (z * dy + y) * dx + x;
+        sorted_runs(cloud, &grid, min_points, key, radix_sort)
     } else if (dx as u128)
         .checked_mul(dy as u128)
         .and_then(|v| v.checked_mul(dz as u128))
         .is_some()
     {
         let (dx, dy) = (dx as u128, dy as u128);
-        sorted_runs(cloud, &grid, min_points, |[x, y, z]| {
-            (z as u128 * dy + y as u128) * dx + x as u128
-        })
+        let key = |[x, y, z]: [u64; 3]| (z as u128 * dy + y as u128) * dx + x as u128;
+        sorted_runs(cloud, &grid, min_points, key, compare_sort)
     } else {
-        sorted_runs(cloud, &grid, min_points, |[x, y, z]| (z, y, x))
+        let key = |[x, y, z]: [u64; 3]| (z, y, x);
+        sorted_runs(cloud, &grid, min_points, key, compare_sort)
     };
     if runs.is_empty() {
         return Err(FilterError::data(format!(
@@ -209,20 +210,33 @@ impl Runs {
     }
 }
 
-fn sorted_runs<K, F>(cloud: &PointCloud, grid: &Grid, min_points: usize, key: F) -> Runs
+fn sorted_runs<K, F>(
+    cloud: &PointCloud,
+    grid: &Grid,
+    min_points: usize,
+    key: F,
+    sort: fn(&mut Vec<(K, u32)>),
+) -> Runs
 where
     K: Ord + Copy + Send + Sync,
     F: Fn([u64; 3]) -> K + Sync,
 {
-    let mut entries: Vec<(K, u32)> = cloud
-        .points()
-        .par_iter()
-        .enumerate()
-        .filter(|(_, p)| p.x.is_finite() && p.y.is_finite() && p.z.is_finite())
-        .map(|(i, p)| (key(grid.cell(p)), i as u32))
-        .collect();
-    // (key, index) pairs are all distinct, so the unstable sort has one possible result.
-    entries.par_sort_unstable();
+    let pts = cloud.points();
+    let finite = |p: &Point3<f32>| p.x.is_finite() && p.y.is_finite() && p.z.is_finite();
+    let mut entries: Vec<(K, u32)> = if pts.par_iter().all(finite) {
+        // Indexed: rayon collects straight into the vector.
+        pts.par_iter()
+            .enumerate()
+            .map(|(i, p)| (key(grid.cell(p)), i as u32))
+            .collect()
+    } else {
+        pts.par_iter()
+            .enumerate()
+            .filter(|(_, p)| finite(p))
+            .map(|(i, p)| (key(grid.cell(p)), i as u32))
+            .collect()
+    };
+    sort(&mut entries);
     let mut spans = Vec::new();
     let mut start = 0usize;
     for i in 1..=entries.len() {
@@ -235,6 +249,41 @@ where
     }
     let order = entries.into_iter().map(|(_, i)| i).collect();
     Runs { order, spans }
+}
+
+/// Sort (key, index) pairs; they are all distinct, so the unstable sort has one result.
+#[allow(clippy::ptr_arg)] // one signature with `radix_sort`, which swaps whole buffers
+fn compare_sort<K: Ord + Send>(entries: &mut Vec<(K, u32)>) {
+    entries.par_sort_unstable();
+}
+
+/// Stable LSD radix sort by key, 11 bits a pass, only as many passes as the largest key
+/// needs (3 for a 1 mm grid over half a metre). The pairs arrive in ascending index order,
+/// so stability gives the same (key, index) order as [`compare_sort`], about twice as fast.
+fn radix_sort(entries: &mut Vec<(u64, u32)>) {
+    const BITS: u32 = 11;
+    const MASK: u64 = (1 << BITS) - 1;
+    let max = entries.par_iter().map(|e| e.0).max().unwrap_or(0);
+    let bits = u64::BITS - max.leading_zeros();
+    let mut buf = vec![(0u64, 0u32); entries.len()];
+    let mut shift = 0;
+    while shift < bits {
+        let mut start = [0usize; 1 << BITS];
+        for e in entries.iter() {
+            start[((e.0 >> shift) & MASK) as usize] += 1;
+        }
+        let mut sum = 0;
+        for c in start.iter_mut() {
+            (*c, sum) = (sum, sum + *c);
+        }
+        for e in entries.iter() {
+            let d = ((e.0 >> shift) & MASK) as usize;
+            buf[start[d]] = *e;
+            start[d] += 1;
+        }
+        std::mem::swap(entries, &mut buf);
+        shift += BITS;
+    }
 }
 
 /// Centroids (and averaged attributes) of every run.
@@ -311,7 +360,7 @@ mod tests {
     use serde_json::json;
 
     use super::*;
-    use crate::filters::testutil::{Rng, cloud, out_cloud, param_error, run_stage};
+    use crate::filters::testutil::{Rng, cloud, cpu_seconds, out_cloud, param_error, run_stage};
 
     /// 8×8×8 points at (i + 0.5)/4 - 10 mm: with a 1 mm leaf, 2×2×2 voxels of 64 points each.
     fn lattice() -> Vec<Point3<f32>> {
@@ -469,11 +518,19 @@ mod tests {
         let c = cloud(pts);
         let grid = Grid::covering([-50.0; 3], [50.0; 3], 3.0).unwrap();
         let [dx, dy, _] = grid.dims;
-        let a = sorted_runs(&c, &grid, 1, |[x, y, z]| (z * dy + y) * dx + x);
-        let b = sorted_runs(&c, &grid, 1, |[x, y, z]| {
-            (z as u128 * dy as u128 + y as u128) * dx as u128 + x as u128
-        });
-        let t = sorted_runs(&c, &grid, 1, |[x, y, z]| (z, y, x));
+        let lin = |[x, y, z]: [u64; 3]| (z * dy + y) * dx + x;
+        let a = sorted_runs(&c, &grid, 1, lin, radix_sort);
+        let a2 = sorted_runs(&c, &grid, 1, lin, compare_sort);
+        let b = sorted_runs(
+            &c,
+            &grid,
+            1,
+            |[x, y, z]| (z as u128 * dy as u128 + y as u128) * dx as u128 + x as u128,
+            compare_sort,
+        );
+        let t = sorted_runs(&c, &grid, 1, |[x, y, z]| (z, y, x), compare_sort);
+        assert_eq!(a.order, a2.order);
+        assert_eq!(a.spans, a2.spans);
         assert_eq!(a.order, b.order);
         assert_eq!(a.order, t.order);
         assert_eq!(a.spans, t.spans);
@@ -524,11 +581,11 @@ mod tests {
             .collect();
         let c = cloud(pts);
         for _ in 0..3 {
-            let t = Instant::now();
+            let (t, cpu) = (Instant::now(), cpu_seconds());
             let v = voxel_downsample(&c, 1.0, 1).unwrap();
-            let sort_s = t.elapsed().as_secs_f64();
+            let (sort_s, sort_cpu) = (t.elapsed().as_secs_f64(), cpu_seconds() - cpu);
 
-            let t = Instant::now();
+            let (t, cpu) = (Instant::now(), cpu_seconds());
             let grid = Grid::covering([0.0; 3], [200.0, 200.0, 20.0], 1.0).unwrap();
             let [dx, dy, _] = grid.dims;
             let mut map: HashMap<u64, (Vector3<f64>, u32)> = HashMap::new();
@@ -546,10 +603,11 @@ mod tests {
                 .iter()
                 .map(|(_, (s, n))| Point3::from((s / *n as f64).cast::<f32>()))
                 .collect();
-            let hash_s = t.elapsed().as_secs_f64();
+            let (hash_s, hash_cpu) = (t.elapsed().as_secs_f64(), cpu_seconds() - cpu);
             assert_eq!(hv.len(), v.len());
             println!(
-                "voxel 1 mm on 1M points -> {} voxels: sort+reduce {sort_s:.3} s, HashMap {hash_s:.3} s",
+                "voxel 1 mm, 1M points -> {} voxels: sort+reduce wall {sort_s:.3} s cpu \
+                 {sort_cpu:.2} s; HashMap wall {hash_s:.3} s cpu {hash_cpu:.2} s",
                 v.len()
             );
         }
