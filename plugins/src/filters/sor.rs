@@ -292,6 +292,23 @@ mod tests {
     }
 
     #[test]
+    fn the_standard_deviation_is_the_sample_one() {
+        // k = 1 on a line 0, 1, 2, 3, 4, 10: d = [1, 1, 1, 1, 1, 6], μ = 11/6,
+        // Σ(d − μ)² = 125/6; σ = 2.0412 (n − 1) or 1.8634 (n). The far point is kept iff
+        // 6 ≤ μ + r·σ: r ≥ 2.0412 with the sample σ, r ≥ 2.2361 with the population one.
+        let pts: Vec<Point3<f32>> = [0.0, 1.0, 2.0, 3.0, 4.0, 10.0]
+            .iter()
+            .map(|&x| Point3::new(x, 0.0, 0.0))
+            .collect();
+        let r = statistical_outliers(&cloud(pts.clone()), 1, 2.1).unwrap();
+        assert!((r.mean - 11.0 / 6.0).abs() < 1e-12);
+        assert!((r.std - (125.0f64 / 30.0).sqrt()).abs() < 1e-12);
+        assert!(r.outliers.is_empty(), "sample σ keeps x = 10 at r = 2.1");
+        let r = statistical_outliers(&cloud(pts), 1, 2.0).unwrap();
+        assert_eq!(r.outliers, vec![5]);
+    }
+
+    #[test]
     fn duplicates_count_as_neighbours_at_distance_zero() {
         // Five copies of one point and one point 1 mm away: k = 4 for a copy sees 4 zeros.
         let mut pts = vec![Point3::new(0.0f32, 0.0, 0.0); 5];
