@@ -22,7 +22,7 @@ use rayon::prelude::*;
 use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
 use seamflow_core::{PointCloud, Value, stage_params};
 
-use super::{FilterError, finite_input};
+use super::{FilterError, finite_input, scatter, spatial_order};
 
 stage_params! {
     /// Statistical outlier removal as PCL's `StatisticalOutlierRemoval`: mean distance to the
@@ -114,13 +114,14 @@ pub fn mean_knn_distances(cloud: &PointCloud, k: usize) -> Result<Vec<f64>, Filt
         )));
     }
     let tree = cloud.kdtree();
-    Ok(cloud
-        .points()
+    let pts = cloud.points();
+    let order = spatial_order(cloud);
+    let d: Vec<f64> = order
         .par_iter()
         .map_init(
             || Vec::with_capacity(k + 1),
-            |buf, p| {
-                tree.knn(p, k + 1, buf);
+            |buf, &i| {
+                tree.knn(&pts[i as usize], k + 1, buf);
                 // The first result is the point itself (or a duplicate at distance 0).
                 let sum: f64 = buf
                     .iter()
@@ -130,7 +131,8 @@ pub fn mean_knn_distances(cloud: &PointCloud, k: usize) -> Result<Vec<f64>, Filt
                 sum / k as f64
             },
         )
-        .collect())
+        .collect();
+    Ok(scatter(&order, d))
 }
 
 /// Split `cloud` into inliers and outliers by PCL's statistical rule (see the module doc).
@@ -287,6 +289,23 @@ mod tests {
             let ours = statistical_outliers(&cloud(pts.clone()), k, 1.5).unwrap();
             assert_eq!(ours.inliers, brute_open3d(&pts, k + 1, 1.5), "k {k}");
         }
+    }
+
+    #[test]
+    fn the_standard_deviation_is_the_sample_one() {
+        // k = 1 on a line 0, 1, 2, 3, 4, 10: d = [1, 1, 1, 1, 1, 6], μ = 11/6,
+        // Σ(d − μ)² = 125/6; σ = 2.0412 (n − 1) or 1.8634 (n). The far point is kept iff
+        // 6 ≤ μ + r·σ: r ≥ 2.0412 with the sample σ, r ≥ 2.2361 with the population one.
+        let pts: Vec<Point3<f32>> = [0.0, 1.0, 2.0, 3.0, 4.0, 10.0]
+            .iter()
+            .map(|&x| Point3::new(x, 0.0, 0.0))
+            .collect();
+        let r = statistical_outliers(&cloud(pts.clone()), 1, 2.1).unwrap();
+        assert!((r.mean - 11.0 / 6.0).abs() < 1e-12);
+        assert!((r.std - (125.0f64 / 30.0).sqrt()).abs() < 1e-12);
+        assert!(r.outliers.is_empty(), "sample σ keeps x = 10 at r = 2.1");
+        let r = statistical_outliers(&cloud(pts), 1, 2.0).unwrap();
+        assert_eq!(r.outliers, vec![5]);
     }
 
     #[test]
