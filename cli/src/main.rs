@@ -3,6 +3,7 @@
 //! Exit codes: 0 success, 1 a run failed, 2 bad usage or an invalid graph.
 
 mod data_cmds;
+mod demo;
 mod graph_cmds;
 mod logging;
 mod render;
@@ -50,6 +51,15 @@ pub struct GraphArgs {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Synthesise a tee joint, run the default graph on it, print times and accuracy.
+    Demo {
+        /// Output folder.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Random seed of the synthetic scan.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
     /// Run a graph.
     Run {
         #[command(flatten)]
@@ -168,6 +178,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     logging::init(cli.log_format, cli.verbose, cli.quiet);
     let result = match cli.command {
+        Command::Demo { out, seed } => demo::demo(out, seed),
         Command::Run { graph, out } => graph_cmds::run(&graph, out),
         Command::Check { graph, effective } => graph_cmds::check(&graph, effective),
         Command::Dot { graph } => graph_cmds::dot(&graph),

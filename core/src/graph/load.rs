@@ -60,7 +60,11 @@ impl LoadedGraph {
 
     /// As [`Self::from_text`], reading base graphs through `read` (e.g. graphs embedded in
     /// the binary, for `seamflow demo`).
-    pub fn from_text_with(text: &str, path: &Path, read: &dyn Fn(&Path) -> std::io::Result<String>) -> Result<Self, GraphError> {
+    pub fn from_text_with(
+        text: &str,
+        path: &Path,
+        read: &dyn Fn(&Path) -> std::io::Result<String>,
+    ) -> Result<Self, GraphError> {
         let mut sources = Vec::new();
         let def = resolve(text, path, &mut sources, 0, read)?;
         Ok(Self {
