@@ -77,6 +77,60 @@ impl Num {
     }
 }
 
+/// A fixed-size number decoded from bytes, for the column loops of [`Sink::column`].
+trait Raw: Copy {
+    const N: usize;
+    fn get(b: &[u8], big: bool) -> Self;
+    fn f(self) -> f64;
+}
+
+macro_rules! raw {
+    ($($t:ty),*) => {$(
+        impl Raw for $t {
+            const N: usize = std::mem::size_of::<$t>();
+            #[inline(always)]
+            fn get(b: &[u8], big: bool) -> Self {
+                let Ok(a) = <[u8; std::mem::size_of::<$t>()]>::try_from(b) else {
+                    return 0 as $t;
+                };
+                if big { <$t>::from_be_bytes(a) } else { <$t>::from_le_bytes(a) }
+            }
+            #[inline(always)]
+            fn f(self) -> f64 {
+                self as f64
+            }
+        }
+    )*};
+}
+raw!(i8, u8, i16, u16, i32, u32, i64, u64, f32, f64);
+
+/// Call `f(i, value)` for the values at `first + i * step`, `i < n`; `Err(i)` at the first one
+/// past the end of `data`.
+#[inline(always)]
+fn each<T: Raw>(
+    data: &[u8],
+    first: usize,
+    step: usize,
+    n: usize,
+    big: bool,
+    mut f: impl FnMut(usize, T),
+) -> Result<(), usize> {
+    for i in 0..n {
+        let pos = first + i * step;
+        let Some(b) = data.get(pos..pos + T::N) else {
+            return Err(i);
+        };
+        f(i, T::get(b, big));
+    }
+    Ok(())
+}
+
+/// PCL's packed colour `0xAARRGGBB` as bytes.
+#[inline]
+fn unpack(bits: u32) -> [u8; 3] {
+    [(bits >> 16) as u8, (bits >> 8) as u8, bits as u8]
+}
+
 /// What a property is for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Role {
@@ -121,8 +175,9 @@ impl ColorScale {
             ColorScale::Word => v / 257.0,
             ColorScale::Unit => v * 255.0,
         };
-        // NaN maps to 0 with `as`; clamp first so 300 becomes 255, not 44.
-        b.round().clamp(0.0, 255.0) as u8
+        // Round half up without libm's `round`; NaN stays NaN through clamp and `as` maps it
+        // to 0; clamping first makes 300 saturate to 255.
+        (b.clamp(0.0, 255.0) + 0.5) as u8
     }
 }
 
@@ -303,7 +358,49 @@ impl Sink {
     /// Store a packed colour `0xAARRGGBB`.
     #[inline]
     pub fn set_packed(&mut self, rec: &mut Rec, bits: u32) {
-        rec.c = [(bits >> 16) as u8, (bits >> 8) as u8, bits as u8];
+        rec.c = unpack(bits);
+    }
+
+    /// A sink of `n` zeroed records, to be filled column by column with [`Sink::column`].
+    pub fn zeroed(layout: &Layout, n: usize, scale: f64) -> Self {
+        let if_on = |on: bool| if on { n } else { 0 };
+        Self {
+            points: vec![Point3::origin(); n],
+            normals: vec![Vector3::zeros(); if_on(layout.normals)],
+            colors: vec![[0; 3]; if_on(layout.colors)],
+            scalars: layout.scalar_names.iter().map(|_| vec![0.0; n]).collect(),
+            normals_on: layout.normals,
+            colors_on: layout.colors,
+            scale,
+        }
+    }
+
+    /// Mutable windows of `chunk` records onto this sink's arrays, for filling a
+    /// [`Sink::zeroed`] sink in parallel without copying.
+    pub fn views(&mut self, chunk: usize) -> Vec<View<'_>> {
+        let chunk = chunk.max(1);
+        let k = self.points.len().div_ceil(chunk);
+        let scale = self.scale;
+        let mut pts = self.points.chunks_mut(chunk);
+        let mut nrm = self.normals.chunks_mut(chunk);
+        let mut col = self.colors.chunks_mut(chunk);
+        let mut sc: Vec<_> = self
+            .scalars
+            .iter_mut()
+            .map(|s| s.chunks_mut(chunk))
+            .collect();
+        (0..k)
+            .map(|_| View {
+                points: pts.next().unwrap_or_default(),
+                normals: nrm.next().unwrap_or_default(),
+                colors: col.next().unwrap_or_default(),
+                scalars: sc
+                    .iter_mut()
+                    .map(|it| it.next().unwrap_or_default())
+                    .collect(),
+                scale,
+            })
+            .collect()
     }
 
     /// Close the record; returns whether its position is finite.
@@ -343,13 +440,21 @@ impl Sink {
             Some(r) => r?,
             None => return Ok(Sink::default()),
         };
-        let total = first.len();
         let mut rest = Vec::new();
         for p in it {
             rest.push(p?);
         }
-        let total = total + rest.iter().map(Sink::len).sum::<usize>();
-        first.points.reserve(total - first.len());
+        let more = rest.iter().map(Sink::len).sum::<usize>();
+        first.points.reserve(more);
+        if first.normals_on {
+            first.normals.reserve(more);
+        }
+        if first.colors_on {
+            first.colors.reserve(more);
+        }
+        for col in &mut first.scalars {
+            col.reserve(more);
+        }
         for p in rest {
             first.append(p);
         }
@@ -369,6 +474,107 @@ impl Sink {
             cloud = cloud.with_scalar(name, values)?;
         }
         Ok(cloud)
+    }
+}
+
+/// A window of records in a [`Sink::zeroed`] sink (see [`Sink::views`]).
+pub struct View<'a> {
+    points: &'a mut [Point3<f32>],
+    normals: &'a mut [Vector3<f32>],
+    colors: &'a mut [[u8; 3]],
+    scalars: Vec<&'a mut [f32]>,
+    scale: f64,
+}
+
+impl View<'_> {
+    /// Decode one property for every record of this view: record `i`'s value is
+    /// at `data[first + i * step..]`. One tight loop per (type, role): binary files decode at
+    /// memory speed. `Err(i)` if record `i`'s value lies past the end of `data`.
+    pub fn column(
+        &mut self,
+        data: &[u8],
+        first: usize,
+        step: usize,
+        num: Num,
+        role: Role,
+        big: bool,
+    ) -> Result<(), usize> {
+        let n = self.points.len();
+        let s = self.scale;
+        if role == Role::Packed {
+            let cols = &mut self.colors;
+            return each::<u32>(data, first, step, n, big, |i, b| {
+                if let Some(c) = cols.get_mut(i) {
+                    *c = unpack(b)
+                }
+            });
+        }
+        macro_rules! go {
+            ($t:ty) => {
+                match role {
+                    Role::Pos(c) => {
+                        let (pts, c) = (&mut self.points, c as usize % 3);
+                        each::<$t>(data, first, step, n, big, |i, v| {
+                            if let Some(p) = pts.get_mut(i) {
+                                p.coords[c] = (v.f() * s) as f32
+                            }
+                        })
+                    }
+                    Role::Normal(c) => {
+                        let (nrm, c) = (&mut self.normals, c as usize % 3);
+                        each::<$t>(data, first, step, n, big, |i, v| {
+                            if let Some(m) = nrm.get_mut(i) {
+                                m[c] = v.f() as f32
+                            }
+                        })
+                    }
+                    Role::Color(c, scale) => {
+                        let (cols, c) = (&mut self.colors, c as usize % 3);
+                        each::<$t>(data, first, step, n, big, |i, v| {
+                            if let Some(k) = cols.get_mut(i) {
+                                k[c] = scale.byte(v.f())
+                            }
+                        })
+                    }
+                    Role::Scalar(k) => match self.scalars.get_mut(k) {
+                        Some(col) => each::<$t>(data, first, step, n, big, |i, v| {
+                            if let Some(x) = col.get_mut(i) {
+                                *x = v.f() as f32
+                            }
+                        }),
+                        None => Ok(()),
+                    },
+                    Role::Packed | Role::Skip => Ok(()),
+                }
+            };
+        }
+        match num {
+            Num::I8 => go!(i8),
+            Num::U8 => go!(u8),
+            Num::I16 => go!(i16),
+            Num::U16 => go!(u16),
+            Num::I32 => go!(i32),
+            Num::U32 => go!(u32),
+            Num::I64 => go!(i64),
+            Num::U64 => go!(u64),
+            Num::F32 => go!(f32),
+            Num::F64 => go!(f64),
+        }
+    }
+
+    /// The first record whose position is not finite.
+    pub fn first_non_finite(&self) -> Option<usize> {
+        self.points
+            .iter()
+            .position(|p| !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite()))
+    }
+
+    /// Position `k` (scaled), for messages.
+    pub fn point(&self, k: usize) -> [f64; 3] {
+        self.points
+            .get(k)
+            .map(|p| [p.x as f64, p.y as f64, p.z as f64])
+            .unwrap_or_default()
     }
 }
 

@@ -24,8 +24,15 @@ fn err(at: usize, msg: impl Into<String>) -> LzfError {
 
 /// Decompress `input`, which must expand to exactly `out_len` bytes.
 pub fn decompress(input: &[u8], out_len: usize) -> Result<Vec<u8>, LzfError> {
-    let mut out: Vec<u8> = Vec::with_capacity(out_len);
+    let mut out = vec![0u8; out_len];
+    let mut o = 0; // bytes written
     let mut i = 0;
+    let past_end = |at: usize| {
+        err(
+            at,
+            format!("the data expands past the declared {out_len} bytes"),
+        )
+    };
     while i < input.len() {
         let at = i;
         let ctrl = input[i] as usize;
@@ -35,13 +42,10 @@ pub fn decompress(input: &[u8], out_len: usize) -> Result<Vec<u8>, LzfError> {
             let lit = input
                 .get(i..i + len)
                 .ok_or_else(|| err(at, format!("a literal run of {len} bytes is cut short")))?;
-            if out.len() + len > out_len {
-                return Err(err(
-                    at,
-                    format!("the data expands past the declared {out_len} bytes"),
-                ));
-            }
-            out.extend_from_slice(lit);
+            out.get_mut(o..o + len)
+                .ok_or_else(|| past_end(at))?
+                .copy_from_slice(lit);
+            o += len;
             i += len;
         } else {
             let mut len = ctrl >> 5;
@@ -59,41 +63,32 @@ pub fn decompress(input: &[u8], out_len: usize) -> Result<Vec<u8>, LzfError> {
                 as usize;
             i += 1;
             let dist = ((ctrl & 0x1f) << 8) + lo + 1;
-            if dist > out.len() {
+            if dist > o {
                 return Err(err(
                     at,
-                    format!(
-                        "a match refers {dist} bytes back but only {} are decoded",
-                        out.len()
-                    ),
+                    format!("a match refers {dist} bytes back but only {o} are decoded"),
                 ));
             }
-            if out.len() + len > out_len {
-                return Err(err(
-                    at,
-                    format!("the data expands past the declared {out_len} bytes"),
-                ));
+            if o + len > out_len {
+                return Err(past_end(at));
             }
-            let start = out.len() - dist;
+            let start = o - dist;
             if dist >= len {
-                out.extend_from_within(start..start + len);
+                out.copy_within(start..start + len, o);
             } else {
-                // Overlapping copy (a repeated pattern): byte by byte, every index already
-                // written.
-                for k in start..start + len {
-                    let b = out[k];
-                    out.push(b);
+                // Overlapping copy (a repeated pattern): byte by byte, each source byte
+                // already written.
+                for k in 0..len {
+                    out[o + k] = out[start + k];
                 }
             }
+            o += len;
         }
     }
-    if out.len() != out_len {
+    if o != out_len {
         return Err(err(
             input.len(),
-            format!(
-                "the data expands to {} bytes, not the declared {out_len}",
-                out.len()
-            ),
+            format!("the data expands to {o} bytes, not the declared {out_len}"),
         ));
     }
     Ok(out)

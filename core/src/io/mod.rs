@@ -11,9 +11,11 @@
 //! always into a temporary file beside the target that is renamed into place when complete,
 //! so no reader ever sees a half-written file.
 //!
-//! The readers are our own rather than the `ply-rs-bw` / `pcd-rs` crates: measured on 1M
-//! points, the crates are several times slower than the 100 ms budget allows and build a map
-//! or a `Vec` per point (see `BENCHMARKS.md` and `examples/io_compare.rs`).
+//! The readers are our own rather than the `ply-rs-bw` / `pcd-rs` crates: on 1M points with
+//! normals and colours the crates need 2x (typed ply-rs-bw) to 7x (pcd-rs) our CPU time, over
+//! the 100 ms budget on their own (see `BENCHMARKS.md`, `examples/io_compare.rs`). Binary
+//! data is decoded one property at a time, as a tight typed loop over the bytes, in parallel
+//! chunks written straight into the cloud's arrays.
 
 mod layout;
 pub mod lzf;

@@ -14,7 +14,7 @@ use rayon::prelude::*;
 
 use super::layout::{Layout, Num, Rec, Role, Sink};
 use super::lzf;
-use super::ply::{packed_from_text, put};
+use super::ply::packed_from_text;
 use super::text::{self, fault, number, show, tokens};
 use super::{At, Fault, NonFinite, Parsed, ReadOptions, non_finite_fault};
 use crate::cloud::PointCloud;
@@ -443,41 +443,36 @@ fn decode(
         .filter(|(_, _, _, r)| *r != Role::Skip)
         .filter_map(|(o, s, f, r)| Some((*o, *s, f.num()?, *r)))
         .collect();
-    let parts: Vec<Result<Sink, Fault>> = (0..n.div_ceil(CHUNK))
+    let mut sink = Sink::zeroed(layout, n, opts.scale);
+    let done: Vec<Result<(), Fault>> = sink
+        .views(CHUNK)
         .into_par_iter()
-        .map(|c| {
-            let (lo, hi) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
-            let mut sink = Sink::new(layout, hi - lo, opts.scale);
-            for i in lo..hi {
-                let mut rec = Rec::default();
-                for &(off, step, num, role) in &ops {
-                    let pos = off + i * step;
-                    put(&mut sink, &mut rec, role, num, data, pos, false).ok_or_else(|| {
+        .enumerate()
+        .map(|(c, mut view)| {
+            let lo = c * CHUNK;
+            for &(off, step, num, role) in &ops {
+                view.column(data, off + lo * step, step, num, role, false)
+                    .map_err(|k| {
                         Fault::new(
-                            At::Record(format!("point {i}")),
+                            At::Record(format!("point {}", lo + k)),
                             "point data",
                             "the end of the data",
                         )
                     })?;
-                }
-                if !sink.finish(&rec) && fail {
-                    let p = sink
-                        .points
-                        .last()
-                        .map(|p| [p.x as f64, p.y as f64, p.z as f64])
-                        .unwrap_or_default();
-                    let record = format!("point {i}");
-                    let at = match record_at(i) {
-                        Some(offset) => At::Byte { offset, record },
-                        None => At::Record(record),
-                    };
-                    return Err(non_finite_fault(at, p));
-                }
             }
-            Ok(sink)
+            if fail && let Some(k) = view.first_non_finite() {
+                let record = format!("point {}", lo + k);
+                let at = match record_at(lo + k) {
+                    Some(offset) => At::Byte { offset, record },
+                    None => At::Record(record),
+                };
+                return Err(non_finite_fault(at, view.point(k)));
+            }
+            Ok(())
         })
         .collect();
-    Sink::concat(parts)
+    done.into_iter().collect::<Result<(), Fault>>()?;
+    Ok(sink)
 }
 
 fn ascii(data: &[u8], h: &Header, layout: &Layout, opts: &ReadOptions) -> Result<Sink, Fault> {

@@ -442,8 +442,13 @@ fn ascii_vertices(
 
 /// The last position pushed (scaled), for a non-finite message.
 fn rec_pos(sink: &Sink) -> [f64; 3] {
+    point_of(sink, sink.len().wrapping_sub(1))
+}
+
+/// Position `k` of a sink (scaled), for a non-finite message.
+fn point_of(sink: &Sink, k: usize) -> [f64; 3] {
     sink.points
-        .last()
+        .get(k)
         .map(|p| [p.x as f64, p.y as f64, p.z as f64])
         .unwrap_or_default()
 }
@@ -648,34 +653,32 @@ fn binary_vertices(
             off += num.size();
         }
     }
-    let chunks = n.div_ceil(CHUNK);
-    let parts: Vec<Result<Sink, Fault>> = (0..chunks)
+    let mut sink = Sink::zeroed(layout, n, opts.scale);
+    let done: Vec<Result<(), Fault>> = sink
+        .views(CHUNK)
         .into_par_iter()
-        .map(|c| {
+        .enumerate()
+        .map(|(c, mut view)| {
             let lo = c * CHUNK;
-            let hi = (lo + CHUNK).min(n);
-            let mut sink = Sink::new(layout, hi - lo, opts.scale);
-            for i in lo..hi {
-                let base = start + i * stride;
-                let mut rec = Rec::default();
-                for &(off, num, role) in &ops {
-                    put(&mut sink, &mut rec, role, num, data, base + off, big)
-                        .ok_or_else(|| truncated(data, start, el, stride))?;
-                }
-                if !sink.finish(&rec) && fail {
-                    return Err(non_finite_fault(
-                        At::Byte {
-                            offset: base as u64,
-                            record: record_name(el, i as u64),
-                        },
-                        rec_pos(&sink),
-                    ));
-                }
+            let base = start + lo * stride;
+            for &(off, num, role) in &ops {
+                view.column(data, base + off, stride, num, role, big)
+                    .map_err(|_| truncated(data, start, el, stride))?;
             }
-            Ok(sink)
+            if fail && let Some(k) = view.first_non_finite() {
+                return Err(non_finite_fault(
+                    At::Byte {
+                        offset: (base + k * stride) as u64,
+                        record: record_name(el, (lo + k) as u64),
+                    },
+                    view.point(k),
+                ));
+            }
+            Ok(())
         })
         .collect();
-    Ok((Sink::concat(parts)?, start + n * stride))
+    done.into_iter().collect::<Result<(), Fault>>()?;
+    Ok((sink, start + n * stride))
 }
 
 /// Decode one binary value into the record; `None` past the end of the data.

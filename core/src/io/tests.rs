@@ -308,12 +308,31 @@ fn ply_elements_before_vertices_are_skipped_ascii_and_binary() {
     for v in [1.0f32, 2.0, 3.0, 4.0, 5.0, 6.0] {
         bin.extend_from_slice(&v.to_be_bytes());
     }
-    // The trailing `edge` element is never read: leave it out entirely.
+    // Without the trailing `edge` element the file is truncated.
+    let e = read(&put(d.path(), "cut.ply", &bin))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("`edge` records") && e.contains("truncated"),
+        "{e}"
+    );
+    bin.extend_from_slice(&9i32.to_be_bytes());
     let r = read(&put(d.path(), "b.ply", &bin)).unwrap();
     assert_eq!(
         r.cloud.points(),
         &[Point3::new(1.0, 2.0, 3.0), Point3::new(4.0, 5.0, 6.0)]
     );
+    // A stray byte at the end is tolerated and reported; one per vertex is a lying header.
+    bin.push(b'\n');
+    let r = read(&put(d.path(), "c.ply", &bin)).unwrap();
+    assert!(
+        r.ignored.iter().any(|s| s == "1 trailing bytes"),
+        "{:?}",
+        r.ignored
+    );
+    bin.push(b'\n');
+    let e = read(&put(d.path(), "d.ply", &bin)).unwrap_err().to_string();
+    assert!(e.contains("does not describe the data"), "{e}");
 }
 
 #[test]
