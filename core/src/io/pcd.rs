@@ -563,8 +563,9 @@ fn ascii(data: &[u8], h: &Header, layout: &Layout, opts: &ReadOptions) -> Result
     Ok(sink)
 }
 
-/// PCD v0.7 of `cloud`: fields x y z, normal_x normal_y normal_z, rgb (PCL's packed float,
-/// alpha 255), then one float field per scalar.
+/// PCD v0.7 of `cloud`: fields x y z, normal_x normal_y normal_z, rgb (PCL's packed
+/// `0xFFRRGGBB`: a float in binary data, an unsigned integer in ascii), then one float field
+/// per scalar.
 pub(crate) fn write(cloud: &PointCloud, data: Data) -> Vec<u8> {
     let mut names: Vec<String> = vec!["x".into(), "y".into(), "z".into()];
     if cloud.normals().is_some() {
@@ -577,11 +578,23 @@ pub(crate) fn write(cloud: &PointCloud, data: Data) -> Vec<u8> {
     let k = names.len();
     let n = cloud.len();
     let rep = |s: &str| vec![s; k].join(" ");
+    // PCL's convention: the packed colour is a float in binary data; its ascii writer prints
+    // the bits as an integer and declares the field `U` (Open3D's ascii reader relies on that).
+    let rgb = cloud.colors().map(|_| 3 + cloud.normals().map_or(0, |_| 3));
+    let types: Vec<&str> = (0..k)
+        .map(|j| {
+            if Some(j) == rgb && data == Data::Ascii {
+                "U"
+            } else {
+                "F"
+            }
+        })
+        .collect();
     let header = format!(
         "# .PCD v0.7 - Point Cloud Data file format (written by seamflow)\nVERSION 0.7\nFIELDS {}\nSIZE {}\nTYPE {}\nCOUNT {}\nWIDTH {n}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}\nDATA {}\n",
         names.join(" "),
         rep("4"),
-        rep("F"),
+        types.join(" "),
         rep("1"),
         data.name()
     );
@@ -591,7 +604,6 @@ pub(crate) fn write(cloud: &PointCloud, data: Data) -> Vec<u8> {
     match data {
         Data::Ascii => {
             use std::io::Write as _;
-            let rgb = cloud.colors().map(|_| 3 + cloud.normals().map_or(0, |_| 3));
             for i in 0..n {
                 for (j, col) in columns.iter().enumerate() {
                     let bits = col.get(i).copied().unwrap_or(0);

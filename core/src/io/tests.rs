@@ -141,6 +141,20 @@ fn writing_replaces_atomically_and_failures_name_the_file() {
 }
 
 #[test]
+fn pcd_packed_colour_type_follows_pcl() {
+    let head = |f| {
+        let b = encode(&sample_cloud(), f);
+        let t = String::from_utf8_lossy(&b[..400]).into_owned();
+        t.lines()
+            .find(|l| l.starts_with("TYPE"))
+            .unwrap()
+            .to_string()
+    };
+    assert_eq!(head(WriteFormat::PcdAscii), "TYPE F F F F F F U F F");
+    assert_eq!(head(WriteFormat::Pcd), "TYPE F F F F F F F F F");
+}
+
+#[test]
 fn lzf_compressed_pcd_is_smaller_for_smooth_data() {
     let pts: Vec<Point3<f32>> = (0..10_000)
         .map(|i| Point3::new((i % 100) as f32, (i / 100) as f32, 0.0))
