@@ -5,6 +5,7 @@
 //! - [`curves`]: B-spline interpolation / approximation and arc-length resampling.
 //! - [`eval`]: evaluation against ground truth (Table 1, coverage, Hausdorff), curve CSV.
 //! - [`filters`]: voxel grid, crop box, statistical / radius outlier removal, RANSAC plane.
+//! - [`io`]: reading and writing point-cloud files.
 //! - [`merge`]: fan-in of clouds.
 //! - [`mls`]: `MlsSmooth`, moving-least-squares smoothing (PCL `MovingLeastSquares`).
 //! - [`normals`]: `PcaNormals`, covariance normals, surface variation and orientation.
@@ -15,6 +16,7 @@ pub mod calib;
 pub mod curves;
 pub mod eval;
 pub mod filters;
+pub mod io;
 pub mod merge;
 pub mod mls;
 pub mod normals;

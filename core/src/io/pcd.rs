@@ -14,7 +14,7 @@ use rayon::prelude::*;
 
 use super::layout::{Layout, Num, Rec, Role, Sink};
 use super::lzf;
-use super::ply::{packed_from_text, put};
+use super::ply::packed_from_text;
 use super::text::{self, fault, number, show, tokens};
 use super::{At, Fault, NonFinite, Parsed, ReadOptions, non_finite_fault};
 use crate::cloud::PointCloud;
@@ -443,41 +443,36 @@ fn decode(
         .filter(|(_, _, _, r)| *r != Role::Skip)
         .filter_map(|(o, s, f, r)| Some((*o, *s, f.num()?, *r)))
         .collect();
-    let parts: Vec<Result<Sink, Fault>> = (0..n.div_ceil(CHUNK))
+    let mut sink = Sink::zeroed(layout, n, opts.scale);
+    let done: Vec<Result<(), Fault>> = sink
+        .views(CHUNK)
         .into_par_iter()
-        .map(|c| {
-            let (lo, hi) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
-            let mut sink = Sink::new(layout, hi - lo, opts.scale);
-            for i in lo..hi {
-                let mut rec = Rec::default();
-                for &(off, step, num, role) in &ops {
-                    let pos = off + i * step;
-                    put(&mut sink, &mut rec, role, num, data, pos, false).ok_or_else(|| {
+        .enumerate()
+        .map(|(c, mut view)| {
+            let lo = c * CHUNK;
+            for &(off, step, num, role) in &ops {
+                view.column(data, off + lo * step, step, num, role, false)
+                    .map_err(|k| {
                         Fault::new(
-                            At::Record(format!("point {i}")),
+                            At::Record(format!("point {}", lo + k)),
                             "point data",
                             "the end of the data",
                         )
                     })?;
-                }
-                if !sink.finish(&rec) && fail {
-                    let p = sink
-                        .points
-                        .last()
-                        .map(|p| [p.x as f64, p.y as f64, p.z as f64])
-                        .unwrap_or_default();
-                    let record = format!("point {i}");
-                    let at = match record_at(i) {
-                        Some(offset) => At::Byte { offset, record },
-                        None => At::Record(record),
-                    };
-                    return Err(non_finite_fault(at, p));
-                }
             }
-            Ok(sink)
+            if fail && let Some(k) = view.first_non_finite() {
+                let record = format!("point {}", lo + k);
+                let at = match record_at(lo + k) {
+                    Some(offset) => At::Byte { offset, record },
+                    None => At::Record(record),
+                };
+                return Err(non_finite_fault(at, view.point(k)));
+            }
+            Ok(())
         })
         .collect();
-    Sink::concat(parts)
+    done.into_iter().collect::<Result<(), Fault>>()?;
+    Ok(sink)
 }
 
 fn ascii(data: &[u8], h: &Header, layout: &Layout, opts: &ReadOptions) -> Result<Sink, Fault> {
@@ -568,8 +563,9 @@ fn ascii(data: &[u8], h: &Header, layout: &Layout, opts: &ReadOptions) -> Result
     Ok(sink)
 }
 
-/// PCD v0.7 of `cloud`: fields x y z, normal_x normal_y normal_z, rgb (PCL's packed float,
-/// alpha 255), then one float field per scalar.
+/// PCD v0.7 of `cloud`: fields x y z, normal_x normal_y normal_z, rgb (PCL's packed
+/// `0xFFRRGGBB`: a float in binary data, an unsigned integer in ascii), then one float field
+/// per scalar.
 pub(crate) fn write(cloud: &PointCloud, data: Data) -> Vec<u8> {
     let mut names: Vec<String> = vec!["x".into(), "y".into(), "z".into()];
     if cloud.normals().is_some() {
@@ -582,11 +578,23 @@ pub(crate) fn write(cloud: &PointCloud, data: Data) -> Vec<u8> {
     let k = names.len();
     let n = cloud.len();
     let rep = |s: &str| vec![s; k].join(" ");
+    // PCL's convention: the packed colour is a float in binary data; its ascii writer prints
+    // the bits as an integer and declares the field `U` (Open3D's ascii reader relies on that).
+    let rgb = cloud.colors().map(|_| 3 + cloud.normals().map_or(0, |_| 3));
+    let types: Vec<&str> = (0..k)
+        .map(|j| {
+            if Some(j) == rgb && data == Data::Ascii {
+                "U"
+            } else {
+                "F"
+            }
+        })
+        .collect();
     let header = format!(
         "# .PCD v0.7 - Point Cloud Data file format (written by seamflow)\nVERSION 0.7\nFIELDS {}\nSIZE {}\nTYPE {}\nCOUNT {}\nWIDTH {n}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}\nDATA {}\n",
         names.join(" "),
         rep("4"),
-        rep("F"),
+        types.join(" "),
         rep("1"),
         data.name()
     );
@@ -596,7 +604,6 @@ pub(crate) fn write(cloud: &PointCloud, data: Data) -> Vec<u8> {
     match data {
         Data::Ascii => {
             use std::io::Write as _;
-            let rgb = cloud.colors().map(|_| 3 + cloud.normals().map_or(0, |_| 3));
             for i in 0..n {
                 for (j, col) in columns.iter().enumerate() {
                     let bits = col.get(i).copied().unwrap_or(0);

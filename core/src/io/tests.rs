@@ -141,6 +141,20 @@ fn writing_replaces_atomically_and_failures_name_the_file() {
 }
 
 #[test]
+fn pcd_packed_colour_type_follows_pcl() {
+    let head = |f| {
+        let b = encode(&sample_cloud(), f);
+        let t = String::from_utf8_lossy(&b[..400]).into_owned();
+        t.lines()
+            .find(|l| l.starts_with("TYPE"))
+            .unwrap()
+            .to_string()
+    };
+    assert_eq!(head(WriteFormat::PcdAscii), "TYPE F F F F F F U F F");
+    assert_eq!(head(WriteFormat::Pcd), "TYPE F F F F F F F F F");
+}
+
+#[test]
 fn lzf_compressed_pcd_is_smaller_for_smooth_data() {
     let pts: Vec<Point3<f32>> = (0..10_000)
         .map(|i| Point3::new((i % 100) as f32, (i / 100) as f32, 0.0))
@@ -308,12 +322,31 @@ fn ply_elements_before_vertices_are_skipped_ascii_and_binary() {
     for v in [1.0f32, 2.0, 3.0, 4.0, 5.0, 6.0] {
         bin.extend_from_slice(&v.to_be_bytes());
     }
-    // The trailing `edge` element is never read: leave it out entirely.
+    // Without the trailing `edge` element the file is truncated.
+    let e = read(&put(d.path(), "cut.ply", &bin))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("`edge` records") && e.contains("truncated"),
+        "{e}"
+    );
+    bin.extend_from_slice(&9i32.to_be_bytes());
     let r = read(&put(d.path(), "b.ply", &bin)).unwrap();
     assert_eq!(
         r.cloud.points(),
         &[Point3::new(1.0, 2.0, 3.0), Point3::new(4.0, 5.0, 6.0)]
     );
+    // A stray byte at the end is tolerated and reported; one per vertex is a lying header.
+    bin.push(b'\n');
+    let r = read(&put(d.path(), "c.ply", &bin)).unwrap();
+    assert!(
+        r.ignored.iter().any(|s| s == "1 trailing bytes"),
+        "{:?}",
+        r.ignored
+    );
+    bin.push(b'\n');
+    let e = read(&put(d.path(), "d.ply", &bin)).unwrap_err().to_string();
+    assert!(e.contains("does not describe the data"), "{e}");
 }
 
 #[test]
