@@ -1,0 +1,975 @@
+//! `CylinderFit`: the main and the branch pipe from a cloud with (unoriented) normals, radii
+//! unknown.
+//!
+//! 1. RANSAC on points + normals. Two oriented samples (p₁, n₁), (p₂, n₂) on one cylinder
+//!    give its axis direction a = n₁ × n₂ (both normals are perpendicular to the axis); in the
+//!    plane normal to a the two normal lines meet at the axis, and their lengths from the
+//!    samples are the radius (the two-point-with-normals minimal sample of Schnabel, Wahl &
+//!    Klein 2007, "Efficient RANSAC for point-cloud shape detection"). Hypotheses are scored
+//!    with the MSAC truncated-quadratic loss (Torr & Zisserman 2000) over points whose normal
+//!    agrees with the radial direction, on a random subset; the best few are refined locally
+//!    (LO-RANSAC, Chum et al. 2003) and the one with most inliers wins.
+//! 2. Least squares: Gauss–Newton on the radial residuals ρᵢ − r (axis point 2 dof, direction
+//!    2 dof, radius), f64, iteratively reweighted with Tukey's biweight (c = 4.685 σ, σ from
+//!    the MAD), the inlier gate shrinking to 4 σ.
+//! 3. The largest cylinder first; its points are removed and the second is found the same way;
+//!    then each is refitted once on the points closer to it than to the other (so the corner
+//!    where the pipes meet does not bias either).
+//!
+//! Main = the larger radius. Tie-break when the radii differ by less than 2 %: the branch is the
+//! pipe whose points lie on one side of the other pipe's axis (it ends on the main pipe; the
+//! main pipe runs through under the branch). With radius hints, the assignment that matches
+//! the hints better wins. The branch axis is oriented out of the joint (away from the main
+//! pipe), the main axis so that it makes an acute angle with the branch axis (for a tee:
+//! largest world component positive); each axis point is the foot of the common perpendicular
+//! of the two axes. Deterministic for a given `seed` (own PRNG, ordered reductions).
+
+use std::sync::Arc;
+
+use nalgebra::{Point3, SMatrix, SVector, Unit, Vector3};
+use rayon::prelude::*;
+use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
+use seamflow_core::value::{Cylinder, Metrics, PipeModel, PortType, Value};
+use seamflow_core::{PointCloud, stage_params};
+
+use super::geometry::{axis_angle_deg, axis_distance, closest_params, perp_basis};
+use super::rng::SplitMix64;
+
+/// Axes closer than this are "parallel": two parallel pipes do not make a saddle joint.
+const MIN_AXIS_ANGLE_DEG: f64 = 5.0;
+/// Radii closer than this (relative) are a tie, broken by the one-sidedness test.
+const RADIUS_TIE: f64 = 0.02;
+/// Hypotheses from two normals closer than this are too ill-conditioned to try.
+const MIN_SAMPLE_ANGLE_DEG: f64 = 10.0;
+/// Tukey biweight constant (95 % efficiency at the Gaussian).
+const TUKEY_C: f64 = 4.685;
+/// Hypotheses refined locally per RANSAC run.
+const LOCAL_REFINE: usize = 6;
+
+/// Options of [`fit_pipes`] (the stage's parameters, in library form).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FitOptions {
+    /// RANSAC inlier band (mm); the refinement gate starts here and may grow to 2×.
+    pub eps: f64,
+    /// Largest angle between a point's normal and the radial direction for an inlier (deg).
+    pub normal_tolerance_deg: f64,
+    /// Hypotheses per RANSAC run.
+    pub iterations: usize,
+    pub seed: u64,
+    /// Random points that RANSAC draws from and refines on.
+    pub sample_points: usize,
+    /// Random points each hypothesis is scored on.
+    pub score_points: usize,
+    /// At most this many points (evenly strided) in the final least-squares fits.
+    pub refine_points: usize,
+    pub min_radius: f64,
+    pub max_radius: f64,
+    pub main_radius: Option<f64>,
+    pub branch_radius: Option<f64>,
+    /// Hinted radii are accepted within ± this (mm).
+    pub radius_tolerance: f64,
+    /// Fewest inliers (cloud points) for a pipe to count as found.
+    pub min_inliers: usize,
+}
+
+impl Default for FitOptions {
+    fn default() -> Self {
+        CylinderFit::default().options()
+    }
+}
+
+/// The result of [`fit_pipes`]: the two pipes and the indices of their inliers in the cloud.
+#[derive(Debug, Clone)]
+pub struct PipeFit {
+    pub model: PipeModel,
+    pub main_inliers: Vec<u32>,
+    pub branch_inliers: Vec<u32>,
+    /// Things the caller should tell the user (hint mismatch, tie-break used, ...).
+    pub notes: Vec<String>,
+}
+
+/// Why no pair of pipes could be fitted.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FitError {
+    #[error("the cloud has no normals: CylinderFit needs them (add a normals stage before it)")]
+    NoNormals,
+    #[error(
+        "too few usable points ({found} with finite position and normal; need at least {need})"
+    )]
+    TooFewPoints { found: usize, need: usize },
+    #[error(
+        "no cylinder found among {points} points (best hypothesis: {best} inliers, need {need}); \
+         a plane or noise has none — is this a pipe joint, and are min_radius/max_radius \
+         ({min_r} / {max_r} mm) and the radius hints right?"
+    )]
+    NoCylinder {
+        points: usize,
+        best: usize,
+        need: usize,
+        min_r: f64,
+        max_r: f64,
+    },
+    #[error(
+        "found only one pipe (radius {radius:.2} mm, {inliers} inliers): no second cylinder with \
+         at least {need} inliers among the {remaining} remaining points — is the branch visible?"
+    )]
+    OnlyOnePipe {
+        radius: f64,
+        inliers: usize,
+        remaining: usize,
+        need: usize,
+    },
+    #[error(
+        "the two cylinders are parallel (axes {angle:.2}° apart; radii {r1:.2} and {r2:.2} mm): \
+         not a branch on a main pipe"
+    )]
+    Parallel { angle: f64, r1: f64, r2: f64 },
+}
+
+/// A cylinder while it is being fitted: axis through `c` along unit `a`, radius `r`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Cyl {
+    c: Point3<f64>,
+    a: Vector3<f64>,
+    r: f64,
+}
+
+impl Cyl {
+    /// (signed distance, outward radial unit vector, axial coordinate).
+    #[inline]
+    fn eval(&self, p: &Point3<f64>) -> (f64, Vector3<f64>, f64) {
+        let d = p - self.c;
+        let t = d.dot(&self.a);
+        let w = d - self.a * t;
+        let rho = w.norm();
+        let e = if rho > 1e-12 {
+            w / rho
+        } else {
+            Vector3::zeros()
+        };
+        (rho - self.r, e, t)
+    }
+
+    #[inline]
+    fn dist(&self, p: &Point3<f64>) -> f64 {
+        let d = p - self.c;
+        (d - self.a * d.dot(&self.a)).norm() - self.r
+    }
+
+    fn to_cylinder(self, rmse: f64, inliers: usize) -> Cylinder {
+        Cylinder {
+            point: self.c,
+            axis: Unit::new_normalize(self.a),
+            radius: self.r,
+            rmse,
+            inliers,
+        }
+    }
+}
+
+/// The usable points of the cloud, with f64 access.
+struct Data<'a> {
+    pts: &'a [Point3<f32>],
+    nrm: &'a [Vector3<f32>],
+    cos_tol: f64,
+}
+
+impl Data<'_> {
+    #[inline]
+    fn p(&self, i: u32) -> Point3<f64> {
+        self.pts[i as usize].cast::<f64>()
+    }
+    #[inline]
+    fn n(&self, i: u32) -> Vector3<f64> {
+        self.nrm[i as usize].cast::<f64>()
+    }
+    /// Whether the (unoriented) normal of point `i` is within tolerance of radial `e`.
+    #[inline]
+    fn normal_ok(&self, i: u32, e: &Vector3<f64>) -> bool {
+        let n = self.n(i);
+        n.dot(e).abs() >= self.cos_tol * n.norm()
+    }
+}
+
+/// A cylinder from two points with normals (see the module doc), or `None` when the sample is
+/// degenerate or inconsistent.
+fn hypothesis(
+    p1: &Point3<f64>,
+    n1: &Vector3<f64>,
+    p2: &Point3<f64>,
+    n2: &Vector3<f64>,
+    eps: f64,
+) -> Option<Cyl> {
+    let n1 = n1.try_normalize(1e-12)?;
+    let n2 = n2.try_normalize(1e-12)?;
+    let a = n1.cross(&n2);
+    let s = a.norm();
+    if s < MIN_SAMPLE_ANGLE_DEG.to_radians().sin() {
+        return None;
+    }
+    let a = a / s;
+    let (u, v) = perp_basis(&a);
+    // 2-D lines s·n1' (through the origin = p1) and q' + t·n2' in the (u, v) plane
+    let q = p2 - p1;
+    let (qx, qy) = (q.dot(&u), q.dot(&v));
+    let (ax, ay) = (n1.dot(&u), n1.dot(&v));
+    let (bx, by) = (n2.dot(&u), n2.dot(&v));
+    // s·(ax, ay) − t·(bx, by) = (qx, qy)
+    let det = -ax * by + bx * ay;
+    if det.abs() < 1e-9 {
+        return None;
+    }
+    let sp = (-qx * by + bx * qy) / det;
+    let tp = (ax * qy - ay * qx) / det;
+    let (r1, r2) = (sp.abs(), tp.abs());
+    let r = 0.5 * (r1 + r2);
+    if (r1 - r2).abs() > 2.0 * eps + 0.1 * r {
+        return None;
+    }
+    let c = p1 + n1 * sp;
+    Some(Cyl { c, a, r })
+}
+
+/// Which radii a RANSAC run may accept, and which axes it must avoid.
+struct Accept {
+    windows: Vec<(f64, f64)>,
+    avoid_axis: Option<Vector3<f64>>,
+}
+
+impl Accept {
+    fn ok(&self, c: &Cyl) -> bool {
+        self.windows.iter().any(|&(lo, hi)| c.r >= lo && c.r <= hi)
+            && self
+                .avoid_axis
+                .is_none_or(|ax| axis_angle_deg(&ax, &c.a) >= MIN_AXIS_ANGLE_DEG)
+    }
+}
+
+/// MSAC score of `c` over `set`: Σ max(0, 1 − (d/eps)²) over normal-compatible points.
+fn msac(data: &Data, set: &[u32], c: &Cyl, eps: f64) -> f64 {
+    let inv = 1.0 / (eps * eps);
+    set.iter()
+        .map(|&i| {
+            let (d, e, _) = c.eval(&data.p(i));
+            if d.abs() < eps && data.normal_ok(i, &e) {
+                1.0 - d * d * inv
+            } else {
+                0.0
+            }
+        })
+        .sum()
+}
+
+fn count_inliers(data: &Data, set: &[u32], c: &Cyl, band: f64) -> usize {
+    set.par_chunks(4096)
+        .map(|ch| {
+            ch.iter()
+                .filter(|&&i| {
+                    let (d, e, _) = c.eval(&data.p(i));
+                    d.abs() < band && data.normal_ok(i, &e)
+                })
+                .count()
+        })
+        .sum()
+}
+
+/// One RANSAC run over `cand`; returns the locally refined best cylinder, its inlier count on
+/// `cand` and the largest count seen (for error messages).
+fn ransac(
+    data: &Data,
+    cand: &[u32],
+    opts: &FitOptions,
+    rng: &mut SplitMix64,
+    accept: &Accept,
+) -> Option<(Cyl, usize)> {
+    if cand.len() < 2 {
+        return None;
+    }
+    let score_set: Vec<u32> = rng
+        .sample_indices(cand.len(), opts.score_points)
+        .into_iter()
+        .map(|k| cand[k])
+        .collect();
+    let mut hyps = Vec::with_capacity(opts.iterations);
+    let mut attempts = 0;
+    while hyps.len() < opts.iterations && attempts < opts.iterations * 20 {
+        attempts += 1;
+        let i = cand[rng.below(cand.len())];
+        let j = cand[rng.below(cand.len())];
+        if i == j {
+            continue;
+        }
+        if let Some(h) = hypothesis(&data.p(i), &data.n(i), &data.p(j), &data.n(j), opts.eps)
+            && accept.ok(&h)
+        {
+            hyps.push(h);
+        }
+    }
+    if hyps.is_empty() {
+        return None;
+    }
+    let scores: Vec<f64> = hyps
+        .par_iter()
+        .map(|h| msac(data, &score_set, h, opts.eps))
+        .collect();
+    let mut order: Vec<usize> = (0..hyps.len()).collect();
+    order.sort_by(|&x, &y| scores[y].total_cmp(&scores[x]).then(x.cmp(&y)));
+    let mut best: Option<(Cyl, usize)> = None;
+    for &k in order.iter().take(LOCAL_REFINE) {
+        if scores[k] <= 0.0 {
+            break;
+        }
+        let Some(fit) = refine(data, cand, hyps[k], opts, None, 8) else {
+            continue;
+        };
+        if !accept.ok(&fit.cyl) {
+            continue;
+        }
+        let n = count_inliers(data, cand, &fit.cyl, opts.eps);
+        if best.as_ref().is_none_or(|b| n > b.1) {
+            best = Some((fit.cyl, n));
+        }
+    }
+    best
+}
+
+/// A refined cylinder with its robust residual scale and final gate.
+#[derive(Debug, Clone, Copy)]
+struct Refined {
+    cyl: Cyl,
+    sigma: f64,
+    gate: f64,
+}
+
+/// Per-chunk sums of the Gauss–Newton normal equations.
+#[derive(Clone, Copy)]
+struct Acc {
+    h: SMatrix<f64, 5, 5>,
+    g: SVector<f64, 5>,
+    sw: f64,
+    swp: Vector3<f64>,
+    n: usize,
+}
+
+impl Default for Acc {
+    fn default() -> Self {
+        Self {
+            h: SMatrix::zeros(),
+            g: SVector::zeros(),
+            sw: 0.0,
+            swp: Vector3::zeros(),
+            n: 0,
+        }
+    }
+}
+
+/// Robust Gauss–Newton fit of `init` to the points of `idx` (see the module doc). With
+/// `other`, a point counts only if it is closer to this cylinder than to `other`.
+fn refine(
+    data: &Data,
+    idx: &[u32],
+    init: Cyl,
+    opts: &FitOptions,
+    other: Option<&Cyl>,
+    iterations: usize,
+) -> Option<Refined> {
+    let mut cyl = init;
+    let mut gate = opts.eps;
+    let mut sigma = opts.eps / 2.0;
+    let min_sigma = 1e-4;
+    for _ in 0..iterations {
+        let (u, v) = perp_basis(&cyl.a);
+        let c_tukey = TUKEY_C * sigma;
+        let parts: Vec<(Acc, Vec<f64>)> = idx
+            .par_chunks(4096)
+            .map(|ch| {
+                let mut acc = Acc::default();
+                let mut abs = Vec::with_capacity(ch.len());
+                for &i in ch {
+                    let p = data.p(i);
+                    let (f, e, t) = cyl.eval(&p);
+                    if f.abs() >= gate || !data.normal_ok(i, &e) {
+                        continue;
+                    }
+                    if let Some(o) = other
+                        && o.dist(&p).abs() <= f.abs()
+                    {
+                        continue;
+                    }
+                    abs.push(f.abs());
+                    let x = f / c_tukey;
+                    if x.abs() >= 1.0 {
+                        continue;
+                    }
+                    let w = (1.0 - x * x).powi(2);
+                    let (eu, ev) = (e.dot(&u), e.dot(&v));
+                    let j = SVector::<f64, 5>::new(-eu, -ev, -t * eu, -t * ev, -1.0);
+                    acc.h += j * j.transpose() * w;
+                    acc.g += j * (w * f);
+                    acc.sw += w;
+                    acc.swp += p.coords * w;
+                    acc.n += 1;
+                }
+                (acc, abs)
+            })
+            .collect();
+        let mut acc = Acc::default();
+        let mut abs = Vec::new();
+        for (a, v) in parts {
+            acc.h += a.h;
+            acc.g += a.g;
+            acc.sw += a.sw;
+            acc.swp += a.swp;
+            acc.n += a.n;
+            abs.extend(v);
+        }
+        if acc.n < 10 || abs.len() < 10 {
+            return None;
+        }
+        // new robust scale and gate for the next iteration
+        let mid = abs.len() / 2;
+        let (_, med, _) = abs.select_nth_unstable_by(mid, f64::total_cmp);
+        sigma = (1.4826 * *med).max(min_sigma);
+        let new_gate = (4.0 * sigma).clamp(0.05, 2.0 * opts.eps);
+        // Levenberg damping, tiny: the problem is well-posed once a few hundred points agree
+        let mut h = acc.h;
+        for k in 0..5 {
+            h[(k, k)] += 1e-9 * h[(k, k)].max(1e-12);
+        }
+        let step = h.cholesky()?.solve(&(-acc.g));
+        if !step.iter().all(|s| s.is_finite()) {
+            return None;
+        }
+        let c = cyl.c + u * step[0] + v * step[1];
+        let a = (cyl.a + u * step[2] + v * step[3]).normalize();
+        let r = cyl.r + step[4];
+        // keep the axis point at the inliers' centroid (decouples direction from position)
+        let m = Point3::from(acc.swp / acc.sw);
+        let c = c + a * (m - c).dot(&a);
+        let moved = step.norm();
+        cyl = Cyl { c, a, r };
+        if !(r.is_finite() && r > 0.0) {
+            return None;
+        }
+        let gate_settled = (new_gate - gate).abs() < 1e-3 * gate;
+        gate = new_gate;
+        if moved < 1e-10 && gate_settled {
+            break;
+        }
+    }
+    Some(Refined { cyl, sigma, gate })
+}
+
+/// Indices of `idx` that are inliers of `c` (gate, normal, closer to `c` than `other`), and
+/// their RMS residual.
+fn final_inliers(data: &Data, idx: &[u32], c: &Cyl, gate: f64, other: &Cyl) -> (Vec<u32>, f64) {
+    let parts: Vec<(Vec<u32>, f64)> = idx
+        .par_chunks(4096)
+        .map(|ch| {
+            let mut keep = Vec::new();
+            let mut ss = 0.0;
+            for &i in ch {
+                let p = data.p(i);
+                let (f, e, _) = c.eval(&p);
+                if f.abs() < gate && data.normal_ok(i, &e) && other.dist(&p).abs() > f.abs() {
+                    keep.push(i);
+                    ss += f * f;
+                }
+            }
+            (keep, ss)
+        })
+        .collect();
+    let mut keep = Vec::new();
+    let mut ss = 0.0;
+    for (k, s) in parts {
+        keep.extend(k);
+        ss += s;
+    }
+    let rmse = if keep.is_empty() {
+        0.0
+    } else {
+        (ss / keep.len() as f64).sqrt()
+    };
+    (keep, rmse)
+}
+
+/// Every `len / max`-th element, so that at most `max` remain (deterministic, spatially
+/// unbiased for scanner-ordered clouds).
+fn stride(idx: &[u32], max: usize) -> Vec<u32> {
+    if idx.len() <= max || max == 0 {
+        return idx.to_vec();
+    }
+    let step = idx.len() as f64 / max as f64;
+    (0..max).map(|k| idx[(k as f64 * step) as usize]).collect()
+}
+
+/// Fraction by which the points of `idx` lie on one side (along `c`'s axis) of the foot of
+/// the common perpendicular with `other`'s axis: 1 = all on one side, 0 = balanced. Also
+/// returns the sign of the majority.
+fn one_sidedness(data: &Data, idx: &[u32], c: &Cyl, other: &Cyl) -> (f64, f64) {
+    let Some((s, _)) = closest_params(&c.c, &c.a, &other.c, &other.a) else {
+        return (0.0, 1.0);
+    };
+    let foot = c.c + c.a * s;
+    let (pos, neg) = idx.iter().fold((0usize, 0usize), |(p, n), &i| {
+        if (data.p(i) - foot).dot(&c.a) > 0.0 {
+            (p + 1, n)
+        } else {
+            (p, n + 1)
+        }
+    });
+    let n = (pos + neg).max(1) as f64;
+    let sign = if pos >= neg { 1.0 } else { -1.0 };
+    ((pos as f64 - neg as f64).abs() / n, sign)
+}
+
+/// Fit the main and the branch pipe to `cloud` (module doc for the method).
+pub fn fit_pipes(cloud: &PointCloud, opts: &FitOptions) -> Result<PipeFit, FitError> {
+    let nrm = cloud.normals().ok_or(FitError::NoNormals)?;
+    let data = Data {
+        pts: cloud.points(),
+        nrm,
+        cos_tol: opts.normal_tolerance_deg.to_radians().cos(),
+    };
+    let valid: Vec<u32> = (0..cloud.len() as u32)
+        .filter(|&i| {
+            let p = data.pts[i as usize];
+            let n = data.nrm[i as usize];
+            p.iter().all(|c| c.is_finite())
+                && n.iter().all(|c| c.is_finite())
+                && n.norm_squared() > 0.25
+        })
+        .collect();
+    let need = (2 * opts.min_inliers).max(20);
+    if valid.len() < need {
+        return Err(FitError::TooFewPoints {
+            found: valid.len(),
+            need,
+        });
+    }
+    let mut notes = Vec::new();
+    let mut rng = SplitMix64::new(opts.seed);
+    let sample: Vec<u32> = rng
+        .sample_indices(valid.len(), opts.sample_points)
+        .into_iter()
+        .map(|k| valid[k])
+        .collect();
+    // minimum inliers in the sample, scaled from the cloud-level `min_inliers`
+    let frac = sample.len() as f64 / valid.len() as f64;
+    let need_sample = ((opts.min_inliers as f64 * frac).ceil() as usize).max(10);
+    let refine_set = stride(&valid, opts.refine_points);
+
+    let hint = |h: Option<f64>| h.filter(|&r| r > 0.0);
+    let (hm, hb) = (hint(opts.main_radius), hint(opts.branch_radius));
+    let tol = opts.radius_tolerance;
+    let any = (opts.min_radius, opts.max_radius);
+    let window = |r: f64| {
+        (
+            (r - tol).max(opts.min_radius),
+            (r + tol).min(opts.max_radius),
+        )
+    };
+    let first_windows = match (hm, hb) {
+        (Some(a), Some(b)) => vec![window(a), window(b)],
+        _ => vec![any],
+    };
+
+    // --- first cylinder
+    let accept1 = Accept {
+        windows: first_windows,
+        avoid_axis: None,
+    };
+    let (c1, n1) =
+        ransac(&data, &sample, opts, &mut rng, &accept1).ok_or(FitError::NoCylinder {
+            points: valid.len(),
+            best: 0,
+            need: need_sample,
+            min_r: opts.min_radius,
+            max_r: opts.max_radius,
+        })?;
+    if n1 < need_sample {
+        return Err(FitError::NoCylinder {
+            points: valid.len(),
+            best: n1,
+            need: need_sample,
+            min_r: opts.min_radius,
+            max_r: opts.max_radius,
+        });
+    }
+    let f1 = refine(&data, &refine_set, c1, opts, None, 20).unwrap_or(Refined {
+        cyl: c1,
+        sigma: opts.eps / 2.0,
+        gate: opts.eps,
+    });
+
+    // --- second cylinder, on what the first does not explain
+    let band = (5.0 * f1.sigma).max(opts.eps);
+    let remaining: Vec<u32> = sample
+        .iter()
+        .copied()
+        .filter(|&i| f1.cyl.dist(&data.p(i)).abs() >= band)
+        .collect();
+    let near = |r: f64, h: f64| (r - h).abs() <= tol;
+    let second_windows = match (hm, hb) {
+        (Some(a), Some(b)) => {
+            if (f1.cyl.r - a).abs() <= (f1.cyl.r - b).abs() {
+                vec![window(b)]
+            } else {
+                vec![window(a)]
+            }
+        }
+        (Some(h), None) | (None, Some(h)) if !near(f1.cyl.r, h) => vec![window(h)],
+        _ => vec![any],
+    };
+    let accept2 = Accept {
+        windows: second_windows,
+        avoid_axis: Some(f1.cyl.a),
+    };
+    let main_count = || {
+        final_inliers(&data, &valid, &f1.cyl, f1.gate, &f1.cyl)
+            .0
+            .len()
+    };
+    let only_one = |remaining: usize| FitError::OnlyOnePipe {
+        radius: f1.cyl.r,
+        inliers: main_count(),
+        remaining,
+        need: opts.min_inliers,
+    };
+    let Some((c2, n2)) = ransac(&data, &remaining, opts, &mut rng, &accept2) else {
+        return Err(only_one(remaining.len()));
+    };
+    if n2 < need_sample {
+        return Err(only_one(remaining.len()));
+    }
+    let f2 = refine(&data, &refine_set, c2, opts, Some(&f1.cyl), 20).unwrap_or(Refined {
+        cyl: c2,
+        sigma: opts.eps / 2.0,
+        gate: opts.eps,
+    });
+    // --- one alternation: each pipe on the points closer to it than to the other
+    let f1 = refine(&data, &refine_set, f1.cyl, opts, Some(&f2.cyl), 20).unwrap_or(f1);
+    let f2 = refine(&data, &refine_set, f2.cyl, opts, Some(&f1.cyl), 20).unwrap_or(f2);
+    let angle = axis_angle_deg(&f1.cyl.a, &f2.cyl.a);
+    if angle < MIN_AXIS_ANGLE_DEG {
+        return Err(FitError::Parallel {
+            angle,
+            r1: f1.cyl.r,
+            r2: f2.cyl.r,
+        });
+    }
+    let (in1, rmse1) = final_inliers(&data, &valid, &f1.cyl, f1.gate, &f2.cyl);
+    let (in2, rmse2) = final_inliers(&data, &valid, &f2.cyl, f2.gate, &f1.cyl);
+    if in1.len().min(in2.len()) < opts.min_inliers {
+        let (big, small) = if in1.len() >= in2.len() {
+            (&f1, in2.len())
+        } else {
+            (&f2, in1.len())
+        };
+        return Err(FitError::OnlyOnePipe {
+            radius: big.cyl.r,
+            inliers: in1.len().max(in2.len()),
+            remaining: small,
+            need: opts.min_inliers,
+        });
+    }
+
+    // --- which is the main pipe
+    let first_is_main = match (hm, hb) {
+        (None, None) => {
+            let rel = (f1.cyl.r - f2.cyl.r).abs() / f1.cyl.r.max(f2.cyl.r);
+            if rel >= RADIUS_TIE {
+                f1.cyl.r > f2.cyl.r
+            } else {
+                let (s1, _) = one_sidedness(&data, &stride(&in1, 20_000), &f1.cyl, &f2.cyl);
+                let (s2, _) = one_sidedness(&data, &stride(&in2, 20_000), &f2.cyl, &f1.cyl);
+                notes.push(format!(
+                    "radii {:.2} and {:.2} mm within {:.0} %: main pipe chosen as the one the \
+                     other ends on (one-sidedness {:.2} vs {:.2})",
+                    f1.cyl.r,
+                    f2.cyl.r,
+                    RADIUS_TIE * 100.0,
+                    s1,
+                    s2
+                ));
+                s1 <= s2
+            }
+        }
+        _ => {
+            let cost = |m: f64, b: f64| {
+                hm.map_or(0.0, |h| (m - h).abs()) + hb.map_or(0.0, |h| (b - h).abs())
+            };
+            cost(f1.cyl.r, f2.cyl.r) <= cost(f2.cyl.r, f1.cyl.r)
+        }
+    };
+    let ((fm, inm, rm), (fb, inb, rb)) = if first_is_main {
+        ((f1, in1, rmse1), (f2, in2, rmse2))
+    } else {
+        ((f2, in2, rmse2), (f1, in1, rmse1))
+    };
+    for (name, h, r) in [("main", hm, fm.cyl.r), ("branch", hb, fb.cyl.r)] {
+        if let Some(h) = h
+            && (r - h).abs() > tol
+        {
+            notes.push(format!(
+                "{name} radius {r:.3} mm is outside the hint {h:.3} ± {tol:.3} mm"
+            ));
+        }
+    }
+
+    // --- orientation and canonical axis points
+    let (mut cm, mut cb) = (fm.cyl, fb.cyl);
+    let (_, sign) = one_sidedness(&data, &stride(&inb, 20_000), &cb, &cm);
+    cb.a *= sign;
+    let dot = cm.a.dot(&cb.a);
+    if dot.abs() > 1f64.to_radians().sin() {
+        cm.a *= dot.signum();
+    } else {
+        let k = cm.a.iamax();
+        if cm.a[k] < 0.0 {
+            cm.a = -cm.a;
+        }
+    }
+    if let Some((s, t)) = closest_params(&cm.c, &cm.a, &cb.c, &cb.a) {
+        cm.c += cm.a * s;
+        cb.c += cb.a * t;
+    }
+    let model = PipeModel {
+        main: cm.to_cylinder(rm, inm.len()),
+        branch: cb.to_cylinder(rb, inb.len()),
+    };
+    Ok(PipeFit {
+        model,
+        main_inliers: inm,
+        branch_inliers: inb,
+        notes,
+    })
+}
+
+stage_params! {
+    /// Fit the main and the branch pipe without being told their radii: RANSAC on points +
+    /// normals (two-sample cylinder hypotheses, Schnabel et al. 2007), then robust
+    /// Gauss–Newton on the radial residuals; largest pipe first, then the second on the rest.
+    /// Main = larger radius; the branch axis points out of the joint.
+    pub struct CylinderFit {
+        /// Nominal main-pipe outer radius, if known (absent or 0: unknown).
+        main_radius: Option<f64> = None, unit "mm",
+        /// Nominal branch-pipe outer radius, if known (absent or 0: unknown).
+        branch_radius: Option<f64> = None, unit "mm",
+        /// Hinted radii are accepted within ± this.
+        radius_tolerance: f64 = 2.0, unit "mm",
+        /// Smallest radius considered.
+        min_radius: f64 = 2.0, unit "mm",
+        /// Largest radius considered (keeps planes and table remnants out).
+        max_radius: f64 = 400.0, unit "mm",
+        /// RANSAC inlier band around a hypothesis surface.
+        eps: f64 = 1.0, unit "mm",
+        /// Largest angle between a point's normal and the cylinder's radial direction.
+        normal_tolerance: f64 = 20.0, unit "deg",
+        /// Hypotheses per RANSAC run.
+        iterations: usize = 400, unit "",
+        /// Random points RANSAC samples from and refines locally on.
+        sample_points: usize = 30000, unit "",
+        /// Random points each hypothesis is scored on.
+        score_points: usize = 3000, unit "",
+        /// At most this many points (strided) in the final least-squares fits.
+        refine_points: usize = 150000, unit "",
+        /// Fewest inlier points for a pipe to count as found.
+        min_inliers: usize = 200, unit "",
+        /// PRNG seed (the same seed gives the same fit).
+        seed: u64 = 1, unit "",
+    }
+}
+
+impl CylinderFit {
+    /// The parameters as [`FitOptions`].
+    pub fn options(&self) -> FitOptions {
+        FitOptions {
+            eps: self.eps,
+            normal_tolerance_deg: self.normal_tolerance,
+            iterations: self.iterations,
+            seed: self.seed,
+            sample_points: self.sample_points,
+            score_points: self.score_points,
+            refine_points: self.refine_points,
+            min_radius: self.min_radius,
+            max_radius: self.max_radius,
+            main_radius: self.main_radius,
+            branch_radius: self.branch_radius,
+            radius_tolerance: self.radius_tolerance,
+            min_inliers: self.min_inliers,
+        }
+    }
+}
+
+fn positive(name: &str, v: f64, unit: &str) -> Result<(), String> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(format!("{name} must be > 0 {unit}, got {v}"))
+    }
+}
+
+#[typetag::deserialize]
+impl Stage for CylinderFit {
+    fn inputs(&self) -> Vec<PortSpec> {
+        vec![PortSpec::cloud(
+            "cloud",
+            "both pipes, with normals (unoriented PCA normals are fine), table removed",
+        )]
+    }
+    fn outputs(&self) -> Vec<PortSpec> {
+        vec![
+            PortSpec::new("pipes", PortType::Cylinders, "main and branch cylinder"),
+            PortSpec::cloud("main", "inliers of the main pipe"),
+            PortSpec::cloud("branch", "inliers of the branch pipe"),
+            PortSpec::new(
+                "metrics",
+                PortType::Metrics,
+                "radii, axis angle and offset, RMSE",
+            ),
+        ]
+    }
+    fn validate(&self) -> Result<(), String> {
+        positive("eps", self.eps, "mm")?;
+        positive("radius_tolerance", self.radius_tolerance, "mm")?;
+        positive("min_radius", self.min_radius, "mm")?;
+        positive("max_radius", self.max_radius, "mm")?;
+        if self.max_radius <= self.min_radius {
+            return Err(format!(
+                "max_radius ({}) must exceed min_radius ({}) mm",
+                self.max_radius, self.min_radius
+            ));
+        }
+        if !(self.normal_tolerance > 0.0 && self.normal_tolerance <= 90.0) {
+            return Err(format!(
+                "normal_tolerance must be in (0, 90] deg, got {}",
+                self.normal_tolerance
+            ));
+        }
+        for (name, v) in [
+            ("iterations", self.iterations),
+            ("sample_points", self.sample_points),
+            ("score_points", self.score_points),
+            ("refine_points", self.refine_points),
+        ] {
+            if v == 0 {
+                return Err(format!("{name} must be > 0"));
+            }
+        }
+        for (name, h) in [
+            ("main_radius", self.main_radius),
+            ("branch_radius", self.branch_radius),
+        ] {
+            if let Some(r) = h
+                && (!r.is_finite() || r < 0.0)
+            {
+                return Err(format!(
+                    "{name} must be a radius ≥ 0 mm (0: unknown), got {r}"
+                ));
+            }
+        }
+        Ok(())
+    }
+    fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
+        let cloud = inputs.nonempty_cloud("cloud")?;
+        let fit = fit_pipes(cloud, &self.options()).map_err(|e| match e {
+            FitError::NoNormals => StageError::Input {
+                port: "cloud".into(),
+                msg: e.to_string(),
+            },
+            other => StageError::failed(other.to_string()),
+        })?;
+        for n in &fit.notes {
+            ctx.warn(n.clone());
+        }
+        let m = &fit.model;
+        let mut metrics = Metrics::default();
+        let angle = axis_angle_deg(&m.main.axis, &m.branch.axis);
+        let offset = axis_distance(m);
+        for (k, v, u) in [
+            ("main_radius", m.main.radius, "mm"),
+            ("branch_radius", m.branch.radius, "mm"),
+            ("axis_angle", angle, "deg"),
+            ("axis_offset", offset, "mm"),
+            ("main_rmse", m.main.rmse, "mm"),
+            ("branch_rmse", m.branch.rmse, "mm"),
+            ("main_inliers", m.main.inliers as f64, ""),
+            ("branch_inliers", m.branch.inliers as f64, ""),
+        ] {
+            metrics.insert(k, v, u);
+            ctx.metric(k, v, u);
+        }
+        Ok(Outputs::new()
+            .with("pipes", Value::Cylinders(Arc::new(fit.model.clone())))
+            .with(
+                "main",
+                Value::Cloud(Arc::new(cloud.select(&fit.main_inliers))),
+            )
+            .with(
+                "branch",
+                Value::Cloud(Arc::new(cloud.select(&fit.branch_inliers))),
+            )
+            .with("metrics", Value::Metrics(Arc::new(metrics))))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use seamflow_core::registry::Registry;
+
+    use super::super::testutil::{Joint, axis_err_deg, scan};
+    use super::*;
+
+    fn check(j: &Joint, sigma: f64, seed: u64) -> PipeFit {
+        let s = scan(j, 1.5, sigma, 0.01, seed);
+        let fit = fit_pipes(&s.cloud, &FitOptions::default()).unwrap();
+        let m = &fit.model;
+        let (dr, dbr) = (
+            (m.main.radius - s.exact.main.radius).abs(),
+            (m.branch.radius - s.exact.branch.radius).abs(),
+        );
+        let (am, ab) = (
+            axis_err_deg(&m.main.axis, &s.exact.main.axis),
+            axis_err_deg(&m.branch.axis, &s.exact.branch.axis),
+        );
+        eprintln!(
+            "{j:?} σ {sigma}: ΔR {dr:.4} Δr {dbr:.4} mm, axes {am:.4}° {ab:.4}°, rmse {:.3}/{:.3}, inliers {}/{}",
+            m.main.rmse, m.branch.rmse, m.main.inliers, m.branch.inliers
+        );
+        assert!(dr < 0.05 && dbr < 0.05, "radius errors {dr} {dbr}");
+        assert!(am < 0.1 && ab < 0.1, "axis errors {am}° {ab}°");
+        // branch axis points out of the joint, away from the main axis
+        assert!(m.branch.axis.dot(&s.exact.branch.axis) > 0.0);
+        // canonical axis points: feet of the common perpendicular
+        let off = axis_distance(m);
+        assert!((off - j.offset.abs()).abs() < 0.1, "offset {off}");
+        fit
+    }
+
+    #[test]
+    fn tee() {
+        check(&Joint::tee(40.0, 20.0), 0.1, 1);
+    }
+
+    #[test]
+    fn lateral_45() {
+        let mut j = Joint::tee(40.0, 20.0);
+        j.angle_deg = 45.0;
+        j.main_half_len = 90.0;
+        check(&j, 0.1, 2);
+    }
+
+    #[test]
+    fn eccentric_nozzle() {
+        let mut j = Joint::tee(40.0, 15.0);
+        j.offset = 18.0;
+        check(&j, 0.1, 3);
+    }
+
+    #[test]
+    fn small_and_near_equal_branches() {
+        check(&Joint::tee(40.0, 12.0), 0.1, 4);
+        check(&Joint::tee(40.0, 38.0), 0.1, 5);
+    }
+}

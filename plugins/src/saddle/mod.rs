@@ -1,0 +1,26 @@
+//! The saddle joint as a model: two fitted cylinders, their analytic intersection, and the
+//! data-driven refinement of that intersection (METHOD.md §0, §5, §11; issue 4's
+//! `graphs/saddle.ron`).
+//!
+//! - [`cylinder_fit`]: `CylinderFit`, RANSAC on points + normals and robust Gauss–Newton
+//!   refinement of the main and the branch pipe, radii unknown.
+//! - [`intersection`]: `CylinderIntersection`, the seam of two exact cylinders, closed form
+//!   per angle around the branch axis.
+//! - [`refine`]: `SeamRefine`, the hybrid: the model as prior, local surface offsets measured
+//!   on both sides of the seam as the refinement, with a consistency check along the loop.
+//!
+//! Shared pieces: [`geometry`] (f64 cylinder helpers, the two-surface Newton solve) and
+//! [`rng`] (a small deterministic PRNG, so that a `seed` reproduces a run on every platform).
+
+pub mod cylinder_fit;
+pub mod geometry;
+pub mod intersection;
+// pub mod refine;
+pub mod rng;
+
+#[cfg(test)]
+pub(crate) mod testutil;
+
+pub use cylinder_fit::{CylinderFit, FitOptions, PipeFit, fit_pipes};
+pub use intersection::{CylinderIntersection, intersect_pipes};
+// pub use refine::{RefineOptions, RefineResult, SeamRefine, refine_seam};
