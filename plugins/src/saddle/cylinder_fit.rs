@@ -918,6 +918,7 @@ impl Stage for CylinderFit {
 mod tests {
     use seamflow_core::registry::Registry;
 
+    use super::super::rng::SplitMix64;
     use super::super::testutil::{Joint, axis_err_deg, scan};
     use super::*;
 
@@ -965,6 +966,92 @@ mod tests {
         let mut j = Joint::tee(40.0, 15.0);
         j.offset = 18.0;
         check(&j, 0.1, 3);
+    }
+
+    #[test]
+    fn lone_pipe_plane_and_bare_points_are_clear_errors() {
+        use super::super::testutil::with_pca_normals;
+        // a lone pipe: the branch "vanishes" when it is shorter than the main pipe's wall
+        let mut j = Joint::tee(30.0, 15.0);
+        j.branch_len = 0.0;
+        let s = scan(&j, 1.5, 0.05, 0.0, 6);
+        let lone = s.cloud.filter(|i| {
+            let p = s.pose.inverse() * s.cloud.points()[i].cast::<f64>();
+            p.y.hypot(p.z) < 30.5
+        });
+        let e = fit_pipes(&lone, &FitOptions::default()).unwrap_err();
+        assert!(matches!(e, FitError::OnlyOnePipe { .. }), "{e}");
+        assert!(e.to_string().contains("is the branch visible?"), "{e}");
+        // a noisy plane
+        let mut rng = SplitMix64::new(5);
+        let plane: Vec<Point3<f32>> = (0..20_000)
+            .map(|_| {
+                Point3::new(
+                    rng.f64() as f32 * 100.0,
+                    rng.f64() as f32 * 100.0,
+                    0.05 * rng.gauss() as f32,
+                )
+            })
+            .collect();
+        let plane = with_pca_normals(PointCloud::from_points(plane), 2.0);
+        let e = fit_pipes(&plane, &FitOptions::default()).unwrap_err();
+        assert!(matches!(e, FitError::NoCylinder { .. }), "{e}");
+        // no normals, too few points: through the stage, as errors naming the problem
+        let reg = Registry::builtin();
+        let stage = reg.instantiate("CylinderFit", &Default::default()).unwrap();
+        let bare = PointCloud::from_points(plane.points().to_vec());
+        let mut ctx = StageContext::new("fit", None);
+        let e = stage
+            .run(
+                &Inputs::new().with("cloud", Value::Cloud(Arc::new(bare))),
+                &mut ctx,
+            )
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("no normals"), "{e}");
+        let few = plane.select(&[0, 1, 2, 3, 4]);
+        let e = fit_pipes(&few, &FitOptions::default()).unwrap_err();
+        assert!(matches!(e, FitError::TooFewPoints { found: 5, .. }), "{e}");
+        // NaN normals and points are skipped, not a panic
+        let mut pts = s.cloud.points().to_vec();
+        pts[0] = Point3::new(f32::NAN, 0.0, 0.0);
+        let mut nrm = s.cloud.normals().unwrap().to_vec();
+        nrm[1] = Vector3::new(f32::NAN, 0.0, 0.0);
+        let odd = PointCloud::from_points(pts).with_normals(nrm).unwrap();
+        assert!(fit_pipes(&odd, &FitOptions::default()).is_ok());
+    }
+
+    #[test]
+    fn hints_and_parameters() {
+        let j = Joint::tee(40.0, 20.0);
+        let s = scan(&j, 1.0, 0.05, 0.0, 7);
+        let opts = FitOptions {
+            main_radius: Some(40.5),
+            branch_radius: Some(19.5),
+            ..FitOptions::default()
+        };
+        let fit = fit_pipes(&s.cloud, &opts).unwrap();
+        assert!((fit.model.main.radius - 40.0).abs() < 0.05);
+        assert!((fit.model.branch.radius - 20.0).abs() < 0.05);
+        // a wrong hint: no cylinder matches it
+        let opts = FitOptions {
+            main_radius: Some(60.0),
+            branch_radius: Some(10.0),
+            ..FitOptions::default()
+        };
+        assert!(fit_pipes(&s.cloud, &opts).is_err());
+        // the same seed gives the same fit
+        let a = fit_pipes(&s.cloud, &FitOptions::default()).unwrap();
+        let b = fit_pipes(&s.cloud, &FitOptions::default()).unwrap();
+        assert_eq!(a.model, b.model);
+        let reg = Registry::builtin();
+        let mut bad = serde_json::Map::new();
+        bad.insert("max_radius".into(), serde_json::json!(1.0));
+        let e = reg
+            .instantiate("CylinderFit", &bad)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("max_radius"), "{e}");
     }
 
     #[test]

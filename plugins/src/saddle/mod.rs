@@ -15,7 +15,7 @@
 pub mod cylinder_fit;
 pub mod geometry;
 pub mod intersection;
-// pub mod refine;
+pub mod refine;
 pub mod rng;
 
 #[cfg(test)]
@@ -23,4 +23,4 @@ pub(crate) mod testutil;
 
 pub use cylinder_fit::{CylinderFit, FitOptions, PipeFit, fit_pipes};
 pub use intersection::{CylinderIntersection, intersect_pipes};
-// pub use refine::{RefineOptions, RefineResult, SeamRefine, refine_seam};
+pub use refine::{RefineOptions, RefineResult, SeamRefine, refine_seam};

@@ -1,0 +1,1188 @@
+//! `SeamRefine`: the hybrid seam — the cylinder intersection as the prior, the scan as the
+//! refinement (METHOD §11; issue 4, `graphs/saddle.ron`).
+//!
+//! Real pipes are not exact cylinders (ovality, distortion, weld preparation), so the model
+//! seam inherits their deviation; local key-point fits, on the other hand, fail where the
+//! surfaces meet at a small angle, at holes and at tack welds. Here the model decides *where*
+//! to look and the data only decide *how far the real surfaces are from the model* there:
+//!
+//! 1. Stations every `spacing` mm along the prior, each projected onto the model seam (Newton
+//!    in the plane normal to the prior's tangent), with the seam tangent T = n₁ × n₂.
+//! 2. Points within `radius` of a station are split by their signed distances d₁, d₂ to the
+//!    two cylinders: a point belongs to the main side when |d₁| ≤ `band`, it is nearer the main
+//!    surface than the branch one, and its foot on the main cylinder lies at least `corner` mm
+//!    outside the branch cylinder (the foot, not the point itself, so that the selection does
+//!    not depend on the point's own noise and cannot bias the offset); the branch side alike.
+//!    The corner zone, where either surface could own a point, is thus left out (METHOD §11:
+//!    corner contamination), and so are points far from both (outliers, weld material). With
+//!    normals, a point's normal must also agree with its cylinder's within `normal_tolerance`.
+//! 3. On each side a robust (Tukey-biweight IRLS) plane fit of the signed distance over the
+//!    tangent plane, d = a + g·x, gives the local offset a of the real surface at the station
+//!    and its tilt g.
+//! 4. The refined station is where the two offset surfaces cross, near the model point, in the
+//!    plane normal to T (Newton, [`solve_two_surfaces`]).
+//! 5. A station is *weak* (too few points on a side: holes, occlusion), a *flank* (the surfaces
+//!    meet at under `min_angle`: ill-conditioned as r → R) or *inconsistent* (its offsets
+//!    disagree with the median of its `window` neighbours on each side by more than
+//!    max(`consistency`, 4 robust σ) — a tack-weld bump cannot pull the curve). Those stations
+//!    keep the model with the offsets interpolated along the loop from the good stations.
+
+use std::sync::Arc;
+
+use nalgebra::{Matrix3, Point3, Vector3};
+use rayon::prelude::*;
+use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
+use seamflow_core::value::{Metrics, PipeModel, Polyline, PortType, Value};
+use seamflow_core::{PointCloud, stage_params};
+
+use super::geometry::{LocalOffset, radial, solve_two_surfaces, surface_angle_deg};
+
+const TUKEY_C: f64 = 4.685;
+
+/// Options of [`refine_seam`] (the stage's parameters, in library form).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RefineOptions {
+    pub spacing: f64,
+    pub radius: f64,
+    pub band: f64,
+    pub corner: f64,
+    pub normal_tolerance_deg: f64,
+    pub min_points: usize,
+    pub min_angle_deg: f64,
+    pub window: usize,
+    pub consistency: f64,
+    pub max_correction: f64,
+    pub tilt: bool,
+    /// `None`: bandwidth by cross-validation; `Some(0)`: no smoothing.
+    pub smooth: Option<f64>,
+}
+
+impl Default for RefineOptions {
+    fn default() -> Self {
+        SeamRefine::default().options()
+    }
+}
+
+/// What a station's own data gave.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StationStatus {
+    /// Refined from its own data.
+    Refined,
+    /// Too few points on a side (hole, occlusion, edge of the scan).
+    Weak,
+    /// The surfaces meet at under `min_angle` here.
+    Flank,
+    /// Its offsets disagree with its neighbours' (tack weld, spatter, a misfit).
+    Inconsistent,
+    /// The prior point could not be projected onto the model seam.
+    OffModel,
+}
+
+/// One station along the seam.
+#[derive(Debug, Clone)]
+pub struct Station {
+    /// The model seam point (prior projected onto the model).
+    pub model: Point3<f64>,
+    pub tangent: Vector3<f64>,
+    pub status: StationStatus,
+    /// Offsets of the real main / branch surface from the cylinders at the station (mm);
+    /// measured for `Refined` stations, interpolated otherwise.
+    pub offsets: [f64; 2],
+    /// Offsets applied to make `refined` (smoothed / interpolated along the loop).
+    pub applied: [f64; 2],
+    /// Points used on the main / branch side.
+    pub points: [usize; 2],
+    /// The output point.
+    pub refined: Point3<f64>,
+}
+
+/// The result of [`refine_seam`].
+#[derive(Debug, Clone)]
+pub struct RefineResult {
+    pub keypoints: Polyline,
+    /// The smoothing bandwidth used (mm; 0: none).
+    pub bandwidth: f64,
+    pub stations: Vec<Station>,
+    pub notes: Vec<String>,
+}
+
+impl RefineResult {
+    pub fn count(&self, s: StationStatus) -> usize {
+        self.stations.iter().filter(|t| t.status == s).count()
+    }
+
+    /// |refined − model| per station.
+    pub fn corrections(&self) -> Vec<f64> {
+        self.stations
+            .iter()
+            .map(|s| (s.refined - s.model).norm())
+            .collect()
+    }
+}
+
+/// Why no refined seam could be made.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RefineError {
+    #[error("the prior seam has {0} usable points; need at least 3")]
+    ShortPrior(usize),
+    #[error("the prior seam is {0:.3} mm long: too short for stations every {1} mm")]
+    TinyPrior(f64, f64),
+}
+
+/// A robust local fit of one side.
+#[derive(Debug, Clone, Copy)]
+struct SideFit {
+    off: LocalOffset,
+    n: usize,
+}
+
+/// The per-station data of one side: signed distance and tangent-plane coordinates.
+#[derive(Default)]
+struct SideData {
+    d: Vec<f64>,
+    x: Vec<f64>,
+    y: Vec<f64>,
+}
+
+impl SideData {
+    fn clear(&mut self) {
+        self.d.clear();
+        self.x.clear();
+        self.y.clear();
+    }
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    let mid = v.len() / 2;
+    let (_, m, _) = v.select_nth_unstable_by(mid, f64::total_cmp);
+    *m
+}
+
+/// Robust plane fit d ≈ a + gx·x + gy·y (Tukey IRLS from the median, scale from the MAD).
+/// `b1`, `b2` span the tangent plane; the returned tilt is gx·b1 + gy·b2.
+fn fit_side(
+    s: &SideData,
+    b1: &Vector3<f64>,
+    b2: &Vector3<f64>,
+    opts: &RefineOptions,
+    scratch: &mut Vec<f64>,
+) -> Option<SideFit> {
+    let n = s.d.len();
+    if n < opts.min_points {
+        return None;
+    }
+    scratch.clear();
+    scratch.extend_from_slice(&s.d);
+    let mut a = median(scratch);
+    let (mut gx, mut gy) = (0.0, 0.0);
+    let mut use_tilt = opts.tilt;
+    let mut used = 0;
+    for _ in 0..10 {
+        scratch.clear();
+        scratch.extend((0..n).map(|k| (s.d[k] - a - gx * s.x[k] - gy * s.y[k]).abs()));
+        let sigma = (1.4826 * median(scratch)).max(1e-3);
+        let c = TUKEY_C * sigma;
+        // weighted normal equations of [1, x, y]
+        let mut h = Matrix3::<f64>::zeros();
+        let mut g = Vector3::<f64>::zeros();
+        used = 0;
+        for k in 0..n {
+            let r = s.d[k] - a - gx * s.x[k] - gy * s.y[k];
+            let u = r / c;
+            if u.abs() >= 1.0 {
+                continue;
+            }
+            let w = (1.0 - u * u).powi(2);
+            let j = Vector3::new(1.0, s.x[k], s.y[k]);
+            h += j * j.transpose() * w;
+            g += j * (w * s.d[k]);
+            used += 1;
+        }
+        if used < opts.min_points || h[(0, 0)] <= 0.0 {
+            return None;
+        }
+        let (na, ngx, ngy) = if use_tilt {
+            // tilt only when the points span the plane (2-D weighted covariance)
+            let sw = h[(0, 0)];
+            let (mx, my) = (h[(0, 1)] / sw, h[(0, 2)] / sw);
+            let cxx = h[(1, 1)] / sw - mx * mx;
+            let cyy = h[(2, 2)] / sw - my * my;
+            let cxy = h[(1, 2)] / sw - mx * my;
+            let lo = 0.5 * (cxx + cyy) - (0.25 * (cxx - cyy).powi(2) + cxy * cxy).sqrt();
+            match h.cholesky() {
+                Some(ch) if lo > 0.25 => {
+                    let p = ch.solve(&g);
+                    (p[0], p[1], p[2])
+                }
+                _ => {
+                    use_tilt = false;
+                    (g[0] / sw, 0.0, 0.0)
+                }
+            }
+        } else {
+            (g[0] / h[(0, 0)], 0.0, 0.0)
+        };
+        // a tilt above ~6° is not a pipe's deviation but junk: refit flat
+        if use_tilt && ngx.hypot(ngy) > 0.1 {
+            use_tilt = false;
+            gx = 0.0;
+            gy = 0.0;
+            continue;
+        }
+        let moved = (na - a).abs() + (ngx - gx).abs() + (ngy - gy).abs();
+        a = na;
+        gx = ngx;
+        gy = ngy;
+        if moved < 1e-9 {
+            break;
+        }
+    }
+    if !a.is_finite() || a.abs() > opts.band {
+        return None;
+    }
+    Some(SideFit {
+        off: LocalOffset {
+            offset: a,
+            tilt: b1 * gx + b2 * gy,
+        },
+        n: used,
+    })
+}
+
+/// Point at arc length `s` of `pts` (closed or open), with the local direction.
+fn at_length(
+    pts: &[Point3<f64>],
+    cum: &[f64],
+    closed: bool,
+    s: f64,
+) -> (Point3<f64>, Vector3<f64>) {
+    let n = pts.len();
+    let segs = if closed { n } else { n - 1 };
+    let mut k = match cum.binary_search_by(|c| c.total_cmp(&s)) {
+        Ok(k) => k,
+        Err(k) => k.saturating_sub(1),
+    };
+    k = k.min(segs - 1);
+    let (a, b) = (pts[k], pts[(k + 1) % n]);
+    let len = cum[k + 1] - cum[k];
+    let f = if len > 0.0 {
+        ((s - cum[k]) / len).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let dir = (b - a).try_normalize(1e-12).unwrap_or_else(Vector3::x);
+    (a + (b - a) * f, dir)
+}
+
+/// Signed arc-length difference b − a, wrapped into (−period/2, period/2] on a closed loop.
+fn arc_delta(a: f64, b: f64, period: Option<f64>) -> f64 {
+    let d = b - a;
+    match period {
+        Some(p) => d - p * (d / p).round(),
+        None => d,
+    }
+}
+
+/// Local-linear Gaussian-kernel estimate (bandwidth `h`, support 3h) of the offsets at arc
+/// length `at` from `data` (position, offsets); local-constant when `at` is not bracketed by
+/// data within 2h on both sides (no extrapolated trend into gaps); `None` without support.
+///
+/// Data closer than `exclude` to `at` are left out (for h-block cross-validation); the
+/// support and the bracketing test widen by `exclude`.
+fn smooth_at(
+    data: &[(f64, [f64; 2])],
+    at: f64,
+    h: f64,
+    period: Option<f64>,
+    exclude: f64,
+) -> Option<[f64; 2]> {
+    let (mut s0, mut s1, mut s2) = (0.0, 0.0, 0.0);
+    let (mut t0, mut t1) = ([0.0; 2], [0.0; 2]);
+    let (mut left, mut right, mut n) = (false, false, 0);
+    for (pos, off) in data {
+        let d = arc_delta(at, *pos, period);
+        if d.abs() > exclude + 3.0 * h || d.abs() < exclude {
+            continue;
+        }
+        let w = (-0.5 * (d / h).powi(2)).exp();
+        n += 1;
+        left |= d <= 0.0 && d >= -exclude - 2.0 * h;
+        right |= d >= 0.0 && d <= exclude + 2.0 * h;
+        s0 += w;
+        s1 += w * d;
+        s2 += w * d * d;
+        for k in 0..2 {
+            t0[k] += w * off[k];
+            t1[k] += w * d * off[k];
+        }
+    }
+    if n == 0 || s0 <= 0.0 {
+        return None;
+    }
+    let det = s0 * s2 - s1 * s1;
+    if n >= 3 && left && right && det > 1e-9 * s0 * s2.max(1e-12) {
+        Some([0, 1].map(|k| (s2 * t0[k] - s1 * t1[k]) / det))
+    } else {
+        Some([0, 1].map(|k| t0[k] / s0))
+    }
+}
+
+/// Candidate smoothing bandwidths (mm) for [`choose_bandwidth`].
+const BANDWIDTHS: [f64; 7] = [3.0, 4.5, 6.0, 9.0, 13.0, 20.0, 30.0];
+/// A wider bandwidth is preferred if its mean squared CV error is within this factor of the best.
+const CV_TOLERANCE: f64 = 1.0404;
+/// Bandwidth used when there are too few stations to cross-validate.
+const FALLBACK_BANDWIDTH: f64 = 6.0;
+
+/// The smoothing bandwidth by h-block cross-validation (Burman, Chow & Nolan 1994): each
+/// station's offsets are predicted from the stations farther than `block` along the loop (the
+/// neighbourhoods of closer ones overlap its own, so their noise is shared and ordinary
+/// leave-one-out would under-smooth). Exact cylinders (no signal) choose a wide kernel, an
+/// oval or distorted pipe a narrow one. Among candidates within 2 % (RMS) of the best CV
+/// error the widest wins. Bandwidths above a sixth of the loop are not tried.
+fn choose_bandwidth(data: &[(f64, [f64; 2])], period: Option<f64>, block: f64, total: f64) -> f64 {
+    if data.len() < 8 {
+        return FALLBACK_BANDWIDTH;
+    }
+    let cv: Vec<(f64, f64)> = BANDWIDTHS
+        .iter()
+        .copied()
+        .filter(|&h| h <= total / 6.0)
+        .filter_map(|h| {
+            let mut ss = 0.0;
+            let mut n = 0usize;
+            for (pos, off) in data {
+                if let Some(p) = smooth_at(data, *pos, h, period, block) {
+                    ss += (p[0] - off[0]).powi(2) + (p[1] - off[1]).powi(2);
+                    n += 1;
+                }
+            }
+            (n * 2 >= data.len()).then(|| (h, ss / n as f64))
+        })
+        .collect();
+    let Some(best) = cv.iter().map(|c| c.1).min_by(f64::total_cmp) else {
+        return FALLBACK_BANDWIDTH;
+    };
+    cv.iter()
+        .rev()
+        .find(|c| c.1 <= best * CV_TOLERANCE)
+        .map_or(FALLBACK_BANDWIDTH, |c| c.0)
+}
+
+/// Linear interpolation of the offsets at `at` between the nearest data before and after
+/// (cyclic on a closed loop; constant beyond the ends of an open one). `data` is sorted.
+fn interpolate_at(data: &[(f64, [f64; 2])], at: f64, period: Option<f64>) -> [f64; 2] {
+    let before = data.iter().rev().find(|d| d.0 <= at);
+    let after = data.iter().find(|d| d.0 > at);
+    let (lo, hi) = match (before, after, period) {
+        (Some(b), Some(a), _) => (b, a),
+        (None, Some(a), Some(_)) => (data.last().unwrap_or(a), a),
+        (Some(b), None, Some(_)) => (b, data.first().unwrap_or(b)),
+        (Some(b), None, None) => (b, b),
+        (None, Some(a), None) => (a, a),
+        (None, None, _) => return [0.0; 2],
+    };
+    let dl = arc_delta(lo.0, at, period).abs();
+    let dh = arc_delta(at, hi.0, period).abs();
+    let f = if dl + dh > 0.0 { dl / (dl + dh) } else { 0.0 };
+    [0, 1].map(|k| lo.1[k] * (1.0 - f) + hi.1[k] * f)
+}
+
+/// Indices of the valid stations within `w` steps of `i` (cyclic when `closed`), excluding `i`.
+fn neighbours(i: usize, n: usize, w: usize, closed: bool, ok: &[bool], out: &mut Vec<usize>) {
+    out.clear();
+    for k in 1..=w.min(n.saturating_sub(1)) {
+        for j in [i as isize - k as isize, i as isize + k as isize] {
+            let j = if closed {
+                j.rem_euclid(n as isize) as usize
+            } else if j < 0 || j >= n as isize {
+                continue;
+            } else {
+                j as usize
+            };
+            if j != i && ok[j] && !out.contains(&j) {
+                out.push(j);
+            }
+        }
+    }
+}
+
+/// Refine the `prior` seam on `cloud` around the two `pipes` (module doc for the method).
+pub fn refine_seam(
+    cloud: &PointCloud,
+    pipes: &PipeModel,
+    prior: &Polyline,
+    opts: &RefineOptions,
+) -> Result<RefineResult, RefineError> {
+    let mut notes = Vec::new();
+    let pts: Vec<Point3<f64>> = prior
+        .points
+        .iter()
+        .copied()
+        .filter(|p| p.coords.iter().all(|c| c.is_finite()))
+        .collect();
+    if pts.len() < 3 {
+        return Err(RefineError::ShortPrior(pts.len()));
+    }
+    let closed = prior.closed;
+    let n = pts.len();
+    let segs = if closed { n } else { n - 1 };
+    let mut cum = vec![0.0; segs + 1];
+    for k in 0..segs {
+        cum[k + 1] = cum[k] + (pts[(k + 1) % n] - pts[k]).norm();
+    }
+    let total = cum[segs];
+    if !(total > 2.0 * opts.spacing) {
+        return Err(RefineError::TinyPrior(total, opts.spacing));
+    }
+    let ns = if closed {
+        ((total / opts.spacing).round() as usize).max(8)
+    } else {
+        ((total / opts.spacing).round() as usize).max(7) + 1
+    };
+    let step = if closed {
+        total / ns as f64
+    } else {
+        total / (ns - 1) as f64
+    };
+
+    let noise = pipes.main.rmse.min(pipes.branch.rmse);
+    let corner = opts.corner.max(3.0 * noise.min(0.5));
+    let cos_tol = if opts.normal_tolerance_deg >= 90.0 {
+        None
+    } else {
+        Some(opts.normal_tolerance_deg.to_radians().cos())
+    };
+    let tree = cloud.kdtree();
+    let cpts = cloud.points();
+    let cnrm = cloud.normals();
+
+    // --- per-station measurement, in parallel
+    struct Scratch {
+        idx: Vec<u32>,
+        main: SideData,
+        branch: SideData,
+        tmp: Vec<f64>,
+    }
+    let mut stations: Vec<Station> = (0..ns)
+        .into_par_iter()
+        .map_init(
+            || Scratch {
+                idx: Vec::new(),
+                main: SideData::default(),
+                branch: SideData::default(),
+                tmp: Vec::new(),
+            },
+            |sc, i| {
+                let (p0, dir) = at_length(&pts, &cum, closed, step * i as f64);
+                let mut st = Station {
+                    model: p0,
+                    tangent: dir,
+                    status: StationStatus::OffModel,
+                    offsets: [0.0; 2],
+                    applied: [0.0; 2],
+                    points: [0; 2],
+                    refined: p0,
+                };
+                let zero = LocalOffset::ZERO;
+                let Some(p) = solve_two_surfaces(pipes, &p0, &dir, &zero, &zero, 10.0) else {
+                    return st;
+                };
+                let (Some((_, n1)), Some((_, n2))) =
+                    (radial(&pipes.main, &p), radial(&pipes.branch, &p))
+                else {
+                    return st;
+                };
+                let Some(mut t) = n1.cross(&n2).try_normalize(1e-9) else {
+                    return st;
+                };
+                if t.dot(&dir) < 0.0 {
+                    t = -t;
+                }
+                st.model = p;
+                st.refined = p;
+                st.tangent = t;
+                st.status = StationStatus::Weak;
+                // tangent-plane bases of each surface at the station
+                let (m1, m2) = (t, n1.cross(&t));
+                let (k1, k2) = (t, n2.cross(&t));
+                tree.within(&p.cast::<f32>(), opts.radius as f32, &mut sc.idx);
+                sc.main.clear();
+                sc.branch.clear();
+                for &j in &sc.idx {
+                    let q = cpts[j as usize].cast::<f64>();
+                    let (Some((d1, e1)), Some((d2, e2))) =
+                        (radial(&pipes.main, &q), radial(&pipes.branch, &q))
+                    else {
+                        continue;
+                    };
+                    let normal_ok = |e: &Vector3<f64>| match (cos_tol, cnrm) {
+                        (Some(c), Some(nn)) => {
+                            let nv = nn[j as usize].cast::<f64>();
+                            let len = nv.norm();
+                            len > 0.5 && nv.dot(e).abs() >= c * len
+                        }
+                        _ => true,
+                    };
+                    let rel = q - p;
+                    if d1.abs() <= opts.band && d1.abs() < d2.abs() {
+                        let foot = q - e1 * d1;
+                        if pipes.branch.signed_distance(&foot) >= corner && normal_ok(&e1) {
+                            sc.main.d.push(d1);
+                            sc.main.x.push(rel.dot(&m1));
+                            sc.main.y.push(rel.dot(&m2));
+                        }
+                    } else if d2.abs() <= opts.band && d2.abs() < d1.abs() {
+                        let foot = q - e2 * d2;
+                        if pipes.main.signed_distance(&foot) >= corner && normal_ok(&e2) {
+                            sc.branch.d.push(d2);
+                            sc.branch.x.push(rel.dot(&k1));
+                            sc.branch.y.push(rel.dot(&k2));
+                        }
+                    }
+                }
+                st.points = [sc.main.d.len(), sc.branch.d.len()];
+                let fm = fit_side(&sc.main, &m1, &m2, opts, &mut sc.tmp);
+                let fb = fit_side(&sc.branch, &k1, &k2, opts, &mut sc.tmp);
+                let (Some(fm), Some(fb)) = (fm, fb) else {
+                    return st;
+                };
+                st.points = [fm.n, fb.n];
+                st.offsets = [fm.off.offset, fb.off.offset];
+                if surface_angle_deg(pipes, &p).unwrap_or(0.0) < opts.min_angle_deg {
+                    st.status = StationStatus::Flank;
+                    return st;
+                }
+                match solve_two_surfaces(pipes, &p, &t, &fm.off, &fb.off, opts.max_correction) {
+                    Some(x) => {
+                        st.refined = x;
+                        st.status = StationStatus::Refined;
+                    }
+                    None => st.status = StationStatus::Weak,
+                }
+                st
+            },
+        )
+        .collect();
+
+    // --- consistency along the loop: leave-one-out median of the neighbours, two passes
+    let mut nb = Vec::new();
+    for _pass in 0..2 {
+        let ok: Vec<bool> = stations
+            .iter()
+            .map(|s| s.status == StationStatus::Refined)
+            .collect();
+        let mut resid: Vec<Option<[f64; 2]>> = vec![None; ns];
+        for i in 0..ns {
+            if !ok[i] {
+                continue;
+            }
+            neighbours(i, ns, opts.window, closed, &ok, &mut nb);
+            if nb.len() < 2 {
+                continue; // unverifiable: judged below
+            }
+            let mut e = [0.0; 2];
+            for (side, ek) in e.iter_mut().enumerate() {
+                let mut v: Vec<f64> = nb.iter().map(|&j| stations[j].offsets[side]).collect();
+                *ek = stations[i].offsets[side] - median(&mut v);
+            }
+            resid[i] = Some(e);
+        }
+        let mut thr = [opts.consistency; 2];
+        for (side, t) in thr.iter_mut().enumerate() {
+            let mut v: Vec<f64> = resid.iter().flatten().map(|e| e[side].abs()).collect();
+            if !v.is_empty() {
+                *t = t.max(4.0 * 1.4826 * median(&mut v));
+            }
+        }
+        let mut changed = false;
+        for i in 0..ns {
+            if !ok[i] {
+                continue;
+            }
+            let bad = match resid[i] {
+                Some(e) => e[0].abs() > thr[0] || e[1].abs() > thr[1],
+                None => true,
+            };
+            if bad {
+                stations[i].status = StationStatus::Inconsistent;
+                changed = true;
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+
+    // --- the offsets applied at every station: the good stations' measurements, smoothed
+    // along the loop (local-linear Gaussian kernel), interpolated across gaps
+    let good: Vec<usize> = (0..ns)
+        .filter(|&i| stations[i].status == StationStatus::Refined)
+        .collect();
+    if good.is_empty() {
+        notes.push(format!(
+            "no station could be refined from the data ({ns} stations): the output is the model seam"
+        ));
+    }
+    let data: Vec<(f64, [f64; 2])> = good
+        .iter()
+        .map(|&g| (step * g as f64, stations[g].offsets))
+        .collect();
+    let period = closed.then_some(total);
+    let bandwidth = match opts.smooth {
+        Some(h) => h,
+        None => choose_bandwidth(&data, period, 2.0 * opts.radius, total),
+    };
+    for i in 0..ns {
+        if stations[i].status == StationStatus::OffModel || good.is_empty() {
+            continue;
+        }
+        let own = stations[i].status == StationStatus::Refined;
+        if own && bandwidth <= 0.0 {
+            stations[i].applied = stations[i].offsets;
+            continue; // keeps its own fit, tilt included
+        }
+        let at = step * i as f64;
+        let off = (bandwidth > 0.0)
+            .then(|| smooth_at(&data, at, bandwidth, period, 0.0))
+            .flatten()
+            .unwrap_or_else(|| interpolate_at(&data, at, period));
+        stations[i].applied = off;
+        let s = &stations[i];
+        let flat = |o: f64| LocalOffset {
+            offset: o,
+            tilt: Vector3::zeros(),
+        };
+        stations[i].refined = solve_two_surfaces(
+            pipes,
+            &s.model,
+            &s.tangent,
+            &flat(off[0]),
+            &flat(off[1]),
+            opts.max_correction,
+        )
+        .unwrap_or(s.model);
+    }
+
+    let points: Vec<Point3<f64>> = stations.iter().map(|s| s.refined).collect();
+    let normal = |c: &seamflow_core::value::Cylinder, p: &Point3<f64>| {
+        radial(c, p).map(|(_, e)| e).unwrap_or_else(Vector3::zeros)
+    };
+    let keypoints = Polyline {
+        normals_main: Some(points.iter().map(|p| normal(&pipes.main, p)).collect()),
+        normals_branch: Some(points.iter().map(|p| normal(&pipes.branch, p)).collect()),
+        points,
+        closed,
+    };
+    Ok(RefineResult {
+        keypoints,
+        bandwidth,
+        stations,
+        notes,
+    })
+}
+
+stage_params! {
+    /// The hybrid seam: the cylinder intersection as the prior, refined by the scan. At
+    /// stations along the prior, robust local fits of both surfaces' offsets from their
+    /// cylinders (corner zone excluded), the refined point where the offset surfaces cross;
+    /// weak, flank and inconsistent stations keep the model with interpolated offsets.
+    pub struct SeamRefine {
+        /// Distance between stations along the seam.
+        spacing: f64 = 3.0, unit "mm",
+        /// Radius of the neighbourhood gathered around a station.
+        radius: f64 = 7.0, unit "mm",
+        /// Largest |distance| of a point from its cylinder to be used (the real surface's
+        /// deviation must fit inside).
+        band: f64 = 2.0, unit "mm",
+        /// Corner zone: a point's foot on its cylinder must lie this far outside the other
+        /// cylinder (raised to 3 × the fits' RMSE for noisy scans).
+        corner: f64 = 0.5, unit "mm",
+        /// Largest angle between a point's normal and its cylinder's normal (90: no test).
+        normal_tolerance: f64 = 30.0, unit "deg",
+        /// Fewest points on each side for a station to be refined.
+        min_points: usize = 30, unit "",
+        /// Stations where the surfaces meet at a smaller angle keep the model.
+        min_angle: f64 = 20.0, unit "deg",
+        /// Neighbours on each side in the consistency check along the loop.
+        window: usize = 4, unit "",
+        /// Floor of the consistency tolerance on a station's offsets.
+        consistency: f64 = 0.05, unit "mm",
+        /// Largest move of a station from the model seam.
+        max_correction: f64 = 3.0, unit "mm",
+        /// Fit a tilt of each local surface (else only an offset).
+        tilt: bool = true, unit "",
+        /// Bandwidth (Gaussian σ along the seam) of the local-linear smoothing of the
+        /// stations' offsets; absent: chosen by h-block cross-validation; 0: each station
+        /// keeps its own fit.
+        smooth: Option<f64> = None, unit "mm",
+    }
+}
+
+impl SeamRefine {
+    /// The parameters as [`RefineOptions`].
+    pub fn options(&self) -> RefineOptions {
+        RefineOptions {
+            spacing: self.spacing,
+            radius: self.radius,
+            band: self.band,
+            corner: self.corner,
+            normal_tolerance_deg: self.normal_tolerance,
+            min_points: self.min_points,
+            min_angle_deg: self.min_angle,
+            window: self.window,
+            consistency: self.consistency,
+            max_correction: self.max_correction,
+            tilt: self.tilt,
+            smooth: self.smooth,
+        }
+    }
+}
+
+#[typetag::deserialize]
+impl Stage for SeamRefine {
+    fn inputs(&self) -> Vec<PortSpec> {
+        vec![
+            PortSpec::cloud(
+                "cloud",
+                "the scan near the seam (raw or denoised points are best; normals optional)",
+            ),
+            PortSpec::new(
+                "pipes",
+                PortType::Cylinders,
+                "the fitted main and branch pipe",
+            ),
+            PortSpec::new(
+                "prior",
+                PortType::Polyline,
+                "model seam, e.g. from CylinderIntersection",
+            ),
+        ]
+    }
+    fn outputs(&self) -> Vec<PortSpec> {
+        vec![
+            PortSpec::new(
+                "keypoints",
+                PortType::Polyline,
+                "refined stations with main/branch normals",
+            ),
+            PortSpec::new(
+                "metrics",
+                PortType::Metrics,
+                "stations refined / from the model, corrections",
+            ),
+        ]
+    }
+    fn validate(&self) -> Result<(), String> {
+        for (name, v) in [
+            ("spacing", self.spacing),
+            ("radius", self.radius),
+            ("band", self.band),
+            ("max_correction", self.max_correction),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{name} must be > 0 mm, got {v}"));
+            }
+        }
+        for (name, v) in [
+            ("corner", self.corner),
+            ("consistency", self.consistency),
+            ("smooth", self.smooth.unwrap_or(0.0)),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("{name} must be ≥ 0 mm, got {v}"));
+            }
+        }
+        if !(self.normal_tolerance > 0.0 && self.normal_tolerance <= 90.0) {
+            return Err(format!(
+                "normal_tolerance must be in (0, 90] deg, got {}",
+                self.normal_tolerance
+            ));
+        }
+        if !(self.min_angle >= 0.0 && self.min_angle < 90.0) {
+            return Err(format!(
+                "min_angle must be in [0, 90) deg, got {}",
+                self.min_angle
+            ));
+        }
+        if self.min_points < 3 {
+            return Err(format!("min_points must be ≥ 3, got {}", self.min_points));
+        }
+        if self.window == 0 {
+            return Err("window must be ≥ 1".into());
+        }
+        Ok(())
+    }
+    fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
+        let cloud = inputs.nonempty_cloud("cloud")?;
+        let pipes = inputs.cylinders("pipes")?;
+        let prior = inputs.polyline("prior")?;
+        let (clean, bad) = cloud.drop_non_finite();
+        if bad > 0 {
+            ctx.warn(format!("ignored {bad} points with non-finite coordinates"));
+        }
+        let res =
+            refine_seam(&clean, pipes, prior, &self.options()).map_err(|e| StageError::Input {
+                port: "prior".into(),
+                msg: e.to_string(),
+            })?;
+        for n in &res.notes {
+            ctx.warn(n.clone());
+        }
+        let total = res.stations.len();
+        let refined = res.count(StationStatus::Refined);
+        let mut corr = res.corrections();
+        let max = corr.iter().copied().fold(0.0, f64::max);
+        let med = if corr.is_empty() {
+            0.0
+        } else {
+            median(&mut corr)
+        };
+        let mut metrics = Metrics::default();
+        for (k, v, u) in [
+            ("stations_total", total as f64, ""),
+            ("stations_refined", refined as f64, ""),
+            ("stations_from_model", (total - refined) as f64, ""),
+            ("stations_weak", res.count(StationStatus::Weak) as f64, ""),
+            ("stations_flank", res.count(StationStatus::Flank) as f64, ""),
+            (
+                "stations_inconsistent",
+                res.count(StationStatus::Inconsistent) as f64,
+                "",
+            ),
+            ("correction_median", med, "mm"),
+            ("smooth_bandwidth", res.bandwidth, "mm"),
+            ("correction_max", max, "mm"),
+        ] {
+            metrics.insert(k, v, u);
+            ctx.metric(k, v, u);
+        }
+        if refined * 2 < total {
+            ctx.warn(format!(
+                "only {refined} of {total} stations were refined from the data; the rest follow \
+                 the model (holes, occlusion or near-tangent flanks)"
+            ));
+        }
+        Ok(Outputs::new()
+            .with("keypoints", Value::Polyline(Arc::new(res.keypoints)))
+            .with("metrics", Value::Metrics(Arc::new(metrics))))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use seamflow_core::registry::Registry;
+    use seamflow_core::{Inputs, StageContext, Value};
+
+    use super::super::cylinder_fit::{FitOptions, fit_pipes};
+    use super::super::intersection::intersect_pipes;
+    use super::super::testutil::{Joint, Scan, dist_to_loop, scan};
+    use super::*;
+
+    /// (max, rms) distance of `pts` from the true seam.
+    fn errors(pts: &[Point3<f64>], truth: &[Point3<f64>]) -> (f64, f64) {
+        let d: Vec<f64> = pts.iter().map(|p| dist_to_loop(p, truth)).collect();
+        let max = d.iter().copied().fold(0.0, f64::max);
+        let rms = (d.iter().map(|x| x * x).sum::<f64>() / d.len() as f64).sqrt();
+        (max, rms)
+    }
+
+    struct Run {
+        model: (f64, f64),
+        refined: (f64, f64),
+        res: RefineResult,
+    }
+
+    fn run(s: &Scan, opts: &RefineOptions) -> Run {
+        let fit = fit_pipes(&s.cloud, &FitOptions::default()).unwrap();
+        let prior = intersect_pipes(&fit.model, 0.5).unwrap();
+        let res = refine_seam(&s.cloud, &fit.model, &prior, opts).unwrap();
+        let model: Vec<Point3<f64>> = res.stations.iter().map(|t| t.model).collect();
+        Run {
+            model: errors(&model, &s.truth),
+            refined: errors(&res.keypoints.points, &s.truth),
+            res,
+        }
+    }
+
+    fn report(name: &str, r: &Run) {
+        eprintln!(
+            "{name}: model max {:.4} rms {:.4} | refined max {:.4} rms {:.4} mm | stations {} refined {} weak {} flank {} inconsistent {}",
+            r.model.0,
+            r.model.1,
+            r.refined.0,
+            r.refined.1,
+            r.res.stations.len(),
+            r.res.count(StationStatus::Refined),
+            r.res.count(StationStatus::Weak),
+            r.res.count(StationStatus::Flank),
+            r.res.count(StationStatus::Inconsistent),
+        );
+    }
+
+    #[test]
+    fn exact_cylinders_stay_on_the_exact_seam() {
+        for (name, j, sigma) in [
+            ("tee 40/20 σ0.05", Joint::tee(40.0, 20.0), 0.05),
+            ("tee 40/38 σ0.1", Joint::tee(40.0, 38.0), 0.1),
+            (
+                "lateral 45° σ0.1",
+                Joint {
+                    angle_deg: 45.0,
+                    main_half_len: 90.0,
+                    ..Joint::tee(40.0, 20.0)
+                },
+                0.1,
+            ),
+        ] {
+            let s = scan(&j, 3.0, sigma, 0.01, 11);
+            let r = run(&s, &RefineOptions::default());
+            report(name, &r);
+            assert!(r.refined.0 < 0.05, "{name}: max error {}", r.refined.0);
+            assert!(r.res.count(StationStatus::Refined) * 10 > r.res.stations.len() * 8);
+        }
+    }
+
+    /// A tack-weld-like blob in the corner at seam angle `phi_deg` (part frame): the surface
+    /// under a half-ellipsoid (semi-axes `size`, 1.5 `size` along the seam, `size`) is
+    /// replaced by `n` points on the ellipsoid's outer surface.
+    fn add_bump(s: &Scan, j: &Joint, phi_deg: f64, size: f64, n: usize) -> PointCloud {
+        use super::super::rng::SplitMix64;
+        let mut rng = SplitMix64::new(99);
+        let phi = phi_deg.to_radians();
+        let c = j.seam_point(phi).unwrap();
+        // seam tangent of the tee at φ (part frame): d/dφ of (r cos φ, r sin φ, z(φ))
+        let h = 1e-6;
+        let t = (j.seam_point(phi + h).unwrap() - j.seam_point(phi - h).unwrap()).normalize();
+        let nb = Vector3::new(phi.cos(), phi.sin(), 0.0);
+        let e3 = t.cross(&nb);
+        let inside = |q: &Point3<f64>| {
+            let w = q - c;
+            let (a, b, cc) = (
+                w.dot(&nb) / size,
+                w.dot(&t) / (1.5 * size),
+                w.dot(&e3) / size,
+            );
+            a * a + b * b + cc * cc < 1.0
+        };
+        let outside_part =
+            |q: &Point3<f64>| Vector3::new(q.x, q.y, 0.0).norm() > j.r && q.y.hypot(q.z) > j.big_r;
+        let inv = s.pose.inverse();
+        let mut pts: Vec<Point3<f32>> = s
+            .cloud
+            .points()
+            .iter()
+            .copied()
+            .filter(|p| !inside(&(inv * p.cast::<f64>())))
+            .collect();
+        let mut added = 0;
+        while added < n {
+            let v = Vector3::new(rng.gauss(), rng.gauss(), rng.gauss()).normalize();
+            let p = c + nb * (v.x * size) + t * (v.y * 1.5 * size) + e3 * (v.z * size);
+            if outside_part(&p) {
+                pts.push((s.pose * p).cast::<f32>());
+                added += 1;
+            }
+        }
+        super::super::testutil::with_pca_normals(PointCloud::from_points(pts), 2.0)
+    }
+
+    #[test]
+    fn a_tack_weld_bump_does_not_pull_the_curve() {
+        let j = Joint::tee(40.0, 20.0);
+        let s = scan(&j, 3.0, 0.05, 0.0, 13);
+        let fit = fit_pipes(&s.cloud, &FitOptions::default()).unwrap();
+        let prior = intersect_pipes(&fit.model, 0.5).unwrap();
+        let bs: f64 = std::env::var("BUMP")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(2.5);
+        let bumped_cloud = add_bump(&s, &j, 30.0, bs, 1500);
+        for tol in [30.0, 90.0] {
+            let opts = RefineOptions {
+                normal_tolerance_deg: tol,
+                ..Default::default()
+            };
+            let clean = refine_seam(&s.cloud, &fit.model, &prior, &opts).unwrap();
+            let bumped = refine_seam(&bumped_cloud, &fit.model, &prior, &opts).unwrap();
+            let moved = clean
+                .keypoints
+                .points
+                .iter()
+                .zip(&bumped.keypoints.points)
+                .map(|(a, b)| (a - b).norm())
+                .fold(0.0, f64::max);
+            let (max, _) = errors(&bumped.keypoints.points, &s.truth);
+            eprintln!(
+                "bump (normal test {tol}°): curve moved ≤ {moved:.4} mm, error max {max:.4} mm, \
+                 inconsistent stations {}",
+                bumped.count(StationStatus::Inconsistent)
+            );
+            assert!(moved < 0.05, "the bump pulled the curve by {moved} mm");
+            assert!(max < 0.05);
+        }
+    }
+
+    #[test]
+    fn an_occlusion_hole_keeps_the_model_there() {
+        let j = Joint {
+            ovality: 0.005,
+            ..Joint::tee(40.0, 20.0)
+        };
+        let s = scan(&j, 3.0, 0.05, 0.0, 14);
+        // a 12 mm hole around the seam at φ = 100°
+        let c = (s.pose * j.seam_point(100f64.to_radians()).unwrap()).cast::<f32>();
+        let holed = s.cloud.filter(|i| (s.cloud.points()[i] - c).norm() > 12.0);
+        let fit = fit_pipes(&holed, &FitOptions::default()).unwrap();
+        let prior = intersect_pipes(&fit.model, 0.5).unwrap();
+        let res = refine_seam(&holed, &fit.model, &prior, &RefineOptions::default()).unwrap();
+        let model: Vec<Point3<f64>> = res.stations.iter().map(|t| t.model).collect();
+        let (m, _) = errors(&model, &s.truth);
+        let (e, rms) = errors(&res.keypoints.points, &s.truth);
+        eprintln!(
+            "hole: weak stations {}, model max {m:.4}, refined max {e:.4} rms {rms:.4} mm",
+            res.count(StationStatus::Weak)
+        );
+        assert!(res.count(StationStatus::Weak) >= 3);
+        assert!(e < 0.5 * m && e < 0.1, "max error {e}");
+    }
+
+    #[test]
+    fn the_stages_chain_through_the_registry() {
+        let j = Joint::tee(30.0, 15.0);
+        let s = scan(&j, 2.0, 0.05, 0.01, 15);
+        let reg = Registry::builtin();
+        let mk = |name: &str| reg.instantiate(name, &Default::default()).unwrap();
+        let mut ctx = StageContext::new("t", None);
+        let cloud = Value::Cloud(Arc::new(s.cloud.clone()));
+        let fit = mk("CylinderFit")
+            .run(&Inputs::new().with("cloud", cloud.clone()), &mut ctx)
+            .unwrap();
+        let pipes = fit.get("pipes").unwrap().clone();
+        let seam = mk("CylinderIntersection")
+            .run(&Inputs::new().with("pipes", pipes.clone()), &mut ctx)
+            .unwrap();
+        let out = mk("SeamRefine")
+            .run(
+                &Inputs::new()
+                    .with("cloud", cloud)
+                    .with("pipes", pipes)
+                    .with("prior", seam.get("seam").unwrap().clone()),
+                &mut ctx,
+            )
+            .unwrap();
+        let Some(Value::Polyline(k)) = out.get("keypoints") else {
+            panic!("no keypoints")
+        };
+        assert!(k.closed);
+        assert_eq!(k.normals_main.as_ref().unwrap().len(), k.points.len());
+        let (max, _) = errors(&k.points, &s.truth);
+        assert!(max < 0.05, "{max}");
+        let m = &ctx.log().metrics;
+        assert_eq!(m.get("stations_total"), Some(k.points.len() as f64));
+        assert!(m.get("stations_refined").unwrap() > 0.8 * k.points.len() as f64);
+        assert!(m.get("main_radius").is_some() && m.get("length").is_some());
+        // a bad parameter is refused by name
+        let mut bad = serde_json::Map::new();
+        bad.insert("spacing".into(), serde_json::json!(-1.0));
+        let e = reg.instantiate("SeamRefine", &bad).unwrap_err().to_string();
+        assert!(e.contains("spacing"), "{e}");
+    }
+
+    #[test]
+    fn oval_main_pipe_error_is_reduced() {
+        for (name, j) in [
+            (
+                "oval tee 40/20",
+                Joint {
+                    ovality: 0.01,
+                    ..Joint::tee(40.0, 20.0)
+                },
+            ),
+            (
+                "oval tee 40/34",
+                Joint {
+                    ovality: 0.01,
+                    main_arc_deg: 240.0,
+                    ..Joint::tee(40.0, 34.0)
+                },
+            ),
+        ] {
+            let s = scan(&j, 3.0, 0.05, 0.01, 12);
+            let r = run(&s, &RefineOptions::default());
+            report(name, &r);
+            assert!(r.refined.0 < 0.5 * r.model.0, "{name}: no gain");
+            assert!(r.refined.1 < 0.05, "{name}: rms {}", r.refined.1);
+        }
+    }
+}
+
+#[cfg(test)]
+mod debug {
+    use super::super::cylinder_fit::{FitOptions, fit_pipes};
+    use super::super::intersection::intersect_pipes;
+    use super::super::testutil::{Joint, dist_to_loop, scan};
+    use super::*;
+
+    #[test]
+    #[ignore]
+    fn dump_stations() {
+        let r: f64 = std::env::var("R_SMALL")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(38.0);
+        let sigma: f64 = std::env::var("SIGMA")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(0.1);
+        let ov: f64 = std::env::var("OV")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(0.0);
+        let j = Joint {
+            ovality: ov,
+            ..Joint::tee(40.0, r)
+        };
+        let dens: f64 = std::env::var("DENS")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(3.0);
+        let seed: u64 = std::env::var("SEED")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(11);
+        let tilt = std::env::var("TILT").map(|s| s != "0").unwrap_or(true);
+        let s = scan(&j, dens, sigma, 0.01, seed);
+        let fit = fit_pipes(&s.cloud, &FitOptions::default()).unwrap();
+        let prior = intersect_pipes(&fit.model, 0.5).unwrap();
+        let smooth: Option<f64> = std::env::var("SMOOTH").ok().and_then(|s| s.parse().ok());
+        let opts = RefineOptions {
+            tilt,
+            smooth,
+            ..Default::default()
+        };
+        let res = refine_seam(&s.cloud, &fit.model, &prior, &opts).unwrap();
+        for (i, st) in res.stations.iter().enumerate() {
+            let ang = surface_angle_deg(&fit.model, &st.model).unwrap();
+            let em = dist_to_loop(&st.model, &s.truth);
+            let er = dist_to_loop(&st.refined, &s.truth);
+            eprintln!(
+                "{i:3} ang {ang:5.1} {:?} pts {:?} off [{:+.4} {:+.4}] err model {em:.4} refined {er:.4}",
+                st.status, st.points, st.offsets[0], st.offsets[1]
+            );
+        }
+        let errs: Vec<f64> = res
+            .stations
+            .iter()
+            .map(|t| dist_to_loop(&t.refined, &s.truth))
+            .collect();
+        let offs: Vec<f64> = res.stations.iter().flat_map(|t| t.offsets).collect();
+        let sd = (offs.iter().map(|x| x * x).sum::<f64>() / offs.len() as f64).sqrt();
+        eprintln!("bandwidth {}", res.bandwidth);
+        eprintln!(
+            "SUMMARY max {:.4} rms {:.4} offset rms {sd:.4}",
+            errs.iter().copied().fold(0.0, f64::max),
+            (errs.iter().map(|x| x * x).sum::<f64>() / errs.len() as f64).sqrt()
+        );
+    }
+}
