@@ -44,7 +44,7 @@ const MIN_SAMPLE_ANGLE_DEG: f64 = 10.0;
 /// Tukey biweight constant (95 % efficiency at the Gaussian).
 const TUKEY_C: f64 = 4.685;
 /// Hypotheses refined locally per RANSAC run.
-const LOCAL_REFINE: usize = 6;
+const LOCAL_REFINE: usize = 3;
 
 /// Options of [`fit_pipes`] (the stage's parameters, in library form).
 #[derive(Debug, Clone, PartialEq)]
@@ -314,23 +314,30 @@ fn ransac(
         .collect();
     let mut order: Vec<usize> = (0..hyps.len()).collect();
     order.sort_by(|&x, &y| scores[y].total_cmp(&scores[x]).then(x.cmp(&y)));
+    // local optimisation of the best few on a larger subset, ranked by inliers there
+    let lo_set: Vec<u32> = rng
+        .sample_indices(cand.len(), 4 * opts.score_points)
+        .into_iter()
+        .map(|k| cand[k])
+        .collect();
     let mut best: Option<(Cyl, usize)> = None;
     for &k in order.iter().take(LOCAL_REFINE) {
         if scores[k] <= 0.0 {
             break;
         }
-        let Some(fit) = refine(data, cand, hyps[k], opts, None, 8) else {
+        let Some(fit) = refine(data, &lo_set, Refined::start(hyps[k], opts), opts, None, 5) else {
             continue;
         };
         if !accept.ok(&fit.cyl) {
             continue;
         }
-        let n = count_inliers(data, cand, &fit.cyl, opts.eps);
+        let n = count_inliers(data, &lo_set, &fit.cyl, opts.eps);
         if best.as_ref().is_none_or(|b| n > b.1) {
             best = Some((fit.cyl, n));
         }
     }
-    best
+    // the count on all candidates, for the caller's thresholds
+    best.map(|(c, _)| (c, count_inliers(data, cand, &c, opts.eps)))
 }
 
 /// A refined cylinder with its robust residual scale and final gate.
@@ -339,6 +346,17 @@ struct Refined {
     cyl: Cyl,
     sigma: f64,
     gate: f64,
+}
+
+impl Refined {
+    /// A hypothesis before any refinement: scale eps/2, gate eps.
+    fn start(cyl: Cyl, opts: &FitOptions) -> Self {
+        Self {
+            cyl,
+            sigma: opts.eps / 2.0,
+            gate: opts.eps,
+        }
+    }
 }
 
 /// Per-chunk sums of the Gauss–Newton normal equations.
@@ -365,17 +383,19 @@ impl Default for Acc {
 
 /// Robust Gauss–Newton fit of `init` to the points of `idx` (see the module doc). With
 /// `other`, a point counts only if it is closer to this cylinder than to `other`.
+/// `init` carries the starting scale and gate (from a previous fit, or (eps/2, eps) for a
+/// RANSAC hypothesis).
 fn refine(
     data: &Data,
     idx: &[u32],
-    init: Cyl,
+    init: Refined,
     opts: &FitOptions,
     other: Option<&Cyl>,
     iterations: usize,
 ) -> Option<Refined> {
-    let mut cyl = init;
-    let mut gate = opts.eps;
-    let mut sigma = opts.eps / 2.0;
+    let mut cyl = init.cyl;
+    let mut gate = init.gate;
+    let mut sigma = init.sigma;
     let min_sigma = 1e-4;
     for _ in 0..iterations {
         let (u, v) = perp_basis(&cyl.a);
@@ -446,14 +466,17 @@ fn refine(
         // keep the axis point at the inliers' centroid (decouples direction from position)
         let m = Point3::from(acc.swp / acc.sw);
         let c = c + a * (m - c).dot(&a);
-        let moved = step.norm();
+        let moved_mm = step[0].abs().max(step[1].abs()).max(step[4].abs());
+        let moved_rad = step[2].abs().max(step[3].abs());
         cyl = Cyl { c, a, r };
         if !(r.is_finite() && r > 0.0) {
             return None;
         }
-        let gate_settled = (new_gate - gate).abs() < 1e-3 * gate;
+        let gate_settled = (new_gate - gate).abs() < 0.02 * gate;
         gate = new_gate;
-        if moved < 1e-10 && gate_settled {
+        // converged: the step is far below any measurable change (IRLS converges linearly,
+        // ~6× per iteration; 2e-5 mm, and 2e-7 rad ≙ 2e-5 mm at 100 mm from the centroid)
+        if moved_mm < 2e-5 && moved_rad < 2e-7 && gate_settled {
             break;
         }
     }
@@ -596,11 +619,8 @@ pub fn fit_pipes(cloud: &PointCloud, opts: &FitOptions) -> Result<PipeFit, FitEr
             max_r: opts.max_radius,
         });
     }
-    let f1 = refine(&data, &refine_set, c1, opts, None, 20).unwrap_or(Refined {
-        cyl: c1,
-        sigma: opts.eps / 2.0,
-        gate: opts.eps,
-    });
+    let f1 = refine(&data, &sample, Refined::start(c1, opts), opts, None, 20)
+        .unwrap_or(Refined::start(c1, opts));
 
     // --- second cylinder, on what the first does not explain
     let band = (5.0 * f1.sigma).max(opts.eps);
@@ -642,14 +662,19 @@ pub fn fit_pipes(cloud: &PointCloud, opts: &FitOptions) -> Result<PipeFit, FitEr
     if n2 < need_sample {
         return Err(only_one(remaining.len()));
     }
-    let f2 = refine(&data, &refine_set, c2, opts, Some(&f1.cyl), 20).unwrap_or(Refined {
-        cyl: c2,
-        sigma: opts.eps / 2.0,
-        gate: opts.eps,
-    });
-    // --- one alternation: each pipe on the points closer to it than to the other
-    let f1 = refine(&data, &refine_set, f1.cyl, opts, Some(&f2.cyl), 20).unwrap_or(f1);
-    let f2 = refine(&data, &refine_set, f2.cyl, opts, Some(&f1.cyl), 20).unwrap_or(f2);
+    let f2 = refine(
+        &data,
+        &sample,
+        Refined::start(c2, opts),
+        opts,
+        Some(&f1.cyl),
+        20,
+    )
+    .unwrap_or(Refined::start(c2, opts));
+    // --- final fits on (up to `refine_points` of) all points, each pipe on the points closer
+    // to it than to the other
+    let f1 = refine(&data, &refine_set, f1, opts, Some(&f2.cyl), 20).unwrap_or(f1);
+    let f2 = refine(&data, &refine_set, f2, opts, Some(&f1.cyl), 20).unwrap_or(f2);
     let angle = axis_angle_deg(&f1.cyl.a, &f2.cyl.a);
     if angle < MIN_AXIS_ANGLE_DEG {
         return Err(FitError::Parallel {
@@ -767,11 +792,11 @@ stage_params! {
         /// Largest angle between a point's normal and the cylinder's radial direction.
         normal_tolerance: f64 = 20.0, unit "deg",
         /// Hypotheses per RANSAC run.
-        iterations: usize = 400, unit "",
+        iterations: usize = 200, unit "",
         /// Random points RANSAC samples from and refines locally on.
         sample_points: usize = 30000, unit "",
         /// Random points each hypothesis is scored on.
-        score_points: usize = 3000, unit "",
+        score_points: usize = 2000, unit "",
         /// At most this many points (strided) in the final least-squares fits.
         refine_points: usize = 150000, unit "",
         /// Fewest inlier points for a pipe to count as found.

@@ -100,8 +100,8 @@ pub struct Station {
 #[derive(Debug, Clone)]
 pub struct RefineResult {
     pub keypoints: Polyline,
-    /// The smoothing bandwidth used (mm; 0: none).
-    pub bandwidth: f64,
+    /// How the measured offsets were applied.
+    pub smoothing: Smoothing,
     pub stations: Vec<Station>,
     pub notes: Vec<String>,
 }
@@ -327,22 +327,42 @@ fn smooth_at(
     }
 }
 
-/// Candidate smoothing bandwidths (mm) for [`choose_bandwidth`].
+/// Candidate smoothing bandwidths (mm) for [`choose_smoothing`].
 const BANDWIDTHS: [f64; 7] = [3.0, 4.5, 6.0, 9.0, 13.0, 20.0, 30.0];
 /// A wider bandwidth is preferred if its mean squared CV error is within this factor of the best.
 const CV_TOLERANCE: f64 = 1.0404;
+/// The model (no correction) is preferred if its mean squared CV error is within this factor
+/// of the best kernel's (≈ 5 % RMS): a correction must clearly beat the noise it adds.
+const MODEL_TOLERANCE: f64 = 1.1025;
 /// Bandwidth used when there are too few stations to cross-validate.
 const FALLBACK_BANDWIDTH: f64 = 6.0;
 
-/// The smoothing bandwidth by h-block cross-validation (Burman, Chow & Nolan 1994): each
-/// station's offsets are predicted from the stations farther than `block` along the loop (the
-/// neighbourhoods of closer ones overlap its own, so their noise is shared and ordinary
-/// leave-one-out would under-smooth). Exact cylinders (no signal) choose a wide kernel, an
-/// oval or distorted pipe a narrow one. Among candidates within 2 % (RMS) of the best CV
-/// error the widest wins. Bandwidths above a sixth of the loop are not tried.
-fn choose_bandwidth(data: &[(f64, [f64; 2])], period: Option<f64>, block: f64, total: f64) -> f64 {
+/// How the stations' measured offsets become the applied ones.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Smoothing {
+    /// No correction: the data agree with the model within their noise.
+    Model,
+    /// Each good station keeps its own fit; the others are interpolated.
+    Own,
+    /// Local-linear Gaussian smoothing with this bandwidth (mm).
+    Kernel(f64),
+}
+
+/// The smoothing by h-block cross-validation (Burman, Chow & Nolan 1994): each station's
+/// offsets are predicted from the stations farther than `block` along the loop (closer ones'
+/// neighbourhoods overlap its own, so they share its noise and ordinary leave-one-out would
+/// under-smooth). The candidates are the kernel bandwidths up to a sixth of the loop and the
+/// model itself (offsets ≡ 0, CV error = the offsets' mean square). Exact cylinders choose the
+/// model or a wide kernel, an oval or distorted pipe a narrow one. The model wins within 5 %
+/// (RMS) of the best CV error, and among kernels within 2 % of the best the widest.
+fn choose_smoothing(
+    data: &[(f64, [f64; 2])],
+    period: Option<f64>,
+    block: f64,
+    total: f64,
+) -> Smoothing {
     if data.len() < 8 {
-        return FALLBACK_BANDWIDTH;
+        return Smoothing::Kernel(FALLBACK_BANDWIDTH);
     }
     let cv: Vec<(f64, f64)> = BANDWIDTHS
         .iter()
@@ -360,13 +380,21 @@ fn choose_bandwidth(data: &[(f64, [f64; 2])], period: Option<f64>, block: f64, t
             (n * 2 >= data.len()).then(|| (h, ss / n as f64))
         })
         .collect();
-    let Some(best) = cv.iter().map(|c| c.1).min_by(f64::total_cmp) else {
-        return FALLBACK_BANDWIDTH;
-    };
+    let model = data
+        .iter()
+        .map(|(_, o)| o[0] * o[0] + o[1] * o[1])
+        .sum::<f64>()
+        / data.len() as f64;
+    let best = cv.iter().map(|c| c.1).fold(model, f64::min);
+    if model <= best * MODEL_TOLERANCE {
+        return Smoothing::Model;
+    }
     cv.iter()
         .rev()
         .find(|c| c.1 <= best * CV_TOLERANCE)
-        .map_or(FALLBACK_BANDWIDTH, |c| c.0)
+        .map_or(Smoothing::Kernel(FALLBACK_BANDWIDTH), |c| {
+            Smoothing::Kernel(c.0)
+        })
 }
 
 /// Linear interpolation of the offsets at `at` between the nearest data before and after
@@ -629,24 +657,38 @@ pub fn refine_seam(
         .map(|&g| (step * g as f64, stations[g].offsets))
         .collect();
     let period = closed.then_some(total);
-    let bandwidth = match opts.smooth {
-        Some(h) => h,
-        None => choose_bandwidth(&data, period, 2.0 * opts.radius, total),
+    let smoothing = match opts.smooth {
+        Some(h) if h > 0.0 => Smoothing::Kernel(h),
+        Some(_) => Smoothing::Own,
+        None => choose_smoothing(&data, period, 2.0 * opts.radius, total),
     };
+    if smoothing == Smoothing::Model && !good.is_empty() {
+        notes.push(
+            "the scan agrees with the cylinder model within its noise (cross-validation): \
+             the output is the model seam"
+                .to_string(),
+        );
+    }
     for i in 0..ns {
         if stations[i].status == StationStatus::OffModel || good.is_empty() {
             continue;
         }
         let own = stations[i].status == StationStatus::Refined;
-        if own && bandwidth <= 0.0 {
-            stations[i].applied = stations[i].offsets;
-            continue; // keeps its own fit, tilt included
-        }
         let at = step * i as f64;
-        let off = (bandwidth > 0.0)
-            .then(|| smooth_at(&data, at, bandwidth, period, 0.0))
-            .flatten()
-            .unwrap_or_else(|| interpolate_at(&data, at, period));
+        let off = match smoothing {
+            Smoothing::Model => {
+                stations[i].applied = [0.0; 2];
+                stations[i].refined = stations[i].model;
+                continue;
+            }
+            Smoothing::Own if own => {
+                stations[i].applied = stations[i].offsets;
+                continue; // keeps its own fit, tilt included
+            }
+            Smoothing::Own => interpolate_at(&data, at, period),
+            Smoothing::Kernel(h) => smooth_at(&data, at, h, period, 0.0)
+                .unwrap_or_else(|| interpolate_at(&data, at, period)),
+        };
         stations[i].applied = off;
         let s = &stations[i];
         let flat = |o: f64| LocalOffset {
@@ -676,7 +718,7 @@ pub fn refine_seam(
     };
     Ok(RefineResult {
         keypoints,
-        bandwidth,
+        smoothing,
         stations,
         notes,
     })
@@ -851,7 +893,19 @@ impl Stage for SeamRefine {
                 "",
             ),
             ("correction_median", med, "mm"),
-            ("smooth_bandwidth", res.bandwidth, "mm"),
+            (
+                "smooth_bandwidth",
+                match res.smoothing {
+                    Smoothing::Kernel(h) => h,
+                    _ => 0.0,
+                },
+                "mm",
+            ),
+            (
+                "model_only",
+                f64::from(u8::from(res.smoothing == Smoothing::Model)),
+                "",
+            ),
             ("correction_max", max, "mm"),
         ] {
             metrics.insert(k, v, u);
@@ -940,6 +994,16 @@ mod tests {
             report(name, &r);
             assert!(r.refined.0 < 0.05, "{name}: max error {}", r.refined.0);
             assert!(r.res.count(StationStatus::Refined) * 10 > r.res.stations.len() * 8);
+            // the correction machinery itself is unbiased: forced smoothing adds only noise
+            let forced = run(
+                &s,
+                &RefineOptions {
+                    smooth: Some(6.0),
+                    ..Default::default()
+                },
+            );
+            report(&format!("{name}, forced h = 6 mm"), &forced);
+            assert!(forced.refined.0 < 0.15 && forced.refined.1 < 0.05);
         }
     }
 
@@ -998,9 +1062,12 @@ mod tests {
             .and_then(|v| v.parse().ok())
             .unwrap_or(2.5);
         let bumped_cloud = add_bump(&s, &j, 30.0, bs, 1500);
-        for tol in [30.0, 90.0] {
+        // the default, and the most exposed variant: no normal test, no smoothing (each
+        // station keeps its own fit, so only the consistency check stands against the bump)
+        for (tol, smooth) in [(30.0, None), (90.0, Some(0.0))] {
             let opts = RefineOptions {
                 normal_tolerance_deg: tol,
+                smooth,
                 ..Default::default()
             };
             let clean = refine_seam(&s.cloud, &fit.model, &prior, &opts).unwrap();
@@ -1014,7 +1081,7 @@ mod tests {
                 .fold(0.0, f64::max);
             let (max, _) = errors(&bumped.keypoints.points, &s.truth);
             eprintln!(
-                "bump (normal test {tol}°): curve moved ≤ {moved:.4} mm, error max {max:.4} mm, \
+                "bump (normal test {tol}°, smoothing {smooth:?}): curve moved ≤ {moved:.4} mm, error max {max:.4} mm, \
                  inconsistent stations {}",
                 bumped.count(StationStatus::Inconsistent)
             );
@@ -1117,72 +1184,208 @@ mod tests {
     }
 }
 
+/// The accuracy/timing table of the report: `cargo test -p seamflow-plugins --lib --release
+/// saddle::refine::suite -- --ignored --nocapture`. Prints figures, asserts nothing.
 #[cfg(test)]
-mod debug {
+mod suite {
+    use std::time::Instant;
+
     use super::super::cylinder_fit::{FitOptions, fit_pipes};
     use super::super::intersection::intersect_pipes;
-    use super::super::testutil::{Joint, dist_to_loop, scan};
+    use super::super::testutil::{Joint, axis_err_deg, nearest_on_loop, scan};
     use super::*;
+
+    fn stats(pts: &[Point3<f64>], truth: &[Point3<f64>]) -> (f64, f64, [f64; 3], [f64; 3]) {
+        let e: Vec<Vector3<f64>> = pts.iter().map(|p| p - nearest_on_loop(p, truth)).collect();
+        let max = e.iter().map(|v| v.norm()).fold(0.0, f64::max);
+        let rms = (e.iter().map(|v| v.norm_squared()).sum::<f64>() / e.len() as f64).sqrt();
+        let me = [0, 1, 2].map(|k| e.iter().map(|v| v[k].abs()).fold(0.0, f64::max));
+        let rm =
+            [0, 1, 2].map(|k| (e.iter().map(|v| v[k] * v[k]).sum::<f64>() / e.len() as f64).sqrt());
+        (max, rms, me, rm)
+    }
+
+    /// CPU time of this process (all threads), seconds: wall time is meaningless on a
+    /// machine shared with other jobs.
+    fn cpu() -> f64 {
+        let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+        let rest = stat.rsplit(')').next().unwrap_or("");
+        let f: Vec<f64> = rest
+            .split_whitespace()
+            .map(|x| x.parse().unwrap_or(0.0))
+            .collect();
+        // fields 14 and 15 of the file (utime, stime, clock ticks) are 11 and 12 after the name
+        f.get(11)
+            .zip(f.get(12))
+            .map_or(0.0, |(u, s)| (u + s) / 100.0)
+    }
 
     #[test]
     #[ignore]
-    fn dump_stations() {
-        let r: f64 = std::env::var("R_SMALL")
-            .ok()
-            .and_then(|s| s.parse().ok())
-            .unwrap_or(38.0);
-        let sigma: f64 = std::env::var("SIGMA")
-            .ok()
-            .and_then(|s| s.parse().ok())
-            .unwrap_or(0.1);
-        let ov: f64 = std::env::var("OV")
-            .ok()
-            .and_then(|s| s.parse().ok())
-            .unwrap_or(0.0);
-        let j = Joint {
-            ovality: ov,
-            ..Joint::tee(40.0, r)
-        };
+    fn accuracy_and_timing_table() {
         let dens: f64 = std::env::var("DENS")
             .ok()
             .and_then(|s| s.parse().ok())
-            .unwrap_or(3.0);
-        let seed: u64 = std::env::var("SEED")
-            .ok()
-            .and_then(|s| s.parse().ok())
-            .unwrap_or(11);
-        let tilt = std::env::var("TILT").map(|s| s != "0").unwrap_or(true);
-        let s = scan(&j, dens, sigma, 0.01, seed);
-        let fit = fit_pipes(&s.cloud, &FitOptions::default()).unwrap();
-        let prior = intersect_pipes(&fit.model, 0.5).unwrap();
-        let smooth: Option<f64> = std::env::var("SMOOTH").ok().and_then(|s| s.parse().ok());
-        let opts = RefineOptions {
-            tilt,
-            smooth,
-            ..Default::default()
-        };
-        let res = refine_seam(&s.cloud, &fit.model, &prior, &opts).unwrap();
-        for (i, st) in res.stations.iter().enumerate() {
-            let ang = surface_angle_deg(&fit.model, &st.model).unwrap();
-            let em = dist_to_loop(&st.model, &s.truth);
-            let er = dist_to_loop(&st.refined, &s.truth);
+            .unwrap_or(4.0);
+        let t = |big_r: f64, r: f64| Joint::tee(big_r, r);
+        let only = std::env::var("ONLY").ok();
+        let cases: Vec<(&str, Joint, f64, f64)> = vec![
+            ("tee 50/25 s.05", t(50.0, 25.0), 0.05, 0.01),
+            ("tee 50/25 s.02", t(50.0, 25.0), 0.02, 0.01),
+            ("tee 50/25 s.2", t(50.0, 25.0), 0.2, 0.01),
+            ("tee 50/15 (0.3) s.1", t(50.0, 15.0), 0.1, 0.01),
+            ("tee 50/47.5 (0.95) s.1", t(50.0, 47.5), 0.1, 0.01),
+            ("tee 50/47.5 s.2", t(50.0, 47.5), 0.2, 0.01),
+            (
+                "lat45 50/25 s.1",
+                Joint {
+                    angle_deg: 45.0,
+                    main_half_len: 110.0,
+                    ..t(50.0, 25.0)
+                },
+                0.1,
+                0.01,
+            ),
+            (
+                "lat60 50/30 s.1",
+                Joint {
+                    angle_deg: 60.0,
+                    main_half_len: 100.0,
+                    ..t(50.0, 30.0)
+                },
+                0.1,
+                0.01,
+            ),
+            (
+                "ecc 50/20 e20 s.1",
+                Joint {
+                    offset: 20.0,
+                    ..t(50.0, 20.0)
+                },
+                0.1,
+                0.01,
+            ),
+            (
+                "oval1% tee 50/25 s.1",
+                Joint {
+                    ovality: 0.01,
+                    ..t(50.0, 25.0)
+                },
+                0.1,
+                0.01,
+            ),
+            (
+                "oval1% 50/47.5 arc200 s.1",
+                Joint {
+                    ovality: 0.01,
+                    main_arc_deg: 200.0,
+                    ..t(50.0, 47.5)
+                },
+                0.1,
+                0.01,
+            ),
+            (
+                "oval1% lat45 50/25 s.1",
+                Joint {
+                    ovality: 0.01,
+                    angle_deg: 45.0,
+                    main_half_len: 110.0,
+                    ..t(50.0, 25.0)
+                },
+                0.1,
+                0.01,
+            ),
+            (
+                "oval.5% ecc 50/30 e15 s.15",
+                Joint {
+                    ovality: 0.005,
+                    offset: 15.0,
+                    ..t(50.0, 30.0)
+                },
+                0.15,
+                0.01,
+            ),
+            (
+                "tee 50/40 arc180 s.2 out3%",
+                Joint {
+                    main_arc_deg: 180.0,
+                    ..t(50.0, 40.0)
+                },
+                0.2,
+                0.03,
+            ),
+        ];
+        eprintln!("density {dens}/mm²");
+        for (k, (name, j, sigma, out)) in cases.into_iter().enumerate() {
+            if only.as_ref().is_some_and(|o| !name.contains(o.as_str())) {
+                continue;
+            }
+            let s = scan(&j, dens, sigma, out, 100 + k as u64);
+            let _ = s.cloud.kdtree();
+            let reps = 3;
+            let (c0, t0) = (cpu(), Instant::now());
+            let mut fit = None;
+            for _ in 0..reps {
+                fit = Some(fit_pipes(&s.cloud, &FitOptions::default()).unwrap());
+            }
+            let fit = fit.unwrap();
+            let (c1, t1) = (cpu(), Instant::now());
+            let prior = intersect_pipes(&fit.model, 0.5).unwrap();
+            let t2 = Instant::now();
+            let c2 = cpu();
+            let mut res = None;
+            for _ in 0..reps {
+                res = Some(
+                    refine_seam(&s.cloud, &fit.model, &prior, &RefineOptions::default()).unwrap(),
+                );
+            }
+            let res = res.unwrap();
+            let (c3, t3) = (cpu(), Instant::now());
+            let m = &fit.model;
+            if std::env::var("DUMP").is_ok() {
+                for (i, st) in res.stations.iter().enumerate() {
+                    eprintln!(
+                        "{i:3} ang {:5.1} {:?} pts {:?} off [{:+.4} {:+.4}] applied [{:+.4} {:+.4}] err model {:.4} refined {:.4}",
+                        surface_angle_deg(m, &st.model).unwrap_or(0.0),
+                        st.status,
+                        st.points,
+                        st.offsets[0],
+                        st.offsets[1],
+                        st.applied[0],
+                        st.applied[1],
+                        (st.model - nearest_on_loop(&st.model, &s.truth)).norm(),
+                        (st.refined - nearest_on_loop(&st.refined, &s.truth)).norm(),
+                    );
+                }
+            }
+            let model: Vec<Point3<f64>> = res.stations.iter().map(|t| t.model).collect();
+            let (mm, mr, _, _) = stats(&model, &s.truth);
+            let (rm, rr, me, rmse) = stats(&res.keypoints.points, &s.truth);
             eprintln!(
-                "{i:3} ang {ang:5.1} {:?} pts {:?} off [{:+.4} {:+.4}] err model {em:.4} refined {er:.4}",
-                st.status, st.points, st.offsets[0], st.offsets[1]
+                "{name:28} n {:6} | dR {:.3} dr {:.3} ax {:.3}/{:.3}° | model max {mm:.3} rms {mr:.3} | refined max {rm:.3} rms {rr:.3} ME {:.3} {:.3} {:.3} RMSE {:.3} {:.3} {:.3} | st {} ok {} weak {} flank {} inc {} {:?} | ms wall fit {:.0} int {:.1} ref {:.0}; cpu fit {:.0} ref {:.0}",
+                s.cloud.len(),
+                (m.main.radius - s.exact.main.radius).abs(),
+                (m.branch.radius - s.exact.branch.radius).abs(),
+                axis_err_deg(&m.main.axis, &s.exact.main.axis),
+                axis_err_deg(&m.branch.axis, &s.exact.branch.axis),
+                me[0],
+                me[1],
+                me[2],
+                rmse[0],
+                rmse[1],
+                rmse[2],
+                res.stations.len(),
+                res.count(StationStatus::Refined),
+                res.count(StationStatus::Weak),
+                res.count(StationStatus::Flank),
+                res.count(StationStatus::Inconsistent),
+                res.smoothing,
+                (t1 - t0).as_secs_f64() * 1e3 / reps as f64,
+                (t2 - t1).as_secs_f64() * 1e3,
+                (t3 - t2).as_secs_f64() * 1e3 / reps as f64,
+                (c1 - c0) * 1e3 / reps as f64,
+                (c3 - c2) * 1e3 / reps as f64,
             );
         }
-        let errs: Vec<f64> = res
-            .stations
-            .iter()
-            .map(|t| dist_to_loop(&t.refined, &s.truth))
-            .collect();
-        let offs: Vec<f64> = res.stations.iter().flat_map(|t| t.offsets).collect();
-        let sd = (offs.iter().map(|x| x * x).sum::<f64>() / offs.len() as f64).sqrt();
-        eprintln!("bandwidth {}", res.bandwidth);
-        eprintln!(
-            "SUMMARY max {:.4} rms {:.4} offset rms {sd:.4}",
-            errs.iter().copied().fold(0.0, f64::max),
-            (errs.iter().map(|x| x * x).sum::<f64>() / errs.len() as f64).sqrt()
-        );
     }
 }

@@ -216,15 +216,24 @@ pub fn with_pca_normals(cloud: PointCloud, radius: f32) -> PointCloud {
 
 /// Distance from `p` to the closed polyline `poly`.
 pub fn dist_to_loop(p: &Point3<f64>, poly: &[Point3<f64>]) -> f64 {
+    (nearest_on_loop(p, poly) - p).norm()
+}
+
+/// The point of the closed polyline `poly` nearest to `p`.
+pub fn nearest_on_loop(p: &Point3<f64>, poly: &[Point3<f64>]) -> Point3<f64> {
     let n = poly.len();
-    (0..n)
-        .map(|k| {
-            let (a, b) = (poly[k], poly[(k + 1) % n]);
-            let ab = b - a;
-            let t = ((p - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0);
-            (a + ab * t - p).norm()
-        })
-        .fold(f64::INFINITY, f64::min)
+    let mut best = (f64::INFINITY, poly[0]);
+    for k in 0..n {
+        let (a, b) = (poly[k], poly[(k + 1) % n]);
+        let ab = b - a;
+        let t = ((p - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0);
+        let q = a + ab * t;
+        let d = (q - p).norm_squared();
+        if d < best.0 {
+            best = (d, q);
+        }
+    }
+    best.1
 }
 
 /// Angle between two axes (degrees, in [0, 90]).
