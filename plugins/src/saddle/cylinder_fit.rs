@@ -1080,6 +1080,22 @@ mod tests {
     }
 
     #[test]
+    fn equal_tee_is_broken_by_one_sidedness() {
+        let j = Joint::tee(30.0, 30.0);
+        let s = scan(&j, 1.0, 0.05, 0.0, 8);
+        let fit = fit_pipes(&s.cloud, &FitOptions::default()).unwrap();
+        let m = &fit.model;
+        assert!(axis_err_deg(&m.main.axis, &s.exact.main.axis) < 0.1);
+        assert!(axis_err_deg(&m.branch.axis, &s.exact.branch.axis) < 0.1);
+        assert!(m.branch.axis.dot(&s.exact.branch.axis) > 0.0);
+        assert!(
+            fit.notes.iter().any(|n| n.contains("one-sidedness")),
+            "{:?}",
+            fit.notes
+        );
+    }
+
+    #[test]
     fn small_and_near_equal_branches() {
         check(&Joint::tee(40.0, 12.0), 0.1, 4);
         check(&Joint::tee(40.0, 38.0), 0.1, 5);

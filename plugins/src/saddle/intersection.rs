@@ -19,6 +19,10 @@ use seamflow_core::value::{Metrics, PipeModel, Polyline, PortType, Value};
 
 use super::geometry::{axis_distance, perp_basis};
 
+/// A branch generator that misses the main cylinder by less than this (mm) is taken as
+/// tangent to it: fitted radii of an equal tee (r = R) scatter by a few µm either way.
+pub const TANGENT_TOLERANCE: f64 = 0.02;
+
 /// The frame of the branch generators: (u, v) perpendicular to the branch axis d.
 fn branch_frame(m: &PipeModel) -> (Vector3<f64>, Vector3<f64>) {
     let d = m.branch.axis.into_inner();
@@ -51,9 +55,18 @@ fn seam_point_in(
     let qa = wd.norm_squared();
     let qb = w0.dot(&wd);
     let qc = w0.norm_squared() - m.main.radius * m.main.radius;
-    let disc = qb * qb - qa * qc;
-    if qa < 1e-18 || disc < 0.0 {
+    let mut disc = qb * qb - qa * qc;
+    if qa < 1e-18 {
         return None;
+    }
+    if disc < 0.0 {
+        // the generator passes outside the main cylinder by `miss`; a graze within
+        // TANGENT_TOLERANCE (an equal tee whose fitted r came out a hair above R) touches
+        let closest = (w0.norm_squared() - qb * qb / qa).max(0.0).sqrt();
+        if closest - m.main.radius > TANGENT_TOLERANCE {
+            return None;
+        }
+        disc = 0.0;
     }
     // larger root, written to avoid cancellation: t = (−b + √D)/a = −c / (b + √D) when b < 0
     let s = disc.sqrt();

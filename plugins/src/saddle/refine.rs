@@ -460,7 +460,7 @@ pub fn refine_seam(
         cum[k + 1] = cum[k] + (pts[(k + 1) % n] - pts[k]).norm();
     }
     let total = cum[segs];
-    if !(total > 2.0 * opts.spacing) {
+    if total.is_nan() || total <= 2.0 * opts.spacing {
         return Err(RefineError::TinyPrior(total, opts.spacing));
     }
     let ns = if closed {
@@ -669,41 +669,40 @@ pub fn refine_seam(
                 .to_string(),
         );
     }
-    for i in 0..ns {
-        if stations[i].status == StationStatus::OffModel || good.is_empty() {
+    let flat = |o: f64| LocalOffset {
+        offset: o,
+        tilt: Vector3::zeros(),
+    };
+    for (i, st) in stations.iter_mut().enumerate() {
+        if st.status == StationStatus::OffModel || good.is_empty() {
             continue;
         }
-        let own = stations[i].status == StationStatus::Refined;
+        let own = st.status == StationStatus::Refined;
         let at = step * i as f64;
         let off = match smoothing {
             Smoothing::Model => {
-                stations[i].applied = [0.0; 2];
-                stations[i].refined = stations[i].model;
+                st.applied = [0.0; 2];
+                st.refined = st.model;
                 continue;
             }
             Smoothing::Own if own => {
-                stations[i].applied = stations[i].offsets;
+                st.applied = st.offsets;
                 continue; // keeps its own fit, tilt included
             }
             Smoothing::Own => interpolate_at(&data, at, period),
             Smoothing::Kernel(h) => smooth_at(&data, at, h, period, 0.0)
                 .unwrap_or_else(|| interpolate_at(&data, at, period)),
         };
-        stations[i].applied = off;
-        let s = &stations[i];
-        let flat = |o: f64| LocalOffset {
-            offset: o,
-            tilt: Vector3::zeros(),
-        };
-        stations[i].refined = solve_two_surfaces(
+        st.applied = off;
+        st.refined = solve_two_surfaces(
             pipes,
-            &s.model,
-            &s.tangent,
+            &st.model,
+            &st.tangent,
             &flat(off[0]),
             &flat(off[1]),
             opts.max_correction,
         )
-        .unwrap_or(s.model);
+        .unwrap_or(st.model);
     }
 
     let points: Vec<Point3<f64>> = stations.iter().map(|s| s.refined).collect();
@@ -1007,50 +1006,6 @@ mod tests {
         }
     }
 
-    /// A tack-weld-like blob in the corner at seam angle `phi_deg` (part frame): the surface
-    /// under a half-ellipsoid (semi-axes `size`, 1.5 `size` along the seam, `size`) is
-    /// replaced by `n` points on the ellipsoid's outer surface.
-    fn add_bump(s: &Scan, j: &Joint, phi_deg: f64, size: f64, n: usize) -> PointCloud {
-        use super::super::rng::SplitMix64;
-        let mut rng = SplitMix64::new(99);
-        let phi = phi_deg.to_radians();
-        let c = j.seam_point(phi).unwrap();
-        // seam tangent of the tee at φ (part frame): d/dφ of (r cos φ, r sin φ, z(φ))
-        let h = 1e-6;
-        let t = (j.seam_point(phi + h).unwrap() - j.seam_point(phi - h).unwrap()).normalize();
-        let nb = Vector3::new(phi.cos(), phi.sin(), 0.0);
-        let e3 = t.cross(&nb);
-        let inside = |q: &Point3<f64>| {
-            let w = q - c;
-            let (a, b, cc) = (
-                w.dot(&nb) / size,
-                w.dot(&t) / (1.5 * size),
-                w.dot(&e3) / size,
-            );
-            a * a + b * b + cc * cc < 1.0
-        };
-        let outside_part =
-            |q: &Point3<f64>| Vector3::new(q.x, q.y, 0.0).norm() > j.r && q.y.hypot(q.z) > j.big_r;
-        let inv = s.pose.inverse();
-        let mut pts: Vec<Point3<f32>> = s
-            .cloud
-            .points()
-            .iter()
-            .copied()
-            .filter(|p| !inside(&(inv * p.cast::<f64>())))
-            .collect();
-        let mut added = 0;
-        while added < n {
-            let v = Vector3::new(rng.gauss(), rng.gauss(), rng.gauss()).normalize();
-            let p = c + nb * (v.x * size) + t * (v.y * 1.5 * size) + e3 * (v.z * size);
-            if outside_part(&p) {
-                pts.push((s.pose * p).cast::<f32>());
-                added += 1;
-            }
-        }
-        super::super::testutil::with_pca_normals(PointCloud::from_points(pts), 2.0)
-    }
-
     #[test]
     fn a_tack_weld_bump_does_not_pull_the_curve() {
         let j = Joint::tee(40.0, 20.0);
@@ -1061,7 +1016,7 @@ mod tests {
             .ok()
             .and_then(|v| v.parse().ok())
             .unwrap_or(2.5);
-        let bumped_cloud = add_bump(&s, &j, 30.0, bs, 1500);
+        let bumped_cloud = s.with_bump(&j, 30.0, bs, 1500);
         // the default, and the most exposed variant: no normal test, no smoothing (each
         // station keeps its own fit, so only the consistency check stands against the bump)
         for (tol, smooth) in [(30.0, None), (90.0, Some(0.0))] {
@@ -1314,13 +1269,63 @@ mod suite {
                 0.2,
                 0.03,
             ),
+            (
+                "tee 50/25 gap1 table s.1",
+                Joint {
+                    gap: 1.0,
+                    table: true,
+                    ..t(50.0, 25.0)
+                },
+                0.1,
+                0.01,
+            ),
+            (
+                "tee 50/25 misreg.05 s.1",
+                Joint {
+                    misreg: 0.05,
+                    ..t(50.0, 25.0)
+                },
+                0.1,
+                0.01,
+            ),
+            (
+                "lat45 50/45 misreg.05 s.15",
+                Joint {
+                    misreg: 0.05,
+                    angle_deg: 45.0,
+                    main_half_len: 130.0,
+                    ..t(50.0, 45.0)
+                },
+                0.15,
+                0.01,
+            ),
+            ("TACK tee 50/25 s.1", t(50.0, 25.0), 0.1, 0.01),
+            (
+                "TACK oval1% 50/47.5 gap.5 misreg.03 table s.15",
+                Joint {
+                    ovality: 0.01,
+                    gap: 0.5,
+                    misreg: 0.03,
+                    table: true,
+                    main_arc_deg: 240.0,
+                    ..t(50.0, 47.5)
+                },
+                0.15,
+                0.02,
+            ),
         ];
         eprintln!("density {dens}/mm²");
         for (k, (name, j, sigma, out)) in cases.into_iter().enumerate() {
             if only.as_ref().is_some_and(|o| !name.contains(o.as_str())) {
                 continue;
             }
-            let s = scan(&j, dens, sigma, out, 100 + k as u64);
+            let mut s = scan(&j, dens, sigma, out, 100 + k as u64);
+            if name.starts_with("TACK") {
+                // three tack welds around the loop
+                for phi in [20.0, 150.0, 265.0] {
+                    s.cloud = s.with_bump(&j, phi, 2.5, 1500);
+                }
+            }
             let _ = s.cloud.kdtree();
             let reps = 3;
             let (c0, t0) = (cpu(), Instant::now());

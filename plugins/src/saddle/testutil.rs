@@ -24,6 +24,13 @@ pub struct Joint {
     pub branch_len: f64,
     /// Visible arc of the main pipe around +z (360: all round).
     pub main_arc_deg: f64,
+    /// Fit-up gap: no branch points within this distance of the main surface (mm).
+    pub gap: f64,
+    /// Per-view misregistration: each point is seen by one of five views (chosen among those
+    /// facing it), each view shifted by N(0, misreg²) per axis and rotated by misreg/100 rad.
+    pub misreg: f64,
+    /// A strip of leftover table plane under the main pipe.
+    pub table: bool,
 }
 
 impl Joint {
@@ -37,6 +44,9 @@ impl Joint {
             main_half_len: 2.0 * r + 25.0,
             branch_len: 40.0,
             main_arc_deg: 360.0,
+            gap: 0.0,
+            misreg: 0.0,
+            table: false,
         }
     }
 
@@ -113,6 +123,7 @@ pub fn scan(j: &Joint, density: f64, sigma: f64, outliers: f64, seed: u64) -> Sc
     let mut rng = SplitMix64::new(seed);
     let pose = random_pose(&mut rng);
     let mut pts: Vec<Point3<f64>> = Vec::new();
+    let mut nrm: Vec<Vector3<f64>> = Vec::new();
     let (a, b) = j.semi();
     let d = j.dir();
     let (u, v) = j.basis();
@@ -131,6 +142,7 @@ pub fn scan(j: &Joint, density: f64, sigma: f64, outliers: f64, seed: u64) -> Sc
         }
         let n = Vector3::new(0.0, p.y / (a * a), p.z / (b * b)).normalize();
         pts.push(p + n * (sigma * rng.gauss()));
+        nrm.push(n);
     }
     // branch pipe
     let t_max = j.big_r * 1.05 / (j.angle_deg.to_radians().sin()) + j.r + j.branch_len;
@@ -143,12 +155,52 @@ pub fn scan(j: &Joint, density: f64, sigma: f64, outliers: f64, seed: u64) -> Sc
         if j.inside_main(&p) || p.z < 0.0 {
             continue;
         }
+        if j.gap > 0.0 && ((p.y / a).powi(2) + (p.z / b).powi(2)).sqrt() * j.big_r < j.big_r + j.gap
+        {
+            continue;
+        }
         if let Some(s) = j.seam_point(phi)
             && (p - s).dot(&d) > j.branch_len + j.r
         {
             continue;
         }
         pts.push(p + radial * (sigma * rng.gauss()));
+        nrm.push(radial);
+    }
+    if j.table {
+        let z = -b - 3.0;
+        let n_t = (0.3 * density * 2.0 * j.main_half_len * 3.0 * j.big_r) as usize;
+        for _ in 0..n_t {
+            let x = (rng.f64() * 2.0 - 1.0) * j.main_half_len;
+            let y = (rng.f64() * 2.0 - 1.0) * 1.5 * j.big_r;
+            pts.push(Point3::new(x, y, z + sigma * rng.gauss()));
+            nrm.push(Vector3::z());
+        }
+    }
+    if j.misreg > 0.0 {
+        let views: Vec<(Vector3<f64>, Isometry3<f64>)> = [
+            Vector3::new(0.0, 0.0, 1.0),
+            Vector3::new(0.7, 0.0, 0.7),
+            Vector3::new(-0.7, 0.0, 0.7),
+            Vector3::new(0.0, 0.7, 0.7),
+            Vector3::new(0.0, -0.7, 0.7),
+        ]
+        .into_iter()
+        .map(|v| {
+            let t = Vector3::new(rng.gauss(), rng.gauss(), rng.gauss()) * j.misreg;
+            let w = Vector3::new(rng.gauss(), rng.gauss(), rng.gauss()) * (j.misreg / 100.0);
+            (v.normalize(), Isometry3::new(t, w))
+        })
+        .collect();
+        for (p, n) in pts.iter_mut().zip(&nrm) {
+            let facing: Vec<usize> = (0..views.len())
+                .filter(|&k| views[k].0.dot(n).abs() > 0.2)
+                .collect();
+            if facing.is_empty() {
+                continue;
+            }
+            *p = views[facing[rng.below(facing.len())]].1 * *p;
+        }
     }
     // outliers in the bounding box
     let (lo, hi) = pts.iter().fold(
@@ -188,6 +240,62 @@ pub fn scan(j: &Joint, density: f64, sigma: f64, outliers: f64, seed: u64) -> Sc
         pose,
         truth,
         exact,
+    }
+}
+
+impl Scan {
+    /// A tack-weld-like blob in the corner at seam angle `phi_deg` of a tee `j` (part frame):
+    /// the surface under a half-ellipsoid (semi-axes `size`, 1.5 `size` along the seam,
+    /// `size`) is replaced by `n` points on the ellipsoid's outer surface. Normals recomputed.
+    pub fn with_bump(&self, j: &Joint, phi_deg: f64, size: f64, n: usize) -> PointCloud {
+        let mut rng = SplitMix64::new(99);
+        let phi = phi_deg.to_radians();
+        let Some(c) = j.seam_point(phi) else {
+            return self.cloud.clone();
+        };
+        let h = 1e-6;
+        let t = match (j.seam_point(phi + h), j.seam_point(phi - h)) {
+            (Some(a), Some(b)) => (a - b).normalize(),
+            _ => return self.cloud.clone(),
+        };
+        let (u, v) = j.basis();
+        let nb = u * phi.cos() + v * phi.sin();
+        let e3 = t.cross(&nb);
+        let inside = |q: &Point3<f64>| {
+            let w = q - c;
+            let (x, y, z) = (
+                w.dot(&nb) / size,
+                w.dot(&t) / (1.5 * size),
+                w.dot(&e3) / size,
+            );
+            x * x + y * y + z * z < 1.0
+        };
+        let d = j.dir();
+        let c_b = j.branch_origin();
+        let outside_part = |q: &Point3<f64>| {
+            let w = q - c_b;
+            (w - d * w.dot(&d)).norm() > j.r && !j.inside_main(q)
+        };
+        let inv = self.pose.inverse();
+        let mut pts: Vec<Point3<f32>> = self
+            .cloud
+            .points()
+            .iter()
+            .copied()
+            .filter(|p| !inside(&(inv * p.cast::<f64>())))
+            .collect();
+        let mut added = 0;
+        let mut tries = 0;
+        while added < n && tries < 100 * n {
+            tries += 1;
+            let g = Vector3::new(rng.gauss(), rng.gauss(), rng.gauss()).normalize();
+            let p = c + nb * (g.x * size) + t * (g.y * 1.5 * size) + e3 * (g.z * size);
+            if outside_part(&p) {
+                pts.push((self.pose * p).cast::<f32>());
+                added += 1;
+            }
+        }
+        with_pca_normals(PointCloud::from_points(pts), 2.0)
     }
 }
 
