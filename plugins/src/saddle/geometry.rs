@@ -57,6 +57,23 @@ pub fn axis_distance(m: &PipeModel) -> f64 {
     }
 }
 
+/// Why a pipe model is unusable: a non-finite number or a radius ≤ 0 (e.g. from a hand-written
+/// config), named by pipe.
+pub fn check_pipes(m: &PipeModel) -> Result<(), String> {
+    for (name, c) in [("main", &m.main), ("branch", &m.branch)] {
+        let finite = c.point.iter().chain(c.axis.iter()).all(|x| x.is_finite());
+        if !finite || !(c.radius.is_finite() && c.radius > 0.0) {
+            return Err(format!(
+                "the {name} cylinder is invalid (point {:?}, axis {:?}, radius {})",
+                c.point.coords.as_slice(),
+                c.axis.as_slice(),
+                c.radius
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Signed distance from the surface of `c` (positive outside) and the outward radial unit
 /// vector; the radial vector is undefined on the axis (returns `None` there).
 #[inline]

@@ -17,7 +17,7 @@ use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, Stage
 use seamflow_core::stage_params;
 use seamflow_core::value::{Metrics, PipeModel, Polyline, PortType, Value};
 
-use super::geometry::{axis_distance, perp_basis};
+use super::geometry::{axis_distance, check_pipes, perp_basis};
 
 /// A branch generator that misses the main cylinder by less than this (mm) is taken as
 /// tangent to it: fitted radii of an equal tee (r = R) scatter by a few µm either way.
@@ -97,6 +97,8 @@ pub enum IntersectError {
     },
     #[error("step must be > 0 mm, got {0}")]
     BadStep(f64),
+    #[error("{0}")]
+    BadModel(String),
 }
 
 /// The closed seam of `m`, sampled every `step` mm of arc length (at least 16 points), with
@@ -105,6 +107,7 @@ pub fn intersect_pipes(m: &PipeModel, step: f64) -> Result<Polyline, IntersectEr
     if !(step.is_finite() && step > 0.0) {
         return Err(IntersectError::BadStep(step));
     }
+    check_pipes(m).map_err(IntersectError::BadModel)?;
     let (u, v) = branch_frame(m);
     let d = m.branch.axis.into_inner();
     let a = m.main.axis.into_inner();

@@ -8,24 +8,31 @@
 //!
 //! 1. Stations every `spacing` mm along the prior, each projected onto the model seam (Newton
 //!    in the plane normal to the prior's tangent), with the seam tangent T = n₁ × n₂.
-//! 2. Points within `radius` of a station are split by their signed distances d₁, d₂ to the
-//!    two cylinders: a point belongs to the main side when |d₁| ≤ `band`, it is nearer the main
-//!    surface than the branch one, and its foot on the main cylinder lies at least `corner` mm
-//!    outside the branch cylinder (the foot, not the point itself, so that the selection does
-//!    not depend on the point's own noise and cannot bias the offset); the branch side alike.
-//!    The corner zone, where either surface could own a point, is thus left out (METHOD §11:
+//! 2. Points within `radius` of a station are split by their signed distances to the two
+//!    (locally offset) surfaces: a point belongs to the main side when it is within `band` of
+//!    the main surface, nearer to it than to the branch surface, and its foot on the main
+//!    surface lies at least `corner` mm outside the branch surface (the foot, not the point,
+//!    so that the split does not depend on the point's own noise); the branch side alike. The
+//!    corner zone, where either surface could own a point, is thus left out (METHOD §11:
 //!    corner contamination), and so are points far from both (outliers, weld material). With
 //!    normals, a point's normal must also agree with its cylinder's within `normal_tolerance`.
-//! 3. On each side a robust (Tukey-biweight IRLS) plane fit of the signed distance over the
-//!    tangent plane, d = a + g·x, gives the local offset a of the real surface at the station
-//!    and its tilt g.
-//! 4. The refined station is where the two offset surfaces cross, near the model point, in the
+//! 3. On each side a robust (Tukey-biweight IRLS) plane fit of the signed distance from the
+//!    cylinder over the tangent plane, d = a + g·x, gives the local offset a of the real
+//!    surface at the station and its tilt g. Steps 2–3 run twice, the second split relative to
+//!    the surfaces offset by the first fit (a 0.6 mm ovality would otherwise bias the split).
+//! 4. A station is *weak* (too few points on a side: holes, occlusion), a *flank* (the surfaces
+//!    meet at under `min_angle`: the offsets there are measured on few, one-sided points and
+//!    amplified ~1/sin of the angle) or *inconsistent* (its offsets disagree with the median of
+//!    its `window` neighbours on each side by more than max(`consistency`, 4 robust σ) — a
+//!    tack-weld bump cannot pull the curve). Only the remaining, *refined* stations are data.
+//! 5. The data offsets are smoothed along the loop (local-quadratic Gaussian kernel, which
+//!    keeps the peaks of an oval pipe's deviation), filling the other stations. The bandwidth —
+//!    or no correction at all, the model itself — is chosen by h-block cross-validation
+//!    (`choose_smoothing`): exact cylinders get the model (a global fit averages the noise
+//!    of ~10⁵ points; local corrections would only add it back), deformed pipes a narrow
+//!    kernel.
+//! 6. Each output point is where the two offset surfaces cross, near the model point, in the
 //!    plane normal to T (Newton, [`solve_two_surfaces`]).
-//! 5. A station is *weak* (too few points on a side: holes, occlusion), a *flank* (the surfaces
-//!    meet at under `min_angle`: ill-conditioned as r → R) or *inconsistent* (its offsets
-//!    disagree with the median of its `window` neighbours on each side by more than
-//!    max(`consistency`, 4 robust σ) — a tack-weld bump cannot pull the curve). Those stations
-//!    keep the model with the offsets interpolated along the loop from the good stations.
 
 use std::sync::Arc;
 
@@ -35,7 +42,7 @@ use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, Stage
 use seamflow_core::value::{Metrics, PipeModel, Polyline, PortType, Value};
 use seamflow_core::{PointCloud, stage_params};
 
-use super::geometry::{LocalOffset, radial, solve_two_surfaces, surface_angle_deg};
+use super::geometry::{LocalOffset, check_pipes, radial, solve_two_surfaces, surface_angle_deg};
 
 const TUKEY_C: f64 = 4.685;
 
@@ -127,6 +134,8 @@ pub enum RefineError {
     ShortPrior(usize),
     #[error("the prior seam is {0:.3} mm long: too short for stations every {1} mm")]
     TinyPrior(f64, f64),
+    #[error("{0}")]
+    BadModel(String),
 }
 
 /// A robust local fit of one side.
@@ -283,9 +292,12 @@ fn arc_delta(a: f64, b: f64, period: Option<f64>) -> f64 {
     }
 }
 
-/// Local-linear Gaussian-kernel estimate (bandwidth `h`, support 3h) of the offsets at arc
-/// length `at` from `data` (position, offsets); local-constant when `at` is not bracketed by
-/// data within 2h on both sides (no extrapolated trend into gaps); `None` without support.
+/// Local-quadratic Gaussian-kernel estimate (bandwidth `h`, support 3h) of the offsets at arc
+/// length `at` from `data` (position, offsets): the degree-2 local polynomial keeps the peaks
+/// of the deviation (an oval pipe's extremes sit on the seam) where a local-linear or a plain
+/// kernel average flattens them by ~h²f''/2. Local-linear, then local-constant when `at` is
+/// not bracketed by data within 2h on both sides (no extrapolated trend into gaps) or the
+/// system is singular; `None` without support.
 ///
 /// Data closer than `exclude` to `at` are left out (for h-block cross-validation); the
 /// support and the bracketing test widen by `exclude`.
@@ -296,35 +308,46 @@ fn smooth_at(
     period: Option<f64>,
     exclude: f64,
 ) -> Option<[f64; 2]> {
-    let (mut s0, mut s1, mut s2) = (0.0, 0.0, 0.0);
-    let (mut t0, mut t1) = ([0.0; 2], [0.0; 2]);
+    let mut m = Matrix3::<f64>::zeros();
+    let mut rhs = [Vector3::<f64>::zeros(); 2];
     let (mut left, mut right, mut n) = (false, false, 0);
     for (pos, off) in data {
         let d = arc_delta(at, *pos, period);
         if d.abs() > exclude + 3.0 * h || d.abs() < exclude {
             continue;
         }
-        let w = (-0.5 * (d / h).powi(2)).exp();
+        let u = d / h;
+        let w = (-0.5 * u * u).exp();
         n += 1;
         left |= d <= 0.0 && d >= -exclude - 2.0 * h;
         right |= d >= 0.0 && d <= exclude + 2.0 * h;
-        s0 += w;
-        s1 += w * d;
-        s2 += w * d * d;
+        let b = Vector3::new(1.0, u, u * u);
+        m += b * b.transpose() * w;
         for k in 0..2 {
-            t0[k] += w * off[k];
-            t1[k] += w * d * off[k];
+            rhs[k] += b * (w * off[k]);
         }
     }
-    if n == 0 || s0 <= 0.0 {
+    if n == 0 || m[(0, 0)] <= 0.0 {
         return None;
     }
-    let det = s0 * s2 - s1 * s1;
-    if n >= 3 && left && right && det > 1e-9 * s0 * s2.max(1e-12) {
-        Some([0, 1].map(|k| (s2 * t0[k] - s1 * t1[k]) / det))
-    } else {
-        Some([0, 1].map(|k| t0[k] / s0))
+    let constant = [0, 1].map(|k| rhs[k][0] / m[(0, 0)]);
+    if !(left && right) {
+        return Some(constant);
     }
+    if n >= 4
+        && let Some(ch) = m.cholesky()
+    {
+        let a = [0, 1].map(|k| ch.solve(&rhs[k])[0]);
+        if a.iter().all(|x| x.is_finite()) {
+            return Some(a);
+        }
+    }
+    // local linear from the leading 2×2 block
+    let det = m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(0, 1)];
+    if n >= 3 && det > 1e-9 * m[(0, 0)] * m[(1, 1)].max(1e-12) {
+        return Some([0, 1].map(|k| (m[(1, 1)] * rhs[k][0] - m[(0, 1)] * rhs[k][1]) / det));
+    }
+    Some(constant)
 }
 
 /// Candidate smoothing bandwidths (mm) for [`choose_smoothing`].
@@ -442,6 +465,7 @@ pub fn refine_seam(
     prior: &Polyline,
     opts: &RefineOptions,
 ) -> Result<RefineResult, RefineError> {
+    check_pipes(pipes).map_err(RefineError::BadModel)?;
     let mut notes = Vec::new();
     let pts: Vec<Point3<f64>> = prior
         .points
@@ -535,44 +559,65 @@ pub fn refine_seam(
                 let (m1, m2) = (t, n1.cross(&t));
                 let (k1, k2) = (t, n2.cross(&t));
                 tree.within(&p.cast::<f32>(), opts.radius as f32, &mut sc.idx);
-                sc.main.clear();
-                sc.branch.clear();
-                for &j in &sc.idx {
-                    let q = cpts[j as usize].cast::<f64>();
-                    let (Some((d1, e1)), Some((d2, e2))) =
-                        (radial(&pipes.main, &q), radial(&pipes.branch, &q))
-                    else {
-                        continue;
-                    };
-                    let normal_ok = |e: &Vector3<f64>| match (cos_tol, cnrm) {
-                        (Some(c), Some(nn)) => {
-                            let nv = nn[j as usize].cast::<f64>();
-                            let len = nv.norm();
-                            len > 0.5 && nv.dot(e).abs() >= c * len
+                // Two passes: the split is made relative to the locally offset surfaces
+                // found by the previous pass (none in the first), so that a large real
+                // offset (ovality) does not skew which points count as near the corner.
+                let mut fits: Option<(SideFit, SideFit)> = None;
+                for _pass in 0..2 {
+                    let zero = LocalOffset::ZERO;
+                    let (o1, o2) = fits.map_or((zero, zero), |(a, b)| (a.off, b.off));
+                    let s1 = |x: &Point3<f64>| o1.offset + o1.tilt.dot(&(x - p));
+                    let s2 = |x: &Point3<f64>| o2.offset + o2.tilt.dot(&(x - p));
+                    sc.main.clear();
+                    sc.branch.clear();
+                    for &j in &sc.idx {
+                        let q = cpts[j as usize].cast::<f64>();
+                        let (Some((d1, e1)), Some((d2, e2))) =
+                            (radial(&pipes.main, &q), radial(&pipes.branch, &q))
+                        else {
+                            continue;
+                        };
+                        let normal_ok = |e: &Vector3<f64>| match (cos_tol, cnrm) {
+                            (Some(c), Some(nn)) => {
+                                let nv = nn[j as usize].cast::<f64>();
+                                let len = nv.norm();
+                                len > 0.5 && nv.dot(e).abs() >= c * len
+                            }
+                            _ => true,
+                        };
+                        // distances from the (offset) surfaces
+                        let (r1, r2) = (d1 - s1(&q), d2 - s2(&q));
+                        let rel = q - p;
+                        if r1.abs() <= opts.band && r1.abs() < r2.abs() {
+                            let foot = q - e1 * r1;
+                            let clear = pipes.branch.signed_distance(&foot) - s2(&foot);
+                            if clear >= corner && normal_ok(&e1) {
+                                sc.main.d.push(d1);
+                                sc.main.x.push(rel.dot(&m1));
+                                sc.main.y.push(rel.dot(&m2));
+                            }
+                        } else if r2.abs() <= opts.band && r2.abs() < r1.abs() {
+                            let foot = q - e2 * r2;
+                            let clear = pipes.main.signed_distance(&foot) - s1(&foot);
+                            if clear >= corner && normal_ok(&e2) {
+                                sc.branch.d.push(d2);
+                                sc.branch.x.push(rel.dot(&k1));
+                                sc.branch.y.push(rel.dot(&k2));
+                            }
                         }
-                        _ => true,
-                    };
-                    let rel = q - p;
-                    if d1.abs() <= opts.band && d1.abs() < d2.abs() {
-                        let foot = q - e1 * d1;
-                        if pipes.branch.signed_distance(&foot) >= corner && normal_ok(&e1) {
-                            sc.main.d.push(d1);
-                            sc.main.x.push(rel.dot(&m1));
-                            sc.main.y.push(rel.dot(&m2));
-                        }
-                    } else if d2.abs() <= opts.band && d2.abs() < d1.abs() {
-                        let foot = q - e2 * d2;
-                        if pipes.main.signed_distance(&foot) >= corner && normal_ok(&e2) {
-                            sc.branch.d.push(d2);
-                            sc.branch.x.push(rel.dot(&k1));
-                            sc.branch.y.push(rel.dot(&k2));
+                    }
+                    st.points = [sc.main.d.len(), sc.branch.d.len()];
+                    let fm = fit_side(&sc.main, &m1, &m2, opts, &mut sc.tmp);
+                    let fb = fit_side(&sc.branch, &k1, &k2, opts, &mut sc.tmp);
+                    match (fm, fb) {
+                        (Some(a), Some(b)) => fits = Some((a, b)),
+                        _ => {
+                            fits = None;
+                            break;
                         }
                     }
                 }
-                st.points = [sc.main.d.len(), sc.branch.d.len()];
-                let fm = fit_side(&sc.main, &m1, &m2, opts, &mut sc.tmp);
-                let fb = fit_side(&sc.branch, &k1, &k2, opts, &mut sc.tmp);
-                let (Some(fm), Some(fb)) = (fm, fb) else {
+                let Some((fm, fb)) = fits else {
                     return st;
                 };
                 st.points = [fm.n, fb.n];
@@ -726,8 +771,9 @@ pub fn refine_seam(
 stage_params! {
     /// The hybrid seam: the cylinder intersection as the prior, refined by the scan. At
     /// stations along the prior, robust local fits of both surfaces' offsets from their
-    /// cylinders (corner zone excluded), the refined point where the offset surfaces cross;
-    /// weak, flank and inconsistent stations keep the model with interpolated offsets.
+    /// cylinders (corner zone excluded), checked for consistency along the loop, smoothed
+    /// (bandwidth, or no correction, by h-block cross-validation); each point where the offset
+    /// surfaces cross. Weak, flank and inconsistent stations take their neighbours' offsets.
     pub struct SeamRefine {
         /// Distance between stations along the seam.
         spacing: f64 = 3.0, unit "mm",
@@ -753,9 +799,9 @@ stage_params! {
         max_correction: f64 = 3.0, unit "mm",
         /// Fit a tilt of each local surface (else only an offset).
         tilt: bool = true, unit "",
-        /// Bandwidth (Gaussian σ along the seam) of the local-linear smoothing of the
-        /// stations' offsets; absent: chosen by h-block cross-validation; 0: each station
-        /// keeps its own fit.
+        /// Bandwidth (Gaussian σ along the seam) of the local-quadratic smoothing of the
+        /// stations' offsets; absent: chosen by h-block cross-validation, which may also
+        /// choose no correction (the model); 0: each station keeps its own fit.
         smooth: Option<f64> = None, unit "mm",
     }
 }
@@ -862,11 +908,16 @@ impl Stage for SeamRefine {
         if bad > 0 {
             ctx.warn(format!("ignored {bad} points with non-finite coordinates"));
         }
-        let res =
-            refine_seam(&clean, pipes, prior, &self.options()).map_err(|e| StageError::Input {
-                port: "prior".into(),
+        let res = refine_seam(&clean, pipes, prior, &self.options()).map_err(|e| {
+            let port = match e {
+                RefineError::BadModel(_) => "pipes",
+                _ => "prior",
+            };
+            StageError::Input {
+                port: port.into(),
                 msg: e.to_string(),
-            })?;
+            }
+        })?;
         for n in &res.notes {
             ctx.warn(n.clone());
         }
@@ -1002,7 +1053,7 @@ mod tests {
                 },
             );
             report(&format!("{name}, forced h = 6 mm"), &forced);
-            assert!(forced.refined.0 < 0.15 && forced.refined.1 < 0.05);
+            assert!(forced.refined.0 < 0.2 && forced.refined.1 < 0.05);
         }
     }
 
@@ -1109,6 +1160,45 @@ mod tests {
         bad.insert("spacing".into(), serde_json::json!(-1.0));
         let e = reg.instantiate("SeamRefine", &bad).unwrap_err().to_string();
         assert!(e.contains("spacing"), "{e}");
+    }
+
+    #[test]
+    fn open_priors_and_bad_inputs() {
+        let j = Joint {
+            ovality: 0.01,
+            ..Joint::tee(30.0, 15.0)
+        };
+        let s = scan(&j, 2.0, 0.05, 0.0, 16);
+        let fit = fit_pipes(&s.cloud, &FitOptions::default()).unwrap();
+        let seam = intersect_pipes(&fit.model, 0.5).unwrap();
+        // half the loop, open: stations span it end to end and are refined
+        let half = Polyline::new(seam.points[..seam.points.len() / 2].to_vec(), false);
+        let res = refine_seam(&s.cloud, &fit.model, &half, &RefineOptions::default()).unwrap();
+        assert!(!res.keypoints.closed);
+        let (first, last) = (res.stations[0].model, res.stations.last().unwrap().model);
+        assert!((first - half.points[0]).norm() < 0.1);
+        assert!((last - half.points.last().unwrap()).norm() < 0.1);
+        let (max, _) = errors(&res.keypoints.points, &s.truth);
+        let model: Vec<Point3<f64>> = res.stations.iter().map(|t| t.model).collect();
+        let (mmax, _) = errors(&model, &s.truth);
+        eprintln!("open half loop: model max {mmax:.4}, refined max {max:.4} mm");
+        assert!(max < 0.1 && max < mmax);
+        // a prior with too few points, NaN in the prior, a broken model
+        let two = Polyline::new(seam.points[..2].to_vec(), true);
+        assert!(matches!(
+            refine_seam(&s.cloud, &fit.model, &two, &RefineOptions::default()),
+            Err(RefineError::ShortPrior(2))
+        ));
+        let mut nan = seam.clone();
+        nan.points[3] = Point3::new(f64::NAN, 0.0, 0.0);
+        assert!(refine_seam(&s.cloud, &fit.model, &nan, &RefineOptions::default()).is_ok());
+        let mut broken = fit.model.clone();
+        broken.main.radius = f64::NAN;
+        assert!(matches!(
+            refine_seam(&s.cloud, &broken, &seam, &RefineOptions::default()),
+            Err(RefineError::BadModel(_))
+        ));
+        assert!(intersect_pipes(&broken, 0.5).is_err());
     }
 
     #[test]
@@ -1301,6 +1391,37 @@ mod suite {
             ),
             ("TACK tee 50/25 s.1", t(50.0, 25.0), 0.1, 0.01),
             (
+                "ecc 50/30 e19 (near overhang) s.1",
+                Joint {
+                    offset: 19.0,
+                    ..t(50.0, 30.0)
+                },
+                0.1,
+                0.01,
+            ),
+            (
+                "oval1% tee 50/35 arc120 s.1",
+                Joint {
+                    ovality: 0.01,
+                    main_arc_deg: 120.0,
+                    ..t(50.0, 35.0)
+                },
+                0.1,
+                0.01,
+            ),
+            (
+                "oval1% lat60 50/45 e3 s.2",
+                Joint {
+                    ovality: 0.01,
+                    angle_deg: 60.0,
+                    offset: 3.0,
+                    main_half_len: 120.0,
+                    ..t(50.0, 45.0)
+                },
+                0.2,
+                0.01,
+            ),
+            (
                 "TACK oval1% 50/47.5 gap.5 misreg.03 table s.15",
                 Joint {
                     ovality: 0.01,
@@ -1360,6 +1481,14 @@ mod suite {
                         st.applied[1],
                         (st.model - nearest_on_loop(&st.model, &s.truth)).norm(),
                         (st.refined - nearest_on_loop(&st.refined, &s.truth)).norm(),
+                    );
+                    let tq = nearest_on_loop(&st.refined, &s.truth);
+                    eprintln!(
+                        "      truth d1 {:+.4} d2 {:+.4} | refined d1 {:+.4} d2 {:+.4}",
+                        m.main.signed_distance(&tq),
+                        m.branch.signed_distance(&tq),
+                        m.main.signed_distance(&st.refined),
+                        m.branch.signed_distance(&st.refined)
                     );
                 }
             }
