@@ -62,7 +62,8 @@ pub fn axis_distance(m: &PipeModel) -> f64 {
 pub fn check_pipes(m: &PipeModel) -> Result<(), String> {
     for (name, c) in [("main", &m.main), ("branch", &m.branch)] {
         let finite = c.point.iter().chain(c.axis.iter()).all(|x| x.is_finite());
-        if !finite || !(c.radius.is_finite() && c.radius > 0.0) {
+        let radius_ok = c.radius.is_finite() && c.radius > 0.0;
+        if !finite || !radius_ok {
             return Err(format!(
                 "the {name} cylinder is invalid (point {:?}, axis {:?}, radius {})",
                 c.point.coords.as_slice(),
