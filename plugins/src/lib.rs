@@ -9,6 +9,7 @@
 //! - [`merge`]: fan-in of clouds.
 //! - [`mls`]: `MlsSmooth`, moving-least-squares smoothing (PCL `MovingLeastSquares`).
 //! - [`normals`]: `PcaNormals`, covariance normals, surface variation and orientation.
+//! - [`saddle`]: the saddle joint as a model: `CylinderFit`, `CylinderIntersection`, `SeamRefine`.
 //! - [`stitch`]: `Transform` (robot pose × hand-eye) and `Icp` (point-to-plane / point-to-point).
 //! - [`synth`]: synthetic scans with analytic ground truth (`seamflow synth`, `SynthScan`).
 
@@ -20,6 +21,7 @@ pub mod io;
 pub mod merge;
 pub mod mls;
 pub mod normals;
+pub mod saddle;
 pub mod stitch;
 pub mod synth;
 

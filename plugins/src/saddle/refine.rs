@@ -1,0 +1,1525 @@
+//! `SeamRefine`: the hybrid seam — the cylinder intersection as the prior, the scan as the
+//! refinement (METHOD §11; issue 4, `graphs/saddle.ron`).
+//!
+//! Real pipes are not exact cylinders (ovality, distortion, weld preparation), so the model
+//! seam inherits their deviation; local key-point fits, on the other hand, fail where the
+//! surfaces meet at a small angle, at holes and at tack welds. Here the model decides *where*
+//! to look and the data only decide *how far the real surfaces are from the model* there:
+//!
+//! 1. Stations every `spacing` mm along the prior, each projected onto the model seam (Newton
+//!    in the plane normal to the prior's tangent), with the seam tangent T = n₁ × n₂.
+//! 2. Points within `radius` of a station are split by their signed distances to the two
+//!    (locally offset) surfaces: a point belongs to the main side when it is within `band` of
+//!    the main surface, nearer to it than to the branch surface, and its foot on the main
+//!    surface lies at least `corner` mm outside the branch surface (the foot, not the point,
+//!    so that the split does not depend on the point's own noise); the branch side alike. The
+//!    corner zone, where either surface could own a point, is thus left out (METHOD §11:
+//!    corner contamination), and so are points far from both (outliers, weld material). With
+//!    normals, a point's normal must also agree with its cylinder's within `normal_tolerance`.
+//! 3. On each side a robust (Tukey-biweight IRLS) plane fit of the signed distance from the
+//!    cylinder over the tangent plane, d = a + g·x, gives the local offset a of the real
+//!    surface at the station and its tilt g. Steps 2–3 run twice, the second split relative to
+//!    the surfaces offset by the first fit (a 0.6 mm ovality would otherwise bias the split).
+//! 4. A station is *weak* (too few points on a side: holes, occlusion), a *flank* (the surfaces
+//!    meet at under `min_angle`: the offsets there are measured on few, one-sided points and
+//!    amplified ~1/sin of the angle) or *inconsistent* (its offsets disagree with the median of
+//!    its `window` neighbours on each side by more than max(`consistency`, 4 robust σ) — a
+//!    tack-weld bump cannot pull the curve). Only the remaining, *refined* stations are data.
+//! 5. The data offsets are smoothed along the loop (local-quadratic Gaussian kernel, which
+//!    keeps the peaks of an oval pipe's deviation), filling the other stations. The bandwidth —
+//!    or no correction at all, the model itself — is chosen by h-block cross-validation
+//!    (`choose_smoothing`): exact cylinders get the model (a global fit averages the noise
+//!    of ~10⁵ points; local corrections would only add it back), deformed pipes a narrow
+//!    kernel.
+//! 6. Each output point is where the two offset surfaces cross, near the model point, in the
+//!    plane normal to T (Newton, [`solve_two_surfaces`]).
+
+use std::sync::Arc;
+
+use nalgebra::{Matrix3, Point3, Vector3};
+use rayon::prelude::*;
+use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
+use seamflow_core::value::{Metrics, PipeModel, Polyline, PortType, Value};
+use seamflow_core::{PointCloud, stage_params};
+
+use super::geometry::{LocalOffset, check_pipes, radial, solve_two_surfaces, surface_angle_deg};
+
+const TUKEY_C: f64 = 4.685;
+
+/// Options of [`refine_seam`] (the stage's parameters, in library form).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RefineOptions {
+    pub spacing: f64,
+    pub radius: f64,
+    pub band: f64,
+    pub corner: f64,
+    pub normal_tolerance_deg: f64,
+    pub min_points: usize,
+    pub min_angle_deg: f64,
+    pub window: usize,
+    pub consistency: f64,
+    pub max_correction: f64,
+    pub tilt: bool,
+    /// `None`: bandwidth by cross-validation; `Some(0)`: no smoothing.
+    pub smooth: Option<f64>,
+}
+
+impl Default for RefineOptions {
+    fn default() -> Self {
+        SeamRefine::default().options()
+    }
+}
+
+/// What a station's own data gave.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StationStatus {
+    /// Refined from its own data.
+    Refined,
+    /// Too few points on a side (hole, occlusion, edge of the scan).
+    Weak,
+    /// The surfaces meet at under `min_angle` here.
+    Flank,
+    /// Its offsets disagree with its neighbours' (tack weld, spatter, a misfit).
+    Inconsistent,
+    /// The prior point could not be projected onto the model seam.
+    OffModel,
+}
+
+/// One station along the seam.
+#[derive(Debug, Clone)]
+pub struct Station {
+    /// The model seam point (prior projected onto the model).
+    pub model: Point3<f64>,
+    pub tangent: Vector3<f64>,
+    pub status: StationStatus,
+    /// Offsets of the real main / branch surface from the cylinders at the station (mm);
+    /// measured for `Refined` stations, interpolated otherwise.
+    pub offsets: [f64; 2],
+    /// Offsets applied to make `refined` (smoothed / interpolated along the loop).
+    pub applied: [f64; 2],
+    /// Points used on the main / branch side.
+    pub points: [usize; 2],
+    /// The output point.
+    pub refined: Point3<f64>,
+}
+
+/// The result of [`refine_seam`].
+#[derive(Debug, Clone)]
+pub struct RefineResult {
+    pub keypoints: Polyline,
+    /// How the measured offsets were applied.
+    pub smoothing: Smoothing,
+    pub stations: Vec<Station>,
+    pub notes: Vec<String>,
+}
+
+impl RefineResult {
+    pub fn count(&self, s: StationStatus) -> usize {
+        self.stations.iter().filter(|t| t.status == s).count()
+    }
+
+    /// |refined − model| per station.
+    pub fn corrections(&self) -> Vec<f64> {
+        self.stations
+            .iter()
+            .map(|s| (s.refined - s.model).norm())
+            .collect()
+    }
+}
+
+/// Why no refined seam could be made.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RefineError {
+    #[error("the prior seam has {0} usable points; need at least 3")]
+    ShortPrior(usize),
+    #[error("the prior seam is {0:.3} mm long: too short for stations every {1} mm")]
+    TinyPrior(f64, f64),
+    #[error("{0}")]
+    BadModel(String),
+}
+
+/// A robust local fit of one side.
+#[derive(Debug, Clone, Copy)]
+struct SideFit {
+    off: LocalOffset,
+    n: usize,
+}
+
+/// The per-station data of one side: signed distance and tangent-plane coordinates.
+#[derive(Default)]
+struct SideData {
+    d: Vec<f64>,
+    x: Vec<f64>,
+    y: Vec<f64>,
+}
+
+impl SideData {
+    fn clear(&mut self) {
+        self.d.clear();
+        self.x.clear();
+        self.y.clear();
+    }
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    let mid = v.len() / 2;
+    let (_, m, _) = v.select_nth_unstable_by(mid, f64::total_cmp);
+    *m
+}
+
+/// Robust plane fit d ≈ a + gx·x + gy·y (Tukey IRLS from the median, scale from the MAD).
+/// `b1`, `b2` span the tangent plane; the returned tilt is gx·b1 + gy·b2.
+fn fit_side(
+    s: &SideData,
+    b1: &Vector3<f64>,
+    b2: &Vector3<f64>,
+    opts: &RefineOptions,
+    scratch: &mut Vec<f64>,
+) -> Option<SideFit> {
+    let n = s.d.len();
+    if n < opts.min_points {
+        return None;
+    }
+    scratch.clear();
+    scratch.extend_from_slice(&s.d);
+    let mut a = median(scratch);
+    let (mut gx, mut gy) = (0.0, 0.0);
+    let mut use_tilt = opts.tilt;
+    let mut used = 0;
+    for _ in 0..10 {
+        scratch.clear();
+        scratch.extend((0..n).map(|k| (s.d[k] - a - gx * s.x[k] - gy * s.y[k]).abs()));
+        let sigma = (1.4826 * median(scratch)).max(1e-3);
+        let c = TUKEY_C * sigma;
+        // weighted normal equations of [1, x, y]
+        let mut h = Matrix3::<f64>::zeros();
+        let mut g = Vector3::<f64>::zeros();
+        used = 0;
+        for k in 0..n {
+            let r = s.d[k] - a - gx * s.x[k] - gy * s.y[k];
+            let u = r / c;
+            if u.abs() >= 1.0 {
+                continue;
+            }
+            let w = (1.0 - u * u).powi(2);
+            let j = Vector3::new(1.0, s.x[k], s.y[k]);
+            h += j * j.transpose() * w;
+            g += j * (w * s.d[k]);
+            used += 1;
+        }
+        if used < opts.min_points || h[(0, 0)] <= 0.0 {
+            return None;
+        }
+        let (na, ngx, ngy) = if use_tilt {
+            // tilt only when the points span the plane (2-D weighted covariance)
+            let sw = h[(0, 0)];
+            let (mx, my) = (h[(0, 1)] / sw, h[(0, 2)] / sw);
+            let cxx = h[(1, 1)] / sw - mx * mx;
+            let cyy = h[(2, 2)] / sw - my * my;
+            let cxy = h[(1, 2)] / sw - mx * my;
+            let lo = 0.5 * (cxx + cyy) - (0.25 * (cxx - cyy).powi(2) + cxy * cxy).sqrt();
+            match h.cholesky() {
+                Some(ch) if lo > 0.25 => {
+                    let p = ch.solve(&g);
+                    (p[0], p[1], p[2])
+                }
+                _ => {
+                    use_tilt = false;
+                    (g[0] / sw, 0.0, 0.0)
+                }
+            }
+        } else {
+            (g[0] / h[(0, 0)], 0.0, 0.0)
+        };
+        // a tilt above ~6° is not a pipe's deviation but junk: refit flat
+        if use_tilt && ngx.hypot(ngy) > 0.1 {
+            use_tilt = false;
+            gx = 0.0;
+            gy = 0.0;
+            continue;
+        }
+        let moved = (na - a).abs() + (ngx - gx).abs() + (ngy - gy).abs();
+        a = na;
+        gx = ngx;
+        gy = ngy;
+        if moved < 1e-9 {
+            break;
+        }
+    }
+    if !a.is_finite() || a.abs() > opts.band {
+        return None;
+    }
+    Some(SideFit {
+        off: LocalOffset {
+            offset: a,
+            tilt: b1 * gx + b2 * gy,
+        },
+        n: used,
+    })
+}
+
+/// Point at arc length `s` of `pts` (closed or open), with the local direction.
+fn at_length(
+    pts: &[Point3<f64>],
+    cum: &[f64],
+    closed: bool,
+    s: f64,
+) -> (Point3<f64>, Vector3<f64>) {
+    let n = pts.len();
+    let segs = if closed { n } else { n - 1 };
+    let mut k = match cum.binary_search_by(|c| c.total_cmp(&s)) {
+        Ok(k) => k,
+        Err(k) => k.saturating_sub(1),
+    };
+    k = k.min(segs - 1);
+    let (a, b) = (pts[k], pts[(k + 1) % n]);
+    let len = cum[k + 1] - cum[k];
+    let f = if len > 0.0 {
+        ((s - cum[k]) / len).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let dir = (b - a).try_normalize(1e-12).unwrap_or_else(Vector3::x);
+    (a + (b - a) * f, dir)
+}
+
+/// Signed arc-length difference b − a, wrapped into (−period/2, period/2] on a closed loop.
+fn arc_delta(a: f64, b: f64, period: Option<f64>) -> f64 {
+    let d = b - a;
+    match period {
+        Some(p) => d - p * (d / p).round(),
+        None => d,
+    }
+}
+
+/// Local-quadratic Gaussian-kernel estimate (bandwidth `h`, support 3h) of the offsets at arc
+/// length `at` from `data` (position, offsets): the degree-2 local polynomial keeps the peaks
+/// of the deviation (an oval pipe's extremes sit on the seam) where a local-linear or a plain
+/// kernel average flattens them by ~h²f''/2. Local-linear, then local-constant when `at` is
+/// not bracketed by data within 2h on both sides (no extrapolated trend into gaps) or the
+/// system is singular; `None` without support.
+///
+/// Data closer than `exclude` to `at` are left out (for h-block cross-validation); the
+/// support and the bracketing test widen by `exclude`.
+fn smooth_at(
+    data: &[(f64, [f64; 2])],
+    at: f64,
+    h: f64,
+    period: Option<f64>,
+    exclude: f64,
+) -> Option<[f64; 2]> {
+    let mut m = Matrix3::<f64>::zeros();
+    let mut rhs = [Vector3::<f64>::zeros(); 2];
+    let (mut left, mut right, mut n) = (false, false, 0);
+    for (pos, off) in data {
+        let d = arc_delta(at, *pos, period);
+        if d.abs() > exclude + 3.0 * h || d.abs() < exclude {
+            continue;
+        }
+        let u = d / h;
+        let w = (-0.5 * u * u).exp();
+        n += 1;
+        left |= d <= 0.0 && d >= -exclude - 2.0 * h;
+        right |= d >= 0.0 && d <= exclude + 2.0 * h;
+        let b = Vector3::new(1.0, u, u * u);
+        m += b * b.transpose() * w;
+        for k in 0..2 {
+            rhs[k] += b * (w * off[k]);
+        }
+    }
+    if n == 0 || m[(0, 0)] <= 0.0 {
+        return None;
+    }
+    let constant = [0, 1].map(|k| rhs[k][0] / m[(0, 0)]);
+    if !(left && right) {
+        return Some(constant);
+    }
+    if n >= 4
+        && let Some(ch) = m.cholesky()
+    {
+        let a = [0, 1].map(|k| ch.solve(&rhs[k])[0]);
+        if a.iter().all(|x| x.is_finite()) {
+            return Some(a);
+        }
+    }
+    // local linear from the leading 2×2 block
+    let det = m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(0, 1)];
+    if n >= 3 && det > 1e-9 * m[(0, 0)] * m[(1, 1)].max(1e-12) {
+        return Some([0, 1].map(|k| (m[(1, 1)] * rhs[k][0] - m[(0, 1)] * rhs[k][1]) / det));
+    }
+    Some(constant)
+}
+
+/// Candidate smoothing bandwidths (mm) for [`choose_smoothing`].
+const BANDWIDTHS: [f64; 7] = [3.0, 4.5, 6.0, 9.0, 13.0, 20.0, 30.0];
+/// A wider bandwidth is preferred if its mean squared CV error is within this factor of the best.
+const CV_TOLERANCE: f64 = 1.0404;
+/// The model (no correction) is preferred if its mean squared CV error is within this factor
+/// of the best kernel's (≈ 5 % RMS): a correction must clearly beat the noise it adds.
+const MODEL_TOLERANCE: f64 = 1.1025;
+/// Bandwidth used when there are too few stations to cross-validate.
+const FALLBACK_BANDWIDTH: f64 = 6.0;
+
+/// How the stations' measured offsets become the applied ones.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Smoothing {
+    /// No correction: the data agree with the model within their noise.
+    Model,
+    /// Each good station keeps its own fit; the others are interpolated.
+    Own,
+    /// Local-linear Gaussian smoothing with this bandwidth (mm).
+    Kernel(f64),
+}
+
+/// The smoothing by h-block cross-validation (Burman, Chow & Nolan 1994): each station's
+/// offsets are predicted from the stations farther than `block` along the loop (closer ones'
+/// neighbourhoods overlap its own, so they share its noise and ordinary leave-one-out would
+/// under-smooth). The candidates are the kernel bandwidths up to a sixth of the loop and the
+/// model itself (offsets ≡ 0, CV error = the offsets' mean square). Exact cylinders choose the
+/// model or a wide kernel, an oval or distorted pipe a narrow one. The model wins within 5 %
+/// (RMS) of the best CV error, and among kernels within 2 % of the best the widest.
+fn choose_smoothing(
+    data: &[(f64, [f64; 2])],
+    period: Option<f64>,
+    block: f64,
+    total: f64,
+) -> Smoothing {
+    if data.len() < 8 {
+        return Smoothing::Kernel(FALLBACK_BANDWIDTH);
+    }
+    let cv: Vec<(f64, f64)> = BANDWIDTHS
+        .iter()
+        .copied()
+        .filter(|&h| h <= total / 6.0)
+        .filter_map(|h| {
+            let mut ss = 0.0;
+            let mut n = 0usize;
+            for (pos, off) in data {
+                if let Some(p) = smooth_at(data, *pos, h, period, block) {
+                    ss += (p[0] - off[0]).powi(2) + (p[1] - off[1]).powi(2);
+                    n += 1;
+                }
+            }
+            (n * 2 >= data.len()).then(|| (h, ss / n as f64))
+        })
+        .collect();
+    let model = data
+        .iter()
+        .map(|(_, o)| o[0] * o[0] + o[1] * o[1])
+        .sum::<f64>()
+        / data.len() as f64;
+    let best = cv.iter().map(|c| c.1).fold(model, f64::min);
+    if model <= best * MODEL_TOLERANCE {
+        return Smoothing::Model;
+    }
+    cv.iter()
+        .rev()
+        .find(|c| c.1 <= best * CV_TOLERANCE)
+        .map_or(Smoothing::Kernel(FALLBACK_BANDWIDTH), |c| {
+            Smoothing::Kernel(c.0)
+        })
+}
+
+/// Linear interpolation of the offsets at `at` between the nearest data before and after
+/// (cyclic on a closed loop; constant beyond the ends of an open one). `data` is sorted.
+fn interpolate_at(data: &[(f64, [f64; 2])], at: f64, period: Option<f64>) -> [f64; 2] {
+    let before = data.iter().rev().find(|d| d.0 <= at);
+    let after = data.iter().find(|d| d.0 > at);
+    let (lo, hi) = match (before, after, period) {
+        (Some(b), Some(a), _) => (b, a),
+        (None, Some(a), Some(_)) => (data.last().unwrap_or(a), a),
+        (Some(b), None, Some(_)) => (b, data.first().unwrap_or(b)),
+        (Some(b), None, None) => (b, b),
+        (None, Some(a), None) => (a, a),
+        (None, None, _) => return [0.0; 2],
+    };
+    let dl = arc_delta(lo.0, at, period).abs();
+    let dh = arc_delta(at, hi.0, period).abs();
+    let f = if dl + dh > 0.0 { dl / (dl + dh) } else { 0.0 };
+    [0, 1].map(|k| lo.1[k] * (1.0 - f) + hi.1[k] * f)
+}
+
+/// Indices of the valid stations within `w` steps of `i` (cyclic when `closed`), excluding `i`.
+fn neighbours(i: usize, n: usize, w: usize, closed: bool, ok: &[bool], out: &mut Vec<usize>) {
+    out.clear();
+    for k in 1..=w.min(n.saturating_sub(1)) {
+        for j in [i as isize - k as isize, i as isize + k as isize] {
+            let j = if closed {
+                j.rem_euclid(n as isize) as usize
+            } else if j < 0 || j >= n as isize {
+                continue;
+            } else {
+                j as usize
+            };
+            if j != i && ok[j] && !out.contains(&j) {
+                out.push(j);
+            }
+        }
+    }
+}
+
+/// Refine the `prior` seam on `cloud` around the two `pipes` (module doc for the method).
+pub fn refine_seam(
+    cloud: &PointCloud,
+    pipes: &PipeModel,
+    prior: &Polyline,
+    opts: &RefineOptions,
+) -> Result<RefineResult, RefineError> {
+    check_pipes(pipes).map_err(RefineError::BadModel)?;
+    let mut notes = Vec::new();
+    let pts: Vec<Point3<f64>> = prior
+        .points
+        .iter()
+        .copied()
+        .filter(|p| p.coords.iter().all(|c| c.is_finite()))
+        .collect();
+    if pts.len() < 3 {
+        return Err(RefineError::ShortPrior(pts.len()));
+    }
+    let closed = prior.closed;
+    let n = pts.len();
+    let segs = if closed { n } else { n - 1 };
+    let mut cum = vec![0.0; segs + 1];
+    for k in 0..segs {
+        cum[k + 1] = cum[k] + (pts[(k + 1) % n] - pts[k]).norm();
+    }
+    let total = cum[segs];
+    if total.is_nan() || total <= 2.0 * opts.spacing {
+        return Err(RefineError::TinyPrior(total, opts.spacing));
+    }
+    let ns = if closed {
+        ((total / opts.spacing).round() as usize).max(8)
+    } else {
+        ((total / opts.spacing).round() as usize).max(7) + 1
+    };
+    let step = if closed {
+        total / ns as f64
+    } else {
+        total / (ns - 1) as f64
+    };
+
+    let noise = pipes.main.rmse.min(pipes.branch.rmse);
+    let corner = opts.corner.max(3.0 * noise.min(0.5));
+    let cos_tol = if opts.normal_tolerance_deg >= 90.0 {
+        None
+    } else {
+        Some(opts.normal_tolerance_deg.to_radians().cos())
+    };
+    let tree = cloud.kdtree();
+    let cpts = cloud.points();
+    let cnrm = cloud.normals();
+
+    // --- per-station measurement, in parallel
+    struct Scratch {
+        idx: Vec<u32>,
+        main: SideData,
+        branch: SideData,
+        tmp: Vec<f64>,
+    }
+    let mut stations: Vec<Station> = (0..ns)
+        .into_par_iter()
+        .map_init(
+            || Scratch {
+                idx: Vec::new(),
+                main: SideData::default(),
+                branch: SideData::default(),
+                tmp: Vec::new(),
+            },
+            |sc, i| {
+                let (p0, dir) = at_length(&pts, &cum, closed, step * i as f64);
+                let mut st = Station {
+                    model: p0,
+                    tangent: dir,
+                    status: StationStatus::OffModel,
+                    offsets: [0.0; 2],
+                    applied: [0.0; 2],
+                    points: [0; 2],
+                    refined: p0,
+                };
+                let zero = LocalOffset::ZERO;
+                let Some(p) = solve_two_surfaces(pipes, &p0, &dir, &zero, &zero, 10.0) else {
+                    return st;
+                };
+                let (Some((_, n1)), Some((_, n2))) =
+                    (radial(&pipes.main, &p), radial(&pipes.branch, &p))
+                else {
+                    return st;
+                };
+                let Some(mut t) = n1.cross(&n2).try_normalize(1e-9) else {
+                    return st;
+                };
+                if t.dot(&dir) < 0.0 {
+                    t = -t;
+                }
+                st.model = p;
+                st.refined = p;
+                st.tangent = t;
+                st.status = StationStatus::Weak;
+                // tangent-plane bases of each surface at the station
+                let (m1, m2) = (t, n1.cross(&t));
+                let (k1, k2) = (t, n2.cross(&t));
+                tree.within(&p.cast::<f32>(), opts.radius as f32, &mut sc.idx);
+                // Two passes: the split is made relative to the locally offset surfaces
+                // found by the previous pass (none in the first), so that a large real
+                // offset (ovality) does not skew which points count as near the corner.
+                let mut fits: Option<(SideFit, SideFit)> = None;
+                for _pass in 0..2 {
+                    let zero = LocalOffset::ZERO;
+                    let (o1, o2) = fits.map_or((zero, zero), |(a, b)| (a.off, b.off));
+                    let s1 = |x: &Point3<f64>| o1.offset + o1.tilt.dot(&(x - p));
+                    let s2 = |x: &Point3<f64>| o2.offset + o2.tilt.dot(&(x - p));
+                    sc.main.clear();
+                    sc.branch.clear();
+                    for &j in &sc.idx {
+                        let q = cpts[j as usize].cast::<f64>();
+                        let (Some((d1, e1)), Some((d2, e2))) =
+                            (radial(&pipes.main, &q), radial(&pipes.branch, &q))
+                        else {
+                            continue;
+                        };
+                        let normal_ok = |e: &Vector3<f64>| match (cos_tol, cnrm) {
+                            (Some(c), Some(nn)) => {
+                                let nv = nn[j as usize].cast::<f64>();
+                                let len = nv.norm();
+                                len > 0.5 && nv.dot(e).abs() >= c * len
+                            }
+                            _ => true,
+                        };
+                        // distances from the (offset) surfaces
+                        let (r1, r2) = (d1 - s1(&q), d2 - s2(&q));
+                        let rel = q - p;
+                        if r1.abs() <= opts.band && r1.abs() < r2.abs() {
+                            let foot = q - e1 * r1;
+                            let clear = pipes.branch.signed_distance(&foot) - s2(&foot);
+                            if clear >= corner && normal_ok(&e1) {
+                                sc.main.d.push(d1);
+                                sc.main.x.push(rel.dot(&m1));
+                                sc.main.y.push(rel.dot(&m2));
+                            }
+                        } else if r2.abs() <= opts.band && r2.abs() < r1.abs() {
+                            let foot = q - e2 * r2;
+                            let clear = pipes.main.signed_distance(&foot) - s1(&foot);
+                            if clear >= corner && normal_ok(&e2) {
+                                sc.branch.d.push(d2);
+                                sc.branch.x.push(rel.dot(&k1));
+                                sc.branch.y.push(rel.dot(&k2));
+                            }
+                        }
+                    }
+                    st.points = [sc.main.d.len(), sc.branch.d.len()];
+                    let fm = fit_side(&sc.main, &m1, &m2, opts, &mut sc.tmp);
+                    let fb = fit_side(&sc.branch, &k1, &k2, opts, &mut sc.tmp);
+                    match (fm, fb) {
+                        (Some(a), Some(b)) => fits = Some((a, b)),
+                        _ => {
+                            fits = None;
+                            break;
+                        }
+                    }
+                }
+                let Some((fm, fb)) = fits else {
+                    return st;
+                };
+                st.points = [fm.n, fb.n];
+                st.offsets = [fm.off.offset, fb.off.offset];
+                if surface_angle_deg(pipes, &p).unwrap_or(0.0) < opts.min_angle_deg {
+                    st.status = StationStatus::Flank;
+                    return st;
+                }
+                match solve_two_surfaces(pipes, &p, &t, &fm.off, &fb.off, opts.max_correction) {
+                    Some(x) => {
+                        st.refined = x;
+                        st.status = StationStatus::Refined;
+                    }
+                    None => st.status = StationStatus::Weak,
+                }
+                st
+            },
+        )
+        .collect();
+
+    // --- consistency along the loop: leave-one-out median of the neighbours, two passes
+    let mut nb = Vec::new();
+    for _pass in 0..2 {
+        let ok: Vec<bool> = stations
+            .iter()
+            .map(|s| s.status == StationStatus::Refined)
+            .collect();
+        let mut resid: Vec<Option<[f64; 2]>> = vec![None; ns];
+        for i in 0..ns {
+            if !ok[i] {
+                continue;
+            }
+            neighbours(i, ns, opts.window, closed, &ok, &mut nb);
+            if nb.len() < 2 {
+                continue; // unverifiable: judged below
+            }
+            let mut e = [0.0; 2];
+            for (side, ek) in e.iter_mut().enumerate() {
+                let mut v: Vec<f64> = nb.iter().map(|&j| stations[j].offsets[side]).collect();
+                *ek = stations[i].offsets[side] - median(&mut v);
+            }
+            resid[i] = Some(e);
+        }
+        let mut thr = [opts.consistency; 2];
+        for (side, t) in thr.iter_mut().enumerate() {
+            let mut v: Vec<f64> = resid.iter().flatten().map(|e| e[side].abs()).collect();
+            if !v.is_empty() {
+                *t = t.max(4.0 * 1.4826 * median(&mut v));
+            }
+        }
+        let mut changed = false;
+        for i in 0..ns {
+            if !ok[i] {
+                continue;
+            }
+            let bad = match resid[i] {
+                Some(e) => e[0].abs() > thr[0] || e[1].abs() > thr[1],
+                None => true,
+            };
+            if bad {
+                stations[i].status = StationStatus::Inconsistent;
+                changed = true;
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+
+    // --- the offsets applied at every station: the good stations' measurements, smoothed
+    // along the loop (local-linear Gaussian kernel), interpolated across gaps
+    let good: Vec<usize> = (0..ns)
+        .filter(|&i| stations[i].status == StationStatus::Refined)
+        .collect();
+    if good.is_empty() {
+        notes.push(format!(
+            "no station could be refined from the data ({ns} stations): the output is the model seam"
+        ));
+    }
+    let data: Vec<(f64, [f64; 2])> = good
+        .iter()
+        .map(|&g| (step * g as f64, stations[g].offsets))
+        .collect();
+    let period = closed.then_some(total);
+    let smoothing = match opts.smooth {
+        Some(h) if h > 0.0 => Smoothing::Kernel(h),
+        Some(_) => Smoothing::Own,
+        None => choose_smoothing(&data, period, 2.0 * opts.radius, total),
+    };
+    if smoothing == Smoothing::Model && !good.is_empty() {
+        notes.push(
+            "the scan agrees with the cylinder model within its noise (cross-validation): \
+             the output is the model seam"
+                .to_string(),
+        );
+    }
+    let flat = |o: f64| LocalOffset {
+        offset: o,
+        tilt: Vector3::zeros(),
+    };
+    for (i, st) in stations.iter_mut().enumerate() {
+        if st.status == StationStatus::OffModel || good.is_empty() {
+            continue;
+        }
+        let own = st.status == StationStatus::Refined;
+        let at = step * i as f64;
+        let off = match smoothing {
+            Smoothing::Model => {
+                st.applied = [0.0; 2];
+                st.refined = st.model;
+                continue;
+            }
+            Smoothing::Own if own => {
+                st.applied = st.offsets;
+                continue; // keeps its own fit, tilt included
+            }
+            Smoothing::Own => interpolate_at(&data, at, period),
+            Smoothing::Kernel(h) => smooth_at(&data, at, h, period, 0.0)
+                .unwrap_or_else(|| interpolate_at(&data, at, period)),
+        };
+        st.applied = off;
+        st.refined = solve_two_surfaces(
+            pipes,
+            &st.model,
+            &st.tangent,
+            &flat(off[0]),
+            &flat(off[1]),
+            opts.max_correction,
+        )
+        .unwrap_or(st.model);
+    }
+
+    let points: Vec<Point3<f64>> = stations.iter().map(|s| s.refined).collect();
+    let normal = |c: &seamflow_core::value::Cylinder, p: &Point3<f64>| {
+        radial(c, p).map(|(_, e)| e).unwrap_or_else(Vector3::zeros)
+    };
+    let keypoints = Polyline {
+        normals_main: Some(points.iter().map(|p| normal(&pipes.main, p)).collect()),
+        normals_branch: Some(points.iter().map(|p| normal(&pipes.branch, p)).collect()),
+        points,
+        closed,
+    };
+    Ok(RefineResult {
+        keypoints,
+        smoothing,
+        stations,
+        notes,
+    })
+}
+
+stage_params! {
+    /// The hybrid seam: the cylinder intersection as the prior, refined by the scan. At
+    /// stations along the prior, robust local fits of both surfaces' offsets from their
+    /// cylinders (corner zone excluded), checked for consistency along the loop, smoothed
+    /// (bandwidth, or no correction, by h-block cross-validation); each point where the offset
+    /// surfaces cross. Weak, flank and inconsistent stations take their neighbours' offsets.
+    pub struct SeamRefine {
+        /// Distance between stations along the seam.
+        spacing: f64 = 3.0, unit "mm",
+        /// Radius of the neighbourhood gathered around a station.
+        radius: f64 = 7.0, unit "mm",
+        /// Largest |distance| of a point from its cylinder to be used (the real surface's
+        /// deviation must fit inside).
+        band: f64 = 2.0, unit "mm",
+        /// Corner zone: a point's foot on its cylinder must lie this far outside the other
+        /// cylinder (raised to 3 × the fits' RMSE for noisy scans).
+        corner: f64 = 0.5, unit "mm",
+        /// Largest angle between a point's normal and its cylinder's normal (90: no test).
+        normal_tolerance: f64 = 30.0, unit "deg",
+        /// Fewest points on each side for a station to be refined.
+        min_points: usize = 30, unit "",
+        /// Stations where the surfaces meet at a smaller angle keep the model.
+        min_angle: f64 = 20.0, unit "deg",
+        /// Neighbours on each side in the consistency check along the loop.
+        window: usize = 4, unit "",
+        /// Floor of the consistency tolerance on a station's offsets.
+        consistency: f64 = 0.05, unit "mm",
+        /// Largest move of a station from the model seam.
+        max_correction: f64 = 3.0, unit "mm",
+        /// Fit a tilt of each local surface (else only an offset).
+        tilt: bool = true, unit "",
+        /// Bandwidth (Gaussian σ along the seam) of the local-quadratic smoothing of the
+        /// stations' offsets; absent: chosen by h-block cross-validation, which may also
+        /// choose no correction (the model); 0: each station keeps its own fit.
+        smooth: Option<f64> = None, unit "mm",
+    }
+}
+
+impl SeamRefine {
+    /// The parameters as [`RefineOptions`].
+    pub fn options(&self) -> RefineOptions {
+        RefineOptions {
+            spacing: self.spacing,
+            radius: self.radius,
+            band: self.band,
+            corner: self.corner,
+            normal_tolerance_deg: self.normal_tolerance,
+            min_points: self.min_points,
+            min_angle_deg: self.min_angle,
+            window: self.window,
+            consistency: self.consistency,
+            max_correction: self.max_correction,
+            tilt: self.tilt,
+            smooth: self.smooth,
+        }
+    }
+}
+
+#[typetag::deserialize]
+impl Stage for SeamRefine {
+    fn inputs(&self) -> Vec<PortSpec> {
+        vec![
+            PortSpec::cloud(
+                "cloud",
+                "the scan near the seam (raw or denoised points are best; normals optional)",
+            ),
+            PortSpec::new(
+                "pipes",
+                PortType::Cylinders,
+                "the fitted main and branch pipe",
+            ),
+            PortSpec::new(
+                "prior",
+                PortType::Polyline,
+                "model seam, e.g. from CylinderIntersection",
+            ),
+        ]
+    }
+    fn outputs(&self) -> Vec<PortSpec> {
+        vec![
+            PortSpec::new(
+                "keypoints",
+                PortType::Polyline,
+                "refined stations with main/branch normals",
+            ),
+            PortSpec::new(
+                "metrics",
+                PortType::Metrics,
+                "stations refined / from the model, corrections",
+            ),
+        ]
+    }
+    fn validate(&self) -> Result<(), String> {
+        for (name, v) in [
+            ("spacing", self.spacing),
+            ("radius", self.radius),
+            ("band", self.band),
+            ("max_correction", self.max_correction),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{name} must be > 0 mm, got {v}"));
+            }
+        }
+        for (name, v) in [
+            ("corner", self.corner),
+            ("consistency", self.consistency),
+            ("smooth", self.smooth.unwrap_or(0.0)),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("{name} must be ≥ 0 mm, got {v}"));
+            }
+        }
+        if !(self.normal_tolerance > 0.0 && self.normal_tolerance <= 90.0) {
+            return Err(format!(
+                "normal_tolerance must be in (0, 90] deg, got {}",
+                self.normal_tolerance
+            ));
+        }
+        if !(self.min_angle >= 0.0 && self.min_angle < 90.0) {
+            return Err(format!(
+                "min_angle must be in [0, 90) deg, got {}",
+                self.min_angle
+            ));
+        }
+        if self.min_points < 3 {
+            return Err(format!("min_points must be ≥ 3, got {}", self.min_points));
+        }
+        if self.window == 0 {
+            return Err("window must be ≥ 1".into());
+        }
+        Ok(())
+    }
+    fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
+        let cloud = inputs.nonempty_cloud("cloud")?;
+        let pipes = inputs.cylinders("pipes")?;
+        let prior = inputs.polyline("prior")?;
+        let (clean, bad) = cloud.drop_non_finite();
+        if bad > 0 {
+            ctx.warn(format!("ignored {bad} points with non-finite coordinates"));
+        }
+        let res = refine_seam(&clean, pipes, prior, &self.options()).map_err(|e| {
+            let port = match e {
+                RefineError::BadModel(_) => "pipes",
+                _ => "prior",
+            };
+            StageError::Input {
+                port: port.into(),
+                msg: e.to_string(),
+            }
+        })?;
+        for n in &res.notes {
+            ctx.warn(n.clone());
+        }
+        let total = res.stations.len();
+        let refined = res.count(StationStatus::Refined);
+        let mut corr = res.corrections();
+        let max = corr.iter().copied().fold(0.0, f64::max);
+        let med = if corr.is_empty() {
+            0.0
+        } else {
+            median(&mut corr)
+        };
+        let mut metrics = Metrics::default();
+        for (k, v, u) in [
+            ("stations_total", total as f64, ""),
+            ("stations_refined", refined as f64, ""),
+            ("stations_from_model", (total - refined) as f64, ""),
+            ("stations_weak", res.count(StationStatus::Weak) as f64, ""),
+            ("stations_flank", res.count(StationStatus::Flank) as f64, ""),
+            (
+                "stations_inconsistent",
+                res.count(StationStatus::Inconsistent) as f64,
+                "",
+            ),
+            ("correction_median", med, "mm"),
+            (
+                "smooth_bandwidth",
+                match res.smoothing {
+                    Smoothing::Kernel(h) => h,
+                    _ => 0.0,
+                },
+                "mm",
+            ),
+            (
+                "model_only",
+                f64::from(u8::from(res.smoothing == Smoothing::Model)),
+                "",
+            ),
+            ("correction_max", max, "mm"),
+        ] {
+            metrics.insert(k, v, u);
+            ctx.metric(k, v, u);
+        }
+        if refined * 2 < total {
+            ctx.warn(format!(
+                "only {refined} of {total} stations were refined from the data; the rest follow \
+                 the model (holes, occlusion or near-tangent flanks)"
+            ));
+        }
+        Ok(Outputs::new()
+            .with("keypoints", Value::Polyline(Arc::new(res.keypoints)))
+            .with("metrics", Value::Metrics(Arc::new(metrics))))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use seamflow_core::registry::Registry;
+    use seamflow_core::{Inputs, StageContext, Value};
+
+    use super::super::cylinder_fit::{FitOptions, fit_pipes};
+    use super::super::intersection::intersect_pipes;
+    use super::super::testutil::{Joint, Scan, dist_to_loop, scan};
+    use super::*;
+
+    /// (max, rms) distance of `pts` from the true seam.
+    fn errors(pts: &[Point3<f64>], truth: &[Point3<f64>]) -> (f64, f64) {
+        let d: Vec<f64> = pts.iter().map(|p| dist_to_loop(p, truth)).collect();
+        let max = d.iter().copied().fold(0.0, f64::max);
+        let rms = (d.iter().map(|x| x * x).sum::<f64>() / d.len() as f64).sqrt();
+        (max, rms)
+    }
+
+    struct Run {
+        model: (f64, f64),
+        refined: (f64, f64),
+        res: RefineResult,
+    }
+
+    fn run(s: &Scan, opts: &RefineOptions) -> Run {
+        let fit = fit_pipes(&s.cloud, &FitOptions::default()).unwrap();
+        let prior = intersect_pipes(&fit.model, 0.5).unwrap();
+        let res = refine_seam(&s.cloud, &fit.model, &prior, opts).unwrap();
+        let model: Vec<Point3<f64>> = res.stations.iter().map(|t| t.model).collect();
+        Run {
+            model: errors(&model, &s.truth),
+            refined: errors(&res.keypoints.points, &s.truth),
+            res,
+        }
+    }
+
+    fn report(name: &str, r: &Run) {
+        eprintln!(
+            "{name}: model max {:.4} rms {:.4} | refined max {:.4} rms {:.4} mm | stations {} refined {} weak {} flank {} inconsistent {}",
+            r.model.0,
+            r.model.1,
+            r.refined.0,
+            r.refined.1,
+            r.res.stations.len(),
+            r.res.count(StationStatus::Refined),
+            r.res.count(StationStatus::Weak),
+            r.res.count(StationStatus::Flank),
+            r.res.count(StationStatus::Inconsistent),
+        );
+    }
+
+    #[test]
+    fn exact_cylinders_stay_on_the_exact_seam() {
+        for (name, j, sigma) in [
+            ("tee 40/20 σ0.05", Joint::tee(40.0, 20.0), 0.05),
+            ("tee 40/38 σ0.1", Joint::tee(40.0, 38.0), 0.1),
+            (
+                "lateral 45° σ0.1",
+                Joint {
+                    angle_deg: 45.0,
+                    main_half_len: 90.0,
+                    ..Joint::tee(40.0, 20.0)
+                },
+                0.1,
+            ),
+        ] {
+            let s = scan(&j, 3.0, sigma, 0.01, 11);
+            let r = run(&s, &RefineOptions::default());
+            report(name, &r);
+            assert!(r.refined.0 < 0.05, "{name}: max error {}", r.refined.0);
+            assert!(r.res.count(StationStatus::Refined) * 10 > r.res.stations.len() * 8);
+            // the correction machinery itself is unbiased: forced smoothing adds only noise
+            let forced = run(
+                &s,
+                &RefineOptions {
+                    smooth: Some(6.0),
+                    ..Default::default()
+                },
+            );
+            report(&format!("{name}, forced h = 6 mm"), &forced);
+            assert!(forced.refined.0 < 0.2 && forced.refined.1 < 0.05);
+        }
+    }
+
+    #[test]
+    fn a_tack_weld_bump_does_not_pull_the_curve() {
+        let j = Joint::tee(40.0, 20.0);
+        let s = scan(&j, 3.0, 0.05, 0.0, 13);
+        let fit = fit_pipes(&s.cloud, &FitOptions::default()).unwrap();
+        let prior = intersect_pipes(&fit.model, 0.5).unwrap();
+        let bs: f64 = std::env::var("BUMP")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(2.5);
+        let bumped_cloud = s.with_bump(&j, 30.0, bs, 1500);
+        // the default, and the most exposed variant: no normal test, no smoothing (each
+        // station keeps its own fit, so only the consistency check stands against the bump)
+        for (tol, smooth) in [(30.0, None), (90.0, Some(0.0))] {
+            let opts = RefineOptions {
+                normal_tolerance_deg: tol,
+                smooth,
+                ..Default::default()
+            };
+            let clean = refine_seam(&s.cloud, &fit.model, &prior, &opts).unwrap();
+            let bumped = refine_seam(&bumped_cloud, &fit.model, &prior, &opts).unwrap();
+            let moved = clean
+                .keypoints
+                .points
+                .iter()
+                .zip(&bumped.keypoints.points)
+                .map(|(a, b)| (a - b).norm())
+                .fold(0.0, f64::max);
+            let (max, _) = errors(&bumped.keypoints.points, &s.truth);
+            eprintln!(
+                "bump (normal test {tol}°, smoothing {smooth:?}): curve moved ≤ {moved:.4} mm, error max {max:.4} mm, \
+                 inconsistent stations {}",
+                bumped.count(StationStatus::Inconsistent)
+            );
+            assert!(moved < 0.05, "the bump pulled the curve by {moved} mm");
+            assert!(max < 0.05);
+        }
+    }
+
+    #[test]
+    fn an_occlusion_hole_keeps_the_model_there() {
+        let j = Joint {
+            ovality: 0.005,
+            ..Joint::tee(40.0, 20.0)
+        };
+        let s = scan(&j, 3.0, 0.05, 0.0, 14);
+        // a 12 mm hole around the seam at φ = 100°
+        let c = (s.pose * j.seam_point(100f64.to_radians()).unwrap()).cast::<f32>();
+        let holed = s.cloud.filter(|i| (s.cloud.points()[i] - c).norm() > 12.0);
+        let fit = fit_pipes(&holed, &FitOptions::default()).unwrap();
+        let prior = intersect_pipes(&fit.model, 0.5).unwrap();
+        let res = refine_seam(&holed, &fit.model, &prior, &RefineOptions::default()).unwrap();
+        let model: Vec<Point3<f64>> = res.stations.iter().map(|t| t.model).collect();
+        let (m, _) = errors(&model, &s.truth);
+        let (e, rms) = errors(&res.keypoints.points, &s.truth);
+        eprintln!(
+            "hole: weak stations {}, model max {m:.4}, refined max {e:.4} rms {rms:.4} mm",
+            res.count(StationStatus::Weak)
+        );
+        assert!(res.count(StationStatus::Weak) >= 3);
+        assert!(e < 0.5 * m && e < 0.1, "max error {e}");
+    }
+
+    #[test]
+    fn the_stages_chain_through_the_registry() {
+        let j = Joint::tee(30.0, 15.0);
+        let s = scan(&j, 2.0, 0.05, 0.01, 15);
+        let reg = Registry::builtin();
+        let mk = |name: &str| reg.instantiate(name, &Default::default()).unwrap();
+        let mut ctx = StageContext::new("t", None);
+        let cloud = Value::Cloud(Arc::new(s.cloud.clone()));
+        let fit = mk("CylinderFit")
+            .run(&Inputs::new().with("cloud", cloud.clone()), &mut ctx)
+            .unwrap();
+        let pipes = fit.get("pipes").unwrap().clone();
+        let seam = mk("CylinderIntersection")
+            .run(&Inputs::new().with("pipes", pipes.clone()), &mut ctx)
+            .unwrap();
+        let out = mk("SeamRefine")
+            .run(
+                &Inputs::new()
+                    .with("cloud", cloud)
+                    .with("pipes", pipes)
+                    .with("prior", seam.get("seam").unwrap().clone()),
+                &mut ctx,
+            )
+            .unwrap();
+        let Some(Value::Polyline(k)) = out.get("keypoints") else {
+            panic!("no keypoints")
+        };
+        assert!(k.closed);
+        assert_eq!(k.normals_main.as_ref().unwrap().len(), k.points.len());
+        let (max, _) = errors(&k.points, &s.truth);
+        assert!(max < 0.05, "{max}");
+        let m = &ctx.log().metrics;
+        assert_eq!(m.get("stations_total"), Some(k.points.len() as f64));
+        assert!(m.get("stations_refined").unwrap() > 0.8 * k.points.len() as f64);
+        assert!(m.get("main_radius").is_some() && m.get("length").is_some());
+        // a bad parameter is refused by name
+        let mut bad = serde_json::Map::new();
+        bad.insert("spacing".into(), serde_json::json!(-1.0));
+        let e = reg.instantiate("SeamRefine", &bad).unwrap_err().to_string();
+        assert!(e.contains("spacing"), "{e}");
+    }
+
+    #[test]
+    fn open_priors_and_bad_inputs() {
+        let j = Joint {
+            ovality: 0.01,
+            ..Joint::tee(30.0, 15.0)
+        };
+        let s = scan(&j, 2.0, 0.05, 0.0, 16);
+        let fit = fit_pipes(&s.cloud, &FitOptions::default()).unwrap();
+        let seam = intersect_pipes(&fit.model, 0.5).unwrap();
+        // half the loop, open: stations span it end to end and are refined
+        let half = Polyline::new(seam.points[..seam.points.len() / 2].to_vec(), false);
+        let res = refine_seam(&s.cloud, &fit.model, &half, &RefineOptions::default()).unwrap();
+        assert!(!res.keypoints.closed);
+        let (first, last) = (res.stations[0].model, res.stations.last().unwrap().model);
+        assert!((first - half.points[0]).norm() < 0.1);
+        assert!((last - half.points.last().unwrap()).norm() < 0.1);
+        let (max, _) = errors(&res.keypoints.points, &s.truth);
+        let model: Vec<Point3<f64>> = res.stations.iter().map(|t| t.model).collect();
+        let (mmax, _) = errors(&model, &s.truth);
+        eprintln!("open half loop: model max {mmax:.4}, refined max {max:.4} mm");
+        assert!(max < 0.1 && max < mmax);
+        // a prior with too few points, NaN in the prior, a broken model
+        let two = Polyline::new(seam.points[..2].to_vec(), true);
+        assert!(matches!(
+            refine_seam(&s.cloud, &fit.model, &two, &RefineOptions::default()),
+            Err(RefineError::ShortPrior(2))
+        ));
+        let mut nan = seam.clone();
+        nan.points[3] = Point3::new(f64::NAN, 0.0, 0.0);
+        assert!(refine_seam(&s.cloud, &fit.model, &nan, &RefineOptions::default()).is_ok());
+        let mut broken = fit.model.clone();
+        broken.main.radius = f64::NAN;
+        assert!(matches!(
+            refine_seam(&s.cloud, &broken, &seam, &RefineOptions::default()),
+            Err(RefineError::BadModel(_))
+        ));
+        assert!(intersect_pipes(&broken, 0.5).is_err());
+    }
+
+    #[test]
+    fn oval_main_pipe_error_is_reduced() {
+        for (name, j) in [
+            (
+                "oval tee 40/20",
+                Joint {
+                    ovality: 0.01,
+                    ..Joint::tee(40.0, 20.0)
+                },
+            ),
+            (
+                "oval tee 40/34",
+                Joint {
+                    ovality: 0.01,
+                    main_arc_deg: 240.0,
+                    ..Joint::tee(40.0, 34.0)
+                },
+            ),
+        ] {
+            let s = scan(&j, 3.0, 0.05, 0.01, 12);
+            let r = run(&s, &RefineOptions::default());
+            report(name, &r);
+            assert!(r.refined.0 < 0.5 * r.model.0, "{name}: no gain");
+            assert!(r.refined.1 < 0.05, "{name}: rms {}", r.refined.1);
+        }
+    }
+}
+
+/// The accuracy/timing table of the report: `cargo test -p seamflow-plugins --lib --release
+/// saddle::refine::suite -- --ignored --nocapture`. Prints figures, asserts nothing.
+#[cfg(test)]
+mod suite {
+    use std::time::Instant;
+
+    use super::super::cylinder_fit::{FitOptions, fit_pipes};
+    use super::super::intersection::intersect_pipes;
+    use super::super::testutil::{Joint, axis_err_deg, nearest_on_loop, scan};
+    use super::*;
+
+    fn stats(pts: &[Point3<f64>], truth: &[Point3<f64>]) -> (f64, f64, [f64; 3], [f64; 3]) {
+        let e: Vec<Vector3<f64>> = pts.iter().map(|p| p - nearest_on_loop(p, truth)).collect();
+        let max = e.iter().map(|v| v.norm()).fold(0.0, f64::max);
+        let rms = (e.iter().map(|v| v.norm_squared()).sum::<f64>() / e.len() as f64).sqrt();
+        let me = [0, 1, 2].map(|k| e.iter().map(|v| v[k].abs()).fold(0.0, f64::max));
+        let rm =
+            [0, 1, 2].map(|k| (e.iter().map(|v| v[k] * v[k]).sum::<f64>() / e.len() as f64).sqrt());
+        (max, rms, me, rm)
+    }
+
+    /// CPU time of this process (all threads), seconds: wall time is meaningless on a
+    /// machine shared with other jobs.
+    fn cpu() -> f64 {
+        let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+        let rest = stat.rsplit(')').next().unwrap_or("");
+        let f: Vec<f64> = rest
+            .split_whitespace()
+            .map(|x| x.parse().unwrap_or(0.0))
+            .collect();
+        // fields 14 and 15 of the file (utime, stime, clock ticks) are 11 and 12 after the name
+        f.get(11)
+            .zip(f.get(12))
+            .map_or(0.0, |(u, s)| (u + s) / 100.0)
+    }
+
+    #[test]
+    #[ignore]
+    fn accuracy_and_timing_table() {
+        let dens: f64 = std::env::var("DENS")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(4.0);
+        let t = |big_r: f64, r: f64| Joint::tee(big_r, r);
+        let only = std::env::var("ONLY").ok();
+        let cases: Vec<(&str, Joint, f64, f64)> = vec![
+            ("tee 50/25 s.05", t(50.0, 25.0), 0.05, 0.01),
+            ("tee 50/25 s.02", t(50.0, 25.0), 0.02, 0.01),
+            ("tee 50/25 s.2", t(50.0, 25.0), 0.2, 0.01),
+            ("tee 50/15 (0.3) s.1", t(50.0, 15.0), 0.1, 0.01),
+            ("tee 50/47.5 (0.95) s.1", t(50.0, 47.5), 0.1, 0.01),
+            ("tee 50/47.5 s.2", t(50.0, 47.5), 0.2, 0.01),
+            (
+                "lat45 50/25 s.1",
+                Joint {
+                    angle_deg: 45.0,
+                    main_half_len: 110.0,
+                    ..t(50.0, 25.0)
+                },
+                0.1,
+                0.01,
+            ),
+            (
+                "lat60 50/30 s.1",
+                Joint {
+                    angle_deg: 60.0,
+                    main_half_len: 100.0,
+                    ..t(50.0, 30.0)
+                },
+                0.1,
+                0.01,
+            ),
+            (
+                "ecc 50/20 e20 s.1",
+                Joint {
+                    offset: 20.0,
+                    ..t(50.0, 20.0)
+                },
+                0.1,
+                0.01,
+            ),
+            (
+                "oval1% tee 50/25 s.1",
+                Joint {
+                    ovality: 0.01,
+                    ..t(50.0, 25.0)
+                },
+                0.1,
+                0.01,
+            ),
+            (
+                "oval1% 50/47.5 arc200 s.1",
+                Joint {
+                    ovality: 0.01,
+                    main_arc_deg: 200.0,
+                    ..t(50.0, 47.5)
+                },
+                0.1,
+                0.01,
+            ),
+            (
+                "oval1% lat45 50/25 s.1",
+                Joint {
+                    ovality: 0.01,
+                    angle_deg: 45.0,
+                    main_half_len: 110.0,
+                    ..t(50.0, 25.0)
+                },
+                0.1,
+                0.01,
+            ),
+            (
+                "oval.5% ecc 50/30 e15 s.15",
+                Joint {
+                    ovality: 0.005,
+                    offset: 15.0,
+                    ..t(50.0, 30.0)
+                },
+                0.15,
+                0.01,
+            ),
+            (
+                "tee 50/40 arc180 s.2 out3%",
+                Joint {
+                    main_arc_deg: 180.0,
+                    ..t(50.0, 40.0)
+                },
+                0.2,
+                0.03,
+            ),
+            (
+                "tee 50/25 gap1 table s.1",
+                Joint {
+                    gap: 1.0,
+                    table: true,
+                    ..t(50.0, 25.0)
+                },
+                0.1,
+                0.01,
+            ),
+            (
+                "tee 50/25 misreg.05 s.1",
+                Joint {
+                    misreg: 0.05,
+                    ..t(50.0, 25.0)
+                },
+                0.1,
+                0.01,
+            ),
+            (
+                "lat45 50/45 misreg.05 s.15",
+                Joint {
+                    misreg: 0.05,
+                    angle_deg: 45.0,
+                    main_half_len: 130.0,
+                    ..t(50.0, 45.0)
+                },
+                0.15,
+                0.01,
+            ),
+            ("TACK tee 50/25 s.1", t(50.0, 25.0), 0.1, 0.01),
+            (
+                "ecc 50/30 e19 (near overhang) s.1",
+                Joint {
+                    offset: 19.0,
+                    ..t(50.0, 30.0)
+                },
+                0.1,
+                0.01,
+            ),
+            (
+                "oval1% tee 50/35 arc120 s.1",
+                Joint {
+                    ovality: 0.01,
+                    main_arc_deg: 120.0,
+                    ..t(50.0, 35.0)
+                },
+                0.1,
+                0.01,
+            ),
+            (
+                "oval1% lat60 50/45 e3 s.2",
+                Joint {
+                    ovality: 0.01,
+                    angle_deg: 60.0,
+                    offset: 3.0,
+                    main_half_len: 120.0,
+                    ..t(50.0, 45.0)
+                },
+                0.2,
+                0.01,
+            ),
+            (
+                "TACK oval1% 50/47.5 gap.5 misreg.03 table s.15",
+                Joint {
+                    ovality: 0.01,
+                    gap: 0.5,
+                    misreg: 0.03,
+                    table: true,
+                    main_arc_deg: 240.0,
+                    ..t(50.0, 47.5)
+                },
+                0.15,
+                0.02,
+            ),
+        ];
+        eprintln!("density {dens}/mm²");
+        for (k, (name, j, sigma, out)) in cases.into_iter().enumerate() {
+            if only.as_ref().is_some_and(|o| !name.contains(o.as_str())) {
+                continue;
+            }
+            let mut s = scan(&j, dens, sigma, out, 100 + k as u64);
+            if name.starts_with("TACK") {
+                // three tack welds around the loop
+                for phi in [20.0, 150.0, 265.0] {
+                    s.cloud = s.with_bump(&j, phi, 2.5, 1500);
+                }
+            }
+            let _ = s.cloud.kdtree();
+            let reps = 3;
+            let (c0, t0) = (cpu(), Instant::now());
+            let mut fit = None;
+            for _ in 0..reps {
+                fit = Some(fit_pipes(&s.cloud, &FitOptions::default()).unwrap());
+            }
+            let fit = fit.unwrap();
+            let (c1, t1) = (cpu(), Instant::now());
+            let prior = intersect_pipes(&fit.model, 0.5).unwrap();
+            let t2 = Instant::now();
+            let c2 = cpu();
+            let mut res = None;
+            for _ in 0..reps {
+                res = Some(
+                    refine_seam(&s.cloud, &fit.model, &prior, &RefineOptions::default()).unwrap(),
+                );
+            }
+            let res = res.unwrap();
+            let (c3, t3) = (cpu(), Instant::now());
+            let m = &fit.model;
+            if std::env::var("DUMP").is_ok() {
+                for (i, st) in res.stations.iter().enumerate() {
+                    eprintln!(
+                        "{i:3} ang {:5.1} {:?} pts {:?} off [{:+.4} {:+.4}] applied [{:+.4} {:+.4}] err model {:.4} refined {:.4}",
+                        surface_angle_deg(m, &st.model).unwrap_or(0.0),
+                        st.status,
+                        st.points,
+                        st.offsets[0],
+                        st.offsets[1],
+                        st.applied[0],
+                        st.applied[1],
+                        (st.model - nearest_on_loop(&st.model, &s.truth)).norm(),
+                        (st.refined - nearest_on_loop(&st.refined, &s.truth)).norm(),
+                    );
+                    let tq = nearest_on_loop(&st.refined, &s.truth);
+                    eprintln!(
+                        "      truth d1 {:+.4} d2 {:+.4} | refined d1 {:+.4} d2 {:+.4}",
+                        m.main.signed_distance(&tq),
+                        m.branch.signed_distance(&tq),
+                        m.main.signed_distance(&st.refined),
+                        m.branch.signed_distance(&st.refined)
+                    );
+                }
+            }
+            let model: Vec<Point3<f64>> = res.stations.iter().map(|t| t.model).collect();
+            let (mm, mr, _, _) = stats(&model, &s.truth);
+            let (rm, rr, me, rmse) = stats(&res.keypoints.points, &s.truth);
+            eprintln!(
+                "{name:28} n {:6} | dR {:.3} dr {:.3} ax {:.3}/{:.3}° | model max {mm:.3} rms {mr:.3} | refined max {rm:.3} rms {rr:.3} ME {:.3} {:.3} {:.3} RMSE {:.3} {:.3} {:.3} | st {} ok {} weak {} flank {} inc {} {:?} | ms wall fit {:.0} int {:.1} ref {:.0}; cpu fit {:.0} ref {:.0}",
+                s.cloud.len(),
+                (m.main.radius - s.exact.main.radius).abs(),
+                (m.branch.radius - s.exact.branch.radius).abs(),
+                axis_err_deg(&m.main.axis, &s.exact.main.axis),
+                axis_err_deg(&m.branch.axis, &s.exact.branch.axis),
+                me[0],
+                me[1],
+                me[2],
+                rmse[0],
+                rmse[1],
+                rmse[2],
+                res.stations.len(),
+                res.count(StationStatus::Refined),
+                res.count(StationStatus::Weak),
+                res.count(StationStatus::Flank),
+                res.count(StationStatus::Inconsistent),
+                res.smoothing,
+                (t1 - t0).as_secs_f64() * 1e3 / reps as f64,
+                (t2 - t1).as_secs_f64() * 1e3,
+                (t3 - t2).as_secs_f64() * 1e3 / reps as f64,
+                (c1 - c0) * 1e3 / reps as f64,
+                (c3 - c2) * 1e3 / reps as f64,
+            );
+        }
+    }
+}
