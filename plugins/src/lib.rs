@@ -8,6 +8,8 @@
 //! - [`normals`]: `PcaNormals`, covariance normals, surface variation and orientation.
 //! - [`mls`]: `MlsSmooth`, moving-least-squares smoothing (PCL `MovingLeastSquares`).
 //! - [`synth`]: synthetic scans with analytic ground truth (`seamflow synth`, `SynthScan`).
+//! - [`torch`]: `TorchPoses`, pose checks, and the writers (seam / key-point / trajectory CSV,
+//!   trajectory JSON, debug PLY).
 
 pub mod filters;
 pub mod curves;
@@ -16,6 +18,7 @@ pub mod merge;
 pub mod mls;
 pub mod normals;
 pub mod synth;
+pub mod torch;
 
 /// Call from a binary to make sure the linker keeps this crate's stage registrations.
 pub fn link() {}

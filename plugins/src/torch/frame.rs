@@ -1,0 +1,570 @@
+//! Torch poses from a path with surface normals: paper eqs. (9)–(10) as corrected in
+//! METHOD.md §7 (Gram–Schmidt, right-handed frame), with welding angles, stand-off, a travel
+//! direction around the branch and continuity checks.
+//!
+//! **Tangent.** `X_s` is the direction to the next path point in the paper. A forward
+//! difference is the chord direction, which lags the true tangent by half the turning angle of
+//! one step (≈ 1° at 1 mm steps on a 30 mm branch); the three-point central difference
+//! `t ∝ h₋·u₊ + h₊·u₋` (u± the unit chords to the next / from the previous point, h± their
+//! lengths; second-order accurate also for uneven spacing) is exact on a circle and O(h²)
+//! elsewhere. The ends of an open path use the one-sided chord.
+//!
+//! **Bisector.** `Z_s = (n1 + n2)/|n1 + n2|` with unit normals. It is well conditioned
+//! whenever the normals are not nearly opposite: at a near-tangent flank (r → R, n1 ≈ n2) it
+//! is simply n1 ≈ n2. Where the normals are more than `max_normal_angle_deg` apart (a fin-like
+//! corner, or a sign error upstream) `|n1 + n2| → 0` amplifies normal noise without bound; such
+//! bisectors are replaced by the arc-length blend of the nearest well-conditioned ones (cyclic
+//! on a closed path).
+//!
+//! **Continuity.** Frames follow the path's (single) travel direction and the continuous
+//! bisector, so they cannot flip; consecutive normals whose directions disagree by more than
+//! 90° are refused (inconsistent orientation upstream), and the stats report the largest
+//! rotation between neighbouring poses, including the closing pair of a loop. Quaternion signs
+//! are chosen continuous along the path (`q_i · q_{i−1} ≥ 0`, the first with `w ≥ 0`).
+
+use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use seamflow_core::value::{Polyline, Trajectory};
+
+use super::TorchError;
+
+/// Travel direction of the poses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Direction {
+    /// Counter-clockwise about the branch axis pointing away from the main pipe (right-hand
+    /// rule: seen from the branch's free end looking down at the main pipe, anticlockwise).
+    Ccw,
+    /// Clockwise, the opposite.
+    Cw,
+    /// The path's own order.
+    AsIs,
+    /// The path's order reversed (a closed path keeps its first point).
+    Reverse,
+}
+
+impl Direction {
+    pub const NAMES: [&'static str; 4] = ["ccw", "cw", "as_is", "reverse"];
+
+    pub fn parse(s: &str) -> Result<Self, String> {
+        match s {
+            "ccw" => Ok(Direction::Ccw),
+            "cw" => Ok(Direction::Cw),
+            "as_is" => Ok(Direction::AsIs),
+            "reverse" => Ok(Direction::Reverse),
+            other => Err(format!(
+                "direction must be one of \"ccw\", \"cw\", \"as_is\", \"reverse\" (got {other:?})"
+            )),
+        }
+    }
+}
+
+/// How to turn path points into torch poses.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PoseOptions {
+    /// Work angle (deg): rotation about `X_g` in the plane across the seam, from the
+    /// bisector. Positive aims the torch more at the **main** pipe: the torch axis turns from
+    /// `−bisector` toward `−n1` and equals `−n1` at half the angle between the normals;
+    /// negative aims it at the branch. Independent of the travel direction.
+    pub work_angle_deg: f64,
+    /// Travel angle (deg): rotation about the (work-tilted) `Y_g`. Positive = push / lead:
+    /// the torch axis leans forward, `Z · X_g = sin(travel)`; negative = drag / lag.
+    pub travel_angle_deg: f64,
+    /// Stand-off (mm): the pose's origin (the TCP) sits at `p − standoff · Z`, on the torch
+    /// axis (after the angles), so the axis still passes through the seam point `p`.
+    pub standoff_mm: f64,
+    pub direction: Direction,
+    /// Normals further apart than this (deg) give no usable bisector: it is interpolated.
+    pub max_normal_angle_deg: f64,
+}
+
+impl Default for PoseOptions {
+    fn default() -> Self {
+        Self {
+            work_angle_deg: 0.0,
+            travel_angle_deg: 0.0,
+            standoff_mm: 0.0,
+            direction: Direction::Ccw,
+            max_normal_angle_deg: 160.0,
+        }
+    }
+}
+
+impl PoseOptions {
+    /// Range checks; the message names the parameter as the stage spells it.
+    pub fn check(&self) -> Result<(), TorchError> {
+        let angle = |name: &str, v: f64| {
+            if v.is_finite() && v.abs() < 90.0 {
+                Ok(())
+            } else {
+                Err(TorchError::Param(format!(
+                    "{name} must be strictly between -90 and 90 deg (got {v})"
+                )))
+            }
+        };
+        angle("work_angle", self.work_angle_deg)?;
+        angle("travel_angle", self.travel_angle_deg)?;
+        if !(self.standoff_mm.is_finite() && self.standoff_mm >= 0.0) {
+            return Err(TorchError::Param(format!(
+                "standoff must be >= 0 mm (got {}); a negative stand-off would put the TCP \
+                 inside the material",
+                self.standoff_mm
+            )));
+        }
+        let m = self.max_normal_angle_deg;
+        if !(m.is_finite() && m > 90.0 && m <= 180.0) {
+            return Err(TorchError::Param(format!(
+                "max_normal_angle must be in (90, 180] deg (got {m})"
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// What the construction measured.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PoseStats {
+    pub poses: usize,
+    /// Largest rotation between neighbouring poses (deg), the closing pair included.
+    pub max_jump_deg: f64,
+    /// The pair `(i, i + 1 mod n)` of that jump.
+    pub max_jump_at: usize,
+    /// det of every rotation matrix as built (before conversion to a quaternion).
+    pub min_det: f64,
+    pub max_det: f64,
+    /// Largest entry of `R(q) − R_built` (the quaternion represents the built frame).
+    pub max_conversion_error: f64,
+    /// Bisectors replaced by interpolation (normals nearly opposite).
+    pub interpolated_bisectors: usize,
+    /// Largest angle between the path tangent and the plane ⊥ to the bisector (deg): what
+    /// Gram–Schmidt removed. Large values mean the normals disagree with the path.
+    pub max_tangent_tilt_deg: f64,
+    /// Poses where the main pipe lies on the other side than along the rest of the path.
+    pub side_mismatches: usize,
+    /// Whether the path's order was reversed.
+    pub reversed: bool,
+    /// Signed angle swept about the branch axis in the output order (deg), for ccw / cw.
+    pub winding_deg: Option<f64>,
+}
+
+/// Poses, where they came from, and the stats.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PoseResult {
+    pub trajectory: Trajectory,
+    /// For each pose, the index of its path point in the input.
+    pub order: Vec<usize>,
+    pub stats: PoseStats,
+}
+
+/// Torch poses along `path` (see the module doc and [`super`] for the frames).
+pub fn torch_poses(path: &Polyline, opts: &PoseOptions) -> Result<PoseResult, TorchError> {
+    opts.check()?;
+    let (n1, n2) = unit_normals(path)?;
+    let n = path.points.len();
+    let closed = path.closed;
+
+    let mut winding = None;
+    let reversed = match opts.direction {
+        Direction::AsIs => false,
+        Direction::Reverse => true,
+        Direction::Ccw | Direction::Cw => {
+            let w = winding_about_branch(&n1, &n2, closed)?;
+            winding = Some(w);
+            (w < 0.0) == (opts.direction == Direction::Ccw)
+        }
+    };
+    let order: Vec<usize> = match (reversed, closed) {
+        (false, _) => (0..n).collect(),
+        (true, false) => (0..n).rev().collect(),
+        (true, true) => std::iter::once(0).chain((1..n).rev()).collect(),
+    };
+    let pts: Vec<Point3<f64>> = order.iter().map(|&i| path.points[i]).collect();
+    let n1: Vec<Vector3<f64>> = order.iter().map(|&i| n1[i]).collect();
+    let n2: Vec<Vector3<f64>> = order.iter().map(|&i| n2[i]).collect();
+
+    let tangents = tangents(&pts, closed, &order)?;
+    let (bisectors, interpolated) = bisectors(&pts, &n1, &n2, closed, &order, opts)?;
+
+    // Seam frame → torch frame (eqs. 9–10 corrected).
+    let mut axes = Vec::with_capacity(n);
+    let mut max_tilt: f64 = 0.0;
+    for i in 0..n {
+        let z = bisectors[i];
+        let t = tangents[i];
+        max_tilt = max_tilt.max(t.dot(&z).abs().min(1.0).asin());
+        let x = t - z * t.dot(&z);
+        let norm = x.norm();
+        if norm.is_nan() || norm < 1e-6 {
+            return Err(TorchError::Geometry(format!(
+                "at path point {} the path runs along the normals' bisector: no travel \
+                 direction across it (are n1/n2 the surface normals at the seam?)",
+                order[i]
+            )));
+        }
+        let xg = x / norm;
+        let zg = -z;
+        let yg = zg.cross(&xg);
+        axes.push((xg, yg, zg));
+    }
+
+    // Which side of the seam the main pipe is on, as Y_g sees it: constant along a loop
+    // traversed one way, so it is taken from the whole path (robust where n1 ≈ n2).
+    let side_sum: f64 = (0..n).map(|i| (n2[i] - n1[i]).dot(&axes[i].1)).sum();
+    let sigma = if side_sum < 0.0 { -1.0 } else { 1.0 };
+    if opts.work_angle_deg != 0.0 && side_sum.abs() < 1e-6 * n as f64 {
+        return Err(TorchError::Geometry(
+            "n1 and n2 coincide along the whole path, so the main pipe's side is undefined \
+             and work_angle cannot be applied (set work_angle = 0)"
+                .into(),
+        ));
+    }
+    let side_mismatches = (0..n)
+        .filter(|&i| sigma * (n2[i] - n1[i]).dot(&axes[i].1) < -0.05)
+        .count();
+
+    let tilt =
+        Rotation3::from_axis_angle(
+            &Vector3::x_axis(),
+            -sigma * opts.work_angle_deg.to_radians(),
+        ) * Rotation3::from_axis_angle(&Vector3::y_axis(), opts.travel_angle_deg.to_radians());
+    let mut poses = Vec::with_capacity(n);
+    let (mut min_det, mut max_det, mut conv): (f64, f64, f64) =
+        (f64::INFINITY, f64::NEG_INFINITY, 0.0);
+    let mut prev: Option<UnitQuaternion<f64>> = None;
+    for i in 0..n {
+        let (x, y, z) = axes[i];
+        let m = Matrix3::from_columns(&[x, y, z]) * tilt.matrix();
+        let det = m.determinant();
+        min_det = min_det.min(det);
+        max_det = max_det.max(det);
+        let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(m));
+        conv = conv.max((q.to_rotation_matrix().matrix() - m).amax());
+        let q = continuous_sign(q, prev.as_ref());
+        prev = Some(q);
+        let origin = pts[i] - m.column(2) * opts.standoff_mm;
+        poses.push(Isometry3::from_parts(Translation3::from(origin.coords), q));
+    }
+    let (max_jump, max_jump_at) = max_jump(&poses, closed);
+    Ok(PoseResult {
+        trajectory: Trajectory { poses, closed },
+        order,
+        stats: PoseStats {
+            poses: n,
+            max_jump_deg: max_jump.to_degrees(),
+            max_jump_at,
+            min_det,
+            max_det,
+            max_conversion_error: conv,
+            interpolated_bisectors: interpolated,
+            max_tangent_tilt_deg: max_tilt.to_degrees(),
+            side_mismatches,
+            reversed,
+            winding_deg: winding.map(|w| if reversed { -w } else { w }.to_degrees()),
+        },
+    })
+}
+
+/// The rotation angle between two orientations (rad), accurate near zero.
+pub fn rotation_angle(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>) -> f64 {
+    let rel = a.inverse() * b;
+    2.0 * rel.imag().norm().atan2(rel.w.abs())
+}
+
+/// The largest rotation between neighbouring poses (rad) and the index of its first pose.
+pub fn max_jump(poses: &[Isometry3<f64>], closed: bool) -> (f64, usize) {
+    let n = poses.len();
+    let pairs = if closed && n > 2 {
+        n
+    } else {
+        n.saturating_sub(1)
+    };
+    (0..pairs)
+        .map(|i| {
+            (
+                rotation_angle(&poses[i].rotation, &poses[(i + 1) % n].rotation),
+                i,
+            )
+        })
+        .fold((0.0, 0), |best, c| if c.0 > best.0 { c } else { best })
+}
+
+/// `q` or `−q` (the same rotation), whichever is nearer `prev` (or has `w ≥ 0`).
+pub fn continuous_sign(
+    q: UnitQuaternion<f64>,
+    prev: Option<&UnitQuaternion<f64>>,
+) -> UnitQuaternion<f64> {
+    let flip = match prev {
+        Some(p) => q.coords.dot(&p.coords) < 0.0,
+        None => q.w < 0.0,
+    };
+    if flip {
+        UnitQuaternion::new_unchecked(-q.into_inner())
+    } else {
+        q
+    }
+}
+
+/// One unit normal per path point.
+type Normals = Vec<Vector3<f64>>;
+
+/// Unit normals of the path, after checking presence, lengths, finiteness and consistency.
+fn unit_normals(path: &Polyline) -> Result<(Normals, Normals), TorchError> {
+    let n = path.points.len();
+    let need = if path.closed { 3 } else { 2 };
+    if n < need {
+        return Err(TorchError::Path(format!(
+            "{} path needs at least {need} points, got {n}",
+            if path.closed { "a closed" } else { "an open" }
+        )));
+    }
+    let (Some(m), Some(b)) = (&path.normals_main, &path.normals_branch) else {
+        let missing = match (&path.normals_main, &path.normals_branch) {
+            (None, None) => "normals_main (n1) and normals_branch (n2)",
+            (None, Some(_)) => "normals_main (n1)",
+            _ => "normals_branch (n2)",
+        };
+        return Err(TorchError::Path(format!(
+            "the path carries no {missing}, the outward surface normals of the main and branch \
+             pipe that orient the torch; hint: connect the key points (with normals, e.g. from \
+             SliceKeypoints) to ResampleArcLength's `keypoints` input, so the path points get \
+             them"
+        )));
+    };
+    for (name, v) in [("normals_main", m), ("normals_branch", b)] {
+        if v.len() != n {
+            return Err(TorchError::Path(format!(
+                "{name} has {} entries for {n} path points",
+                v.len()
+            )));
+        }
+    }
+    if let Some(i) = path
+        .points
+        .iter()
+        .position(|p| !p.coords.iter().all(|c| c.is_finite()))
+    {
+        return Err(TorchError::Path(format!(
+            "path point {i} is not finite ({:?})",
+            path.points[i].coords.as_slice()
+        )));
+    }
+    let unit = |name: &str, v: &[Vector3<f64>]| -> Result<Vec<Vector3<f64>>, TorchError> {
+        let out: Vec<Vector3<f64>> = v
+            .iter()
+            .enumerate()
+            .map(|(i, x)| {
+                let len = x.norm();
+                if len.is_finite() && len > 1e-12 {
+                    Ok(x / len)
+                } else {
+                    Err(TorchError::Path(format!(
+                        "{name}[{i}] is not a usable normal ({:?})",
+                        x.as_slice()
+                    )))
+                }
+            })
+            .collect::<Result<_, _>>()?;
+        let pairs = if path.closed { n } else { n - 1 };
+        for i in 0..pairs {
+            let j = (i + 1) % n;
+            if out[i].dot(&out[j]) < 0.0 {
+                return Err(TorchError::Path(format!(
+                    "{name} turns by more than 90° between path points {i} and {j}: the normals \
+                     must be oriented consistently (outward from the material)"
+                )));
+            }
+        }
+        Ok(out)
+    };
+    Ok((unit("normals_main", m)?, unit("normals_branch", b)?))
+}
+
+/// Signed angle (rad) the branch normals sweep about the branch axis, the axis pointing away
+/// from the main pipe. The branch normals are radial, so the axis is the direction they do not
+/// span (smallest eigenvector of `Σ n2 n2ᵀ`); the main-pipe normals along the seam lean toward
+/// the branch's free end, which fixes the axis' sign.
+fn winding_about_branch(
+    n1: &[Vector3<f64>],
+    n2: &[Vector3<f64>],
+    closed: bool,
+) -> Result<f64, TorchError> {
+    let scatter: Matrix3<f64> = n2.iter().map(|v| v * v.transpose()).sum();
+    let e = scatter.symmetric_eigen();
+    let k = e.eigenvalues.imin();
+    let mut axis: Vector3<f64> = e.eigenvectors.column(k).into_owned();
+    let lean = axis.dot(&n1.iter().sum::<Vector3<f64>>()) / n1.len() as f64;
+    let unclear = "use direction \"as_is\" or \"reverse\" to keep or flip the path's order";
+    if lean.abs() < 0.05 {
+        return Err(TorchError::Geometry(format!(
+            "cannot tell which way the branch axis points (the main-pipe normals do not lean \
+             along it); {unclear}"
+        )));
+    }
+    if lean < 0.0 {
+        axis = -axis;
+    }
+    let n = n2.len();
+    let flat = |v: &Vector3<f64>| v - axis * v.dot(&axis);
+    let pairs = if closed { n } else { n - 1 };
+    let swept: f64 = (0..pairs)
+        .map(|i| {
+            let (a, b) = (flat(&n2[i]), flat(&n2[(i + 1) % n]));
+            axis.dot(&a.cross(&b)).atan2(a.dot(&b))
+        })
+        .sum();
+    if swept.abs() < 5f64.to_radians() {
+        return Err(TorchError::Geometry(format!(
+            "the path turns only {:.1}° around the branch axis, too little to tell ccw from cw; \
+             {unclear}",
+            swept.abs().to_degrees()
+        )));
+    }
+    Ok(swept)
+}
+
+/// Unit tangents by the three-point central difference (one-sided at open ends).
+fn tangents(
+    pts: &[Point3<f64>],
+    closed: bool,
+    order: &[usize],
+) -> Result<Vec<Vector3<f64>>, TorchError> {
+    let n = pts.len();
+    let extent = extent(pts);
+    let eps = 1e-9 * extent.max(1e-300);
+    let chord = |i: usize, j: usize| -> Result<(Vector3<f64>, f64), TorchError> {
+        let d = pts[j] - pts[i];
+        let h = d.norm();
+        if h > eps {
+            Ok((d / h, h))
+        } else {
+            Err(TorchError::Path(format!(
+                "path points {} and {} coincide: no travel direction (resample the path, \
+                 e.g. with ResampleArcLength)",
+                order[i], order[j]
+            )))
+        }
+    };
+    (0..n)
+        .map(|i| {
+            let prev = if i > 0 {
+                Some(i - 1)
+            } else {
+                closed.then_some(n - 1)
+            };
+            let next = if i + 1 < n {
+                Some(i + 1)
+            } else {
+                closed.then_some(0)
+            };
+            let t = match (prev, next) {
+                (Some(p), Some(q)) => {
+                    let (um, hm) = chord(p, i)?;
+                    let (up, hp) = chord(i, q)?;
+                    up * hm + um * hp
+                }
+                (None, Some(q)) => chord(i, q)?.0,
+                (Some(p), None) => chord(p, i)?.0,
+                (None, None) => unreachable!("a path has at least two points"),
+            };
+            let len = t.norm();
+            if len < 1e-6 * extent.max(1e-300) || len.is_nan() {
+                return Err(TorchError::Geometry(format!(
+                    "the path turns back on itself at point {}: no travel direction",
+                    order[i]
+                )));
+            }
+            Ok(t / len)
+        })
+        .collect()
+}
+
+fn extent(pts: &[Point3<f64>]) -> f64 {
+    let mut lo = Vector3::repeat(f64::INFINITY);
+    let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+    for p in pts {
+        lo = lo.inf(&p.coords);
+        hi = hi.sup(&p.coords);
+    }
+    (hi - lo).norm()
+}
+
+/// Unit bisectors; those of nearly opposite normals blended by arc length from the nearest
+/// well-conditioned ones. Returns them with the number replaced.
+fn bisectors(
+    pts: &[Point3<f64>],
+    n1: &[Vector3<f64>],
+    n2: &[Vector3<f64>],
+    closed: bool,
+    order: &[usize],
+    opts: &PoseOptions,
+) -> Result<(Vec<Vector3<f64>>, usize), TorchError> {
+    let n = pts.len();
+    let cos_max = opts.max_normal_angle_deg.to_radians().cos();
+    let mut out: Vec<Vector3<f64>> = Vec::with_capacity(n);
+    let mut valid = Vec::with_capacity(n);
+    for i in 0..n {
+        let ok = n1[i].dot(&n2[i]) > cos_max;
+        let b = n1[i] + n2[i];
+        let len = b.norm();
+        if ok && len > 1e-9 {
+            out.push(b / len);
+            valid.push(i);
+        } else {
+            out.push(Vector3::zeros());
+        }
+    }
+    if valid.is_empty() {
+        return Err(TorchError::Geometry(format!(
+            "n1 and n2 are more than {} deg apart at every path point: the bisector is \
+             undefined (are the normals oriented outward?)",
+            opts.max_normal_angle_deg
+        )));
+    }
+    let replaced = n - valid.len();
+    if replaced == 0 {
+        return Ok((out, 0));
+    }
+    // Cumulative arc length, for the blend weights.
+    let mut s = Vec::with_capacity(n);
+    s.push(0.0);
+    for w in pts.windows(2) {
+        let last = s[s.len() - 1];
+        s.push(last + (w[1] - w[0]).norm());
+    }
+    let total = s[n - 1]
+        + if closed {
+            (pts[0] - pts[n - 1]).norm()
+        } else {
+            0.0
+        };
+    for i in 0..n {
+        if out[i] != Vector3::zeros() {
+            continue;
+        }
+        let k = valid.partition_point(|&v| v < i);
+        let (before, after) = match (k.checked_sub(1).map(|j| valid[j]), valid.get(k).copied()) {
+            (Some(a), Some(b)) => (Some(a), Some(b)),
+            (a, b) if closed => (a.or(valid.last().copied()), b.or(valid.first().copied())),
+            (a, b) => (a, b),
+        };
+        let b = match (before, after) {
+            (Some(a), Some(c)) => {
+                let da = (s[i] - s[a]).rem_euclid(total.max(f64::MIN_POSITIVE));
+                let dc = (s[c] - s[i]).rem_euclid(total.max(f64::MIN_POSITIVE));
+                let w = if da + dc > 0.0 { da / (da + dc) } else { 0.5 };
+                out[a] * (1.0 - w) + out[c] * w
+            }
+            (Some(a), None) => out[a],
+            (None, Some(c)) => out[c],
+            (None, None) => unreachable!("valid is not empty"),
+        };
+        let len = b.norm();
+        if len < 1e-3 {
+            return Err(TorchError::Geometry(format!(
+                "the bisector cannot be bridged at path point {}: the well-conditioned \
+                 bisectors on either side point in opposite directions",
+                order[i]
+            )));
+        }
+        out[i] = b / len;
+    }
+    Ok((out, replaced))
+}

@@ -1,0 +1,140 @@
+//! `TorchPoses`: the path with its surface normals → torch poses (METHOD.md §7).
+
+use std::sync::Arc;
+
+use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
+use seamflow_core::value::Metrics;
+use seamflow_core::{PortType, Value, stage_params};
+
+use super::TorchError;
+use super::frame::{Direction, PoseOptions, torch_poses};
+
+stage_params! {
+    /// Torch poses along the seam, paper eqs. (9)–(10) corrected (METHOD.md §7): X = travel
+    /// direction (central difference, orthogonalised against Z), Z = −(n1 + n2)/|n1 + n2| into
+    /// the joint, Y = Z × X (det = +1); then work and travel angles and the stand-off.
+    pub struct TorchPoses {
+        /// Work angle from the bisector, about the travel direction; positive aims the torch
+        /// more at the main pipe (its axis turns toward −n1), negative at the branch.
+        work_angle: f64 = 0.0, unit "deg",
+        /// Travel (lead/lag) angle about the torch Y axis; positive = push / lead (the torch
+        /// leans forward along the travel direction), negative = drag / lag.
+        travel_angle: f64 = 0.0, unit "deg",
+        /// Distance of the pose origin (TCP) from the seam point, back along the torch axis.
+        standoff: f64 = 0.0, unit "mm",
+        /// Travel direction: "ccw" / "cw" about the branch axis (pointing away from the main
+        /// pipe), or "as_is" / "reverse" (the path's order).
+        direction: String = "ccw", unit "",
+        /// Where n1 and n2 are further apart than this, the bisector is interpolated from the
+        /// neighbouring poses.
+        max_normal_angle: f64 = 160.0, unit "deg",
+        /// Warn when neighbouring poses differ by more than this rotation.
+        warn_jump: f64 = 5.0, unit "deg",
+    }
+}
+
+impl TorchPoses {
+    fn options(&self) -> Result<PoseOptions, String> {
+        let o = PoseOptions {
+            work_angle_deg: self.work_angle,
+            travel_angle_deg: self.travel_angle,
+            standoff_mm: self.standoff,
+            direction: Direction::parse(&self.direction)?,
+            max_normal_angle_deg: self.max_normal_angle,
+        };
+        o.check().map_err(|e| e.to_string())?;
+        Ok(o)
+    }
+}
+
+#[typetag::deserialize]
+impl Stage for TorchPoses {
+    fn inputs(&self) -> Vec<PortSpec> {
+        vec![PortSpec::new(
+            "path",
+            PortType::Polyline,
+            "the resampled seam (~1 mm) with normals_main (n1) and normals_branch (n2), outward",
+        )]
+    }
+    fn outputs(&self) -> Vec<PortSpec> {
+        vec![
+            PortSpec::new(
+                "trajectory",
+                PortType::Trajectory,
+                "one pose per path point (torch frame → base frame, mm)",
+            ),
+            PortSpec::new(
+                "metrics",
+                PortType::Metrics,
+                "max jump between neighbouring poses, det range, interpolated bisectors",
+            ),
+        ]
+    }
+    fn validate(&self) -> Result<(), String> {
+        self.options()?;
+        if !(self.warn_jump.is_finite() && self.warn_jump > 0.0) {
+            return Err(format!(
+                "warn_jump must be > 0 deg (got {})",
+                self.warn_jump
+            ));
+        }
+        Ok(())
+    }
+    fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
+        let path = inputs.polyline("path")?;
+        let opts = self.options().map_err(StageError::Failed)?;
+        let r = torch_poses(path, &opts).map_err(|e| match e {
+            TorchError::Path(msg) => StageError::Input {
+                port: "path".into(),
+                msg,
+            },
+            other => StageError::failed(other.to_string()),
+        })?;
+        let s = &r.stats;
+        let mut m = Metrics::default();
+        m.insert("poses", s.poses as f64, "");
+        m.insert("max_jump_deg", s.max_jump_deg, "deg");
+        m.insert("max_jump_at", s.max_jump_at as f64, "");
+        m.insert("min_det", s.min_det, "");
+        m.insert("max_det", s.max_det, "");
+        m.insert(
+            "interpolated_bisectors",
+            s.interpolated_bisectors as f64,
+            "",
+        );
+        m.insert("max_tangent_tilt_deg", s.max_tangent_tilt_deg, "deg");
+        m.insert("side_mismatches", s.side_mismatches as f64, "");
+        m.insert("reversed", f64::from(u8::from(s.reversed)), "");
+        if let Some(w) = s.winding_deg {
+            m.insert("winding_deg", w, "deg");
+        }
+        for (name, v) in &m.values {
+            ctx.metric(name, v.value, &v.unit);
+        }
+        if s.max_jump_deg > self.warn_jump {
+            ctx.warn(format!(
+                "the torch turns by {:.2}° between poses {} and {} (more than warn_jump = {}°)",
+                s.max_jump_deg,
+                s.max_jump_at,
+                (s.max_jump_at + 1) % s.poses,
+                self.warn_jump
+            ));
+        }
+        if s.interpolated_bisectors > 0 {
+            ctx.warn(format!(
+                "{} of {} bisectors interpolated: n1 and n2 are more than {}° apart there",
+                s.interpolated_bisectors, s.poses, self.max_normal_angle
+            ));
+        }
+        if s.side_mismatches > 0 {
+            ctx.warn(format!(
+                "at {} poses the main pipe's normal lies on the branch's side: n1 and n2 \
+                 swapped upstream?",
+                s.side_mismatches
+            ));
+        }
+        Ok(Outputs::new()
+            .with("trajectory", Value::Trajectory(Arc::new(r.trajectory)))
+            .with("metrics", Value::Metrics(Arc::new(m))))
+    }
+}

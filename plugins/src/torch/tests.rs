@@ -1,0 +1,594 @@
+//! Torch poses on the analytic tee and on synthetic laterals, against closed-form frames.
+
+use std::f64::consts::PI;
+use std::sync::Arc;
+
+use nalgebra::{Isometry3, Point3, Rotation3, Vector3};
+use seamflow_core::Value;
+use seamflow_core::registry::Registry;
+use seamflow_core::stage::{Inputs, StageContext};
+use seamflow_core::value::Polyline;
+
+use super::frame::rotation_angle;
+use super::testutil::{Tee, tee};
+use super::*;
+
+fn angle(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
+    a.cross(b).norm().atan2(a.dot(b))
+}
+
+fn axis(p: &Isometry3<f64>, k: usize) -> Vector3<f64> {
+    p.rotation
+        .to_rotation_matrix()
+        .matrix()
+        .column(k)
+        .into_owned()
+}
+
+fn opts() -> PoseOptions {
+    PoseOptions::default()
+}
+
+/// The analytic tangent d/dφ of the tee seam (ccw), normalised.
+fn tangent(t: &Tee, phi: f64) -> Vector3<f64> {
+    let h = 1e-6;
+    (t.point(phi + h) - t.point(phi - h)).normalize()
+}
+
+#[test]
+fn tee_poses_are_rotations_on_the_bisector_and_smooth() {
+    let t = tee();
+    let phis = t.phis(1.0);
+    let path = t.path(&phis);
+    let r = torch_poses(&path, &opts()).unwrap();
+    let poses = &r.trajectory.poses;
+    assert_eq!(poses.len(), phis.len());
+    assert!(r.trajectory.closed && !r.stats.reversed);
+    assert!((r.stats.winding_deg.unwrap() - 360.0).abs() < 1e-6);
+    let (mut max_z, mut max_x): (f64, f64) = (0.0, 0.0);
+    for (i, p) in poses.iter().enumerate() {
+        let m = p.rotation.to_rotation_matrix();
+        assert!((m.matrix().determinant() - 1.0).abs() < 1e-12, "pose {i}");
+        // the torch axis is the inward bisector
+        max_z = max_z.max(angle(&axis(p, 2), &-t.bisector(phis[i])));
+        // X is the travel direction: the analytic tangent, orthogonal to the bisector
+        max_x = max_x.max(angle(&axis(p, 0), &tangent(&t, phis[i])));
+        // origin on the seam point (no stand-off)
+        assert!((p.translation.vector - t.point(phis[i]).coords).norm() < 1e-12);
+    }
+    let (s, closing) = (
+        &r.stats,
+        rotation_angle(&poses[poses.len() - 1].rotation, &poses[0].rotation),
+    );
+    let neighbours: Vec<f64> = poses
+        .windows(2)
+        .map(|w| rotation_angle(&w[0].rotation, &w[1].rotation).to_degrees())
+        .collect();
+    let open_max = neighbours.iter().cloned().fold(0.0, f64::max);
+    println!(
+        "tee R=57 r=30, {} poses at 1 mm: max |Z − (−bisector)| = {:.2e}°, max |X − tangent| = \
+         {:.2e}°, max jump = {:.3}° (closing pair {:.3}°), det ∈ [{}, {}]",
+        poses.len(),
+        max_z.to_degrees(),
+        max_x.to_degrees(),
+        s.max_jump_deg,
+        closing.to_degrees(),
+        s.min_det,
+        s.max_det
+    );
+    assert!(max_z.to_degrees() < 0.01);
+    // the central difference is second order: far below the forward difference's ~1°
+    assert!(max_x.to_degrees() < 0.05, "{}", max_x.to_degrees());
+    assert!((s.min_det - 1.0).abs() < 1e-12 && (s.max_det - 1.0).abs() < 1e-12);
+    assert!(s.max_conversion_error < 1e-12);
+    assert!(s.max_jump_deg < 5.0);
+    assert!(s.max_jump_deg >= open_max - 1e-12);
+    // across the loop closure the frame continues as between any two neighbours
+    let near_closure = neighbours[neighbours.len() - 1].max(neighbours[0]);
+    assert!(
+        (closing.to_degrees() - near_closure).abs() < 0.1,
+        "{closing} vs {near_closure}"
+    );
+    // quaternion signs continuous, the first with w >= 0
+    assert!(poses[0].rotation.w >= 0.0);
+    for w in poses.windows(2) {
+        assert!(w[0].rotation.coords.dot(&w[1].rotation.coords) > 0.0);
+    }
+
+    // and check_trajectory agrees, against a dense truth of the same tee
+    let truth = t.path(&t.phis(0.1));
+    let rep = check_trajectory(&r.trajectory, &truth).unwrap();
+    println!("check_trajectory: {rep:?}");
+    assert!(rep.max_det_error < 1e-12);
+    assert!(rep.max_bisector_error_deg < 0.01, "{rep:?}");
+    assert!(rep.max_axis_distance_mm < 1e-3, "{rep:?}");
+    assert!((rep.max_jump_deg - s.max_jump_deg).abs() < 1e-9);
+    assert_eq!(rep.poses, poses.len());
+}
+
+#[test]
+fn check_trajectory_catches_flipped_and_tilted_frames() {
+    let t = tee();
+    let phis = t.phis(1.0);
+    let truth = t.path(&t.phis(0.1));
+    let mut traj = torch_poses(&t.path(&phis), &opts()).unwrap().trajectory;
+    // a 3° tilt at one pose shows as the bisector error and as a jump
+    let tilt = Rotation3::from_axis_angle(&Vector3::x_axis(), 3f64.to_radians());
+    traj.poses[7].rotation *= nalgebra::UnitQuaternion::from_rotation_matrix(&tilt);
+    let rep = check_trajectory(&traj, &truth).unwrap();
+    assert!((rep.max_bisector_error_deg - 3.0).abs() < 0.01, "{rep:?}");
+    assert!(rep.max_jump_deg > 3.0);
+    // a torch turned upside down (Z out of the joint) is 180° off
+    traj.poses[9].rotation *= nalgebra::UnitQuaternion::from_axis_angle(&Vector3::x_axis(), PI);
+    let rep = check_trajectory(&traj, &truth).unwrap();
+    assert!(rep.max_bisector_error_deg > 179.0, "{rep:?}");
+    // a non-unit quaternion shows as a det error
+    let q = traj.poses[3].rotation.into_inner() * 1.01;
+    traj.poses[3].rotation = nalgebra::UnitQuaternion::new_unchecked(q);
+    let rep = check_trajectory(&traj, &truth).unwrap();
+    assert!(rep.max_det_error > 0.05, "{rep:?}");
+    // a truth without normals is refused with a message
+    let bare = Polyline::new(truth.points.clone(), true);
+    let e = check_trajectory(&traj, &bare).unwrap_err().to_string();
+    assert!(e.contains("normals"), "{e}");
+}
+
+#[test]
+fn direction_orders_the_path_and_keeps_the_start() {
+    let t = tee();
+    let phis = t.phis(1.0);
+    let fwd = t.path(&phis);
+    let mut back = fwd.clone();
+    back.points.reverse();
+    back.normals_main.as_mut().unwrap().reverse();
+    back.normals_branch.as_mut().unwrap().reverse();
+    let n = phis.len();
+
+    let a = torch_poses(&fwd, &opts()).unwrap();
+    // ccw on a cw input: reversed, start kept (the input's point 0 = phis[n-1])
+    let b = torch_poses(&back, &opts()).unwrap();
+    assert!(b.stats.reversed);
+    assert_eq!(b.order[0], 0);
+    assert_eq!(b.order[1], n - 1);
+    assert!((b.stats.winding_deg.unwrap() - 360.0).abs() < 1e-6);
+    for k in 0..n {
+        let (pa, pb) = (&a.trajectory.poses[(k + n - 1) % n], &b.trajectory.poses[k]);
+        assert!((pa.translation.vector - pb.translation.vector).norm() < 1e-12);
+        assert!(rotation_angle(&pa.rotation, &pb.rotation) < 1e-9);
+    }
+    // cw: travel against φ; as_is and reverse do what they say
+    let cw = |d: Direction| PoseOptions {
+        direction: d,
+        ..opts()
+    };
+    let c = torch_poses(&fwd, &cw(Direction::Cw)).unwrap();
+    assert!(c.stats.reversed && c.stats.winding_deg.unwrap() < -359.0);
+    assert!(axis(&c.trajectory.poses[0], 0).dot(&tangent(&t, phis[0])) < -0.99);
+    let d = torch_poses(&back, &cw(Direction::AsIs)).unwrap();
+    assert!(!d.stats.reversed && d.stats.winding_deg.is_none());
+    assert!(axis(&d.trajectory.poses[0], 0).dot(&tangent(&t, phis[n - 1])) < -0.99);
+    let e = torch_poses(&fwd, &cw(Direction::Reverse)).unwrap();
+    assert_eq!(e.trajectory.poses, c.trajectory.poses);
+    // every variant is right-handed and smooth
+    for r in [&a, &b, &c, &d, &e] {
+        assert!((r.stats.min_det - 1.0).abs() < 1e-12 && (r.stats.max_det - 1.0).abs() < 1e-12);
+        assert!(r.stats.max_jump_deg < 5.0);
+    }
+}
+
+#[test]
+fn open_half_loop_uses_one_sided_ends() {
+    let t = tee();
+    let phis: Vec<f64> = t.phis(1.0).into_iter().filter(|&f| f <= PI).collect();
+    let mut path = t.path(&phis);
+    path.closed = false;
+    let r = torch_poses(&path, &opts()).unwrap();
+    assert!(!r.trajectory.closed && !r.stats.reversed);
+    assert!((r.stats.winding_deg.unwrap() - phis[phis.len() - 1].to_degrees()).abs() < 1e-6);
+    for (i, p) in r.trajectory.poses.iter().enumerate() {
+        assert!(angle(&axis(p, 2), &-t.bisector(phis[i])).to_degrees() < 0.01);
+    }
+    // the end tangents are chords: within a step's turning angle of the true tangent
+    let ends = [0, phis.len() - 1];
+    for i in ends {
+        let a = angle(&axis(&r.trajectory.poses[i], 0), &tangent(&t, phis[i])).to_degrees();
+        assert!(a < 3.0, "end {i}: {a}°");
+    }
+    // a quarter-degree arc is too short to tell ccw from cw
+    let mut short = t.path(&[0.0, 0.002, 0.004]);
+    short.closed = false;
+    let e = torch_poses(&short, &opts()).unwrap_err().to_string();
+    assert!(e.contains("as_is"), "{e}");
+}
+
+/// Explicit rotations: R = R₀ · Rx(−σ·work) · Ry(travel), σ = +1 on the ccw tee.
+#[test]
+fn work_and_travel_angles_rotate_as_documented() {
+    let t = tee();
+    let phis = t.phis(1.0);
+    let path = t.path(&phis);
+    let base = torch_poses(&path, &opts()).unwrap().trajectory.poses;
+    let with = |work: f64, travel: f64, dir: Direction| {
+        torch_poses(
+            &path,
+            &PoseOptions {
+                work_angle_deg: work,
+                travel_angle_deg: travel,
+                direction: dir,
+                ..opts()
+            },
+        )
+        .unwrap()
+    };
+    let rx = |deg: f64| Rotation3::from_axis_angle(&Vector3::x_axis(), f64::to_radians(deg));
+    let ry = |deg: f64| Rotation3::from_axis_angle(&Vector3::y_axis(), f64::to_radians(deg));
+
+    let w = with(20.0, 0.0, Direction::Ccw);
+    for (i, (p, b)) in w.trajectory.poses.iter().zip(&base).enumerate() {
+        let expect = b.rotation.to_rotation_matrix() * rx(-20.0);
+        assert!((p.rotation.to_rotation_matrix().matrix() - expect.matrix()).amax() < 1e-12);
+        // the torch axis turned toward −n1 by 20°, staying across the seam (the normals are
+        // taken in that plane: the central-difference tangent is ~4e-5 off their normal)
+        let x0 = axis(b, 0);
+        let across = |v: Vector3<f64>| (v - x0 * v.dot(&x0)).normalize();
+        let (n1, n2) = t.normals(phis[i]);
+        let (n1, n2) = (across(n1), across(n2));
+        let half = angle(&n1, &n2) / 2.0;
+        let z = axis(p, 2);
+        let d1 = angle(&z, &-n1) - (half - 20f64.to_radians());
+        let d2 = angle(&z, &-n2) - (half + 20f64.to_radians());
+        assert!(
+            d1.abs() < 1e-12 && d2.abs() < 1e-12,
+            "pose {i}: {d1:e} {d2:e}"
+        );
+        assert!(z.dot(&axis(b, 0)).abs() < 1e-12);
+        assert!((axis(p, 0) - axis(b, 0)).norm() < 1e-12);
+        assert!((p.rotation.to_rotation_matrix().matrix().determinant() - 1.0).abs() < 1e-12);
+    }
+    // at φ = 0 the normals are 90° apart: ±45° aims the torch straight at one pipe
+    assert!(phis[0] == 0.0);
+    let main = with(45.0, 0.0, Direction::Ccw).trajectory.poses[0];
+    assert!((axis(&main, 2) - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-12);
+    let branch = with(-45.0, 0.0, Direction::Ccw).trajectory.poses[0];
+    assert!((axis(&branch, 2) - Vector3::new(-1.0, 0.0, 0.0)).norm() < 1e-12);
+    // ... whichever way the torch travels (σ = −1 there)
+    let cw = with(45.0, 0.0, Direction::Cw);
+    assert_eq!(cw.order[0], 0);
+    assert!((axis(&cw.trajectory.poses[0], 2) - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-12);
+    let cw0 = with(0.0, 0.0, Direction::Cw).trajectory.poses[0];
+    let expect = cw0.rotation.to_rotation_matrix() * rx(45.0);
+    assert!(
+        (cw.trajectory.poses[0]
+            .rotation
+            .to_rotation_matrix()
+            .matrix()
+            - expect.matrix())
+        .amax()
+            < 1e-12
+    );
+
+    // travel angle: positive leans the torch forward (push), Z·X₀ = sin(travel)
+    let tr = with(0.0, 10.0, Direction::Ccw);
+    for (p, b) in tr.trajectory.poses.iter().zip(&base) {
+        let expect = b.rotation.to_rotation_matrix() * ry(10.0);
+        assert!((p.rotation.to_rotation_matrix().matrix() - expect.matrix()).amax() < 1e-12);
+        assert!((axis(p, 2).dot(&axis(b, 0)) - 10f64.to_radians().sin()).abs() < 1e-12);
+        assert!((axis(p, 1) - axis(b, 1)).norm() < 1e-12);
+    }
+    // both: work first (about X), then travel about the tilted Y; each angle stays exact
+    let both = with(15.0, -8.0, Direction::Ccw);
+    for (p, b) in both.trajectory.poses.iter().zip(&base) {
+        let expect = b.rotation.to_rotation_matrix() * rx(-15.0) * ry(-8.0);
+        assert!((p.rotation.to_rotation_matrix().matrix() - expect.matrix()).amax() < 1e-12);
+        let z = axis(p, 2);
+        let x0 = axis(b, 0);
+        assert!((z.dot(&x0) - (-8f64).to_radians().sin()).abs() < 1e-12);
+        let across = (z - x0 * z.dot(&x0)).normalize();
+        assert!((angle(&across, &axis(b, 2)) - 15f64.to_radians()).abs() < 1e-9);
+    }
+    assert!(both.stats.max_jump_deg < 5.0);
+}
+
+#[test]
+fn standoff_moves_the_origin_back_along_the_torch_axis() {
+    let t = tee();
+    let phis = t.phis(1.0);
+    let path = t.path(&phis);
+    let r = torch_poses(
+        &path,
+        &PoseOptions {
+            standoff_mm: 15.0,
+            work_angle_deg: 10.0,
+            travel_angle_deg: 5.0,
+            ..opts()
+        },
+    )
+    .unwrap();
+    for (i, p) in r.trajectory.poses.iter().enumerate() {
+        let o = Point3::from(p.translation.vector);
+        let seam = t.point(phis[i]);
+        assert!(((seam - o).norm() - 15.0).abs() < 1e-12);
+        // the torch axis from the origin hits the seam point after 15 mm
+        assert!((o + axis(p, 2) * 15.0 - seam).norm() < 1e-12);
+        // the TCP is out in the open corner, outside both pipes
+        assert!(
+            o.y.hypot(o.z) > t.main && o.x.hypot(o.y) > t.branch,
+            "pose {i}"
+        );
+    }
+    // check_trajectory still finds the seam point along the axis
+    let rep = check_trajectory(&r.trajectory, &t.path(&t.phis(0.1))).unwrap();
+    assert!(rep.max_axis_distance_mm < 1e-3, "{rep:?}");
+}
+
+#[test]
+fn missing_or_bad_normals_and_paths_are_clear_errors() {
+    let t = tee();
+    let phis = t.phis(1.0);
+    let good = t.path(&phis);
+    let mut bare = good.clone();
+    bare.normals_branch = None;
+    let e = torch_poses(&bare, &opts()).unwrap_err().to_string();
+    assert!(
+        e.contains("normals_branch") && e.contains("hint") && e.contains("ResampleArcLength"),
+        "{e}"
+    );
+    bare.normals_main = None;
+    let e = torch_poses(&bare, &opts()).unwrap_err().to_string();
+    assert!(
+        e.contains("normals_main (n1) and normals_branch (n2)"),
+        "{e}"
+    );
+
+    let mut nan = good.clone();
+    nan.points[5].y = f64::NAN;
+    let e = torch_poses(&nan, &opts()).unwrap_err().to_string();
+    assert!(e.contains("point 5") && e.contains("not finite"), "{e}");
+    let mut nan = good.clone();
+    nan.normals_main.as_mut().unwrap()[4] = Vector3::new(f64::INFINITY, 0.0, 0.0);
+    let e = torch_poses(&nan, &opts()).unwrap_err().to_string();
+    assert!(e.contains("normals_main[4]"), "{e}");
+    let mut flip = good.clone();
+    flip.normals_branch.as_mut().unwrap()[8] *= -1.0;
+    let e = torch_poses(&flip, &opts()).unwrap_err().to_string();
+    assert!(e.contains("oriented consistently"), "{e}");
+    let mut dup = good.clone();
+    dup.points[3] = dup.points[2];
+    let e = torch_poses(&dup, &opts()).unwrap_err().to_string();
+    assert!(e.contains("points 2 and 3 coincide"), "{e}");
+    let mut short = good.clone();
+    short.points.truncate(2);
+    short.normals_main.as_mut().unwrap().truncate(2);
+    short.normals_branch.as_mut().unwrap().truncate(2);
+    let e = torch_poses(&short, &opts()).unwrap_err().to_string();
+    assert!(e.contains("at least 3"), "{e}");
+    let mut len = good.clone();
+    len.normals_main.as_mut().unwrap().pop();
+    let e = torch_poses(&len, &opts()).unwrap_err().to_string();
+    assert!(e.contains("entries"), "{e}");
+    // normals unrelated to the path: the tangent runs along the bisector
+    let mut along = Polyline::new(
+        (0..5).map(|i| Point3::new(0.0, 0.0, i as f64)).collect(),
+        false,
+    );
+    along.normals_main = Some(vec![Vector3::new(0.0, 1.0, 1.0); 5]);
+    along.normals_branch = Some(vec![Vector3::new(0.0, -1.0, 1.0); 5]);
+    let e = torch_poses(
+        &along,
+        &PoseOptions {
+            direction: Direction::AsIs,
+            ..opts()
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("along the normals' bisector"), "{e}");
+
+    // through the stage: the error names the port and keeps the hint
+    let reg = Registry::builtin();
+    let st = reg.instantiate("TorchPoses", &Default::default()).unwrap();
+    let mut ctx = StageContext::new("poses", None);
+    let e = st
+        .run(
+            &Inputs::new().with(
+                "path",
+                Value::Polyline(Arc::new(Polyline::new(good.points.clone(), true))),
+            ),
+            &mut ctx,
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(e.starts_with("input `path`:") && e.contains("hint"), "{e}");
+}
+
+#[test]
+fn parameters_are_range_checked_by_name() {
+    let reg = Registry::builtin();
+    let make = |k: &str, v: serde_json::Value| {
+        let mut p = serde_json::Map::new();
+        p.insert(k.into(), v);
+        reg.instantiate("TorchPoses", &p)
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    };
+    for (k, v) in [
+        ("work_angle", serde_json::json!(90.0)),
+        ("travel_angle", serde_json::json!(-95.0)),
+        ("standoff", serde_json::json!(-1.0)),
+        ("direction", serde_json::json!("up")),
+        ("max_normal_angle", serde_json::json!(45.0)),
+        ("warn_jump", serde_json::json!(0.0)),
+    ] {
+        let e = make(k, v).unwrap_err();
+        assert!(e.contains(k), "{k}: {e}");
+    }
+    assert!(make("direction", serde_json::json!("cw")).is_ok());
+    assert!(make("standoff", serde_json::json!(12.5)).is_ok());
+}
+
+/// Nearly opposite normals (a fin-like corner): the bisector there is bridged from the
+/// well-conditioned neighbours; the exact bisector here is +z everywhere.
+#[test]
+fn nearly_opposite_normals_are_bridged() {
+    let n = 61;
+    let mut path = Polyline::new(
+        (0..n).map(|i| Point3::new(i as f64, 0.0, 0.0)).collect(),
+        false,
+    );
+    // half-opening a: 40° at the ends down to 4° in the middle (normals 172° apart)
+    let a = |i: usize| {
+        let u = (i as f64 / (n - 1) as f64 - 0.5) * 2.0;
+        (4.0 + 36.0 * u * u).to_radians()
+    };
+    path.normals_main = Some(
+        (0..n)
+            .map(|i| Vector3::new(0.0, a(i).cos(), a(i).sin()))
+            .collect(),
+    );
+    path.normals_branch = Some(
+        (0..n)
+            .map(|i| Vector3::new(0.0, -a(i).cos(), a(i).sin()))
+            .collect(),
+    );
+    let o = PoseOptions {
+        direction: Direction::AsIs,
+        ..opts()
+    };
+    let r = torch_poses(&path, &o).unwrap();
+    let expected = (0..n)
+        .filter(|&i| 180.0 - 2.0 * a(i).to_degrees() > 160.0)
+        .count();
+    assert!(expected > 5);
+    assert_eq!(r.stats.interpolated_bisectors, expected);
+    for p in &r.trajectory.poses {
+        assert!((axis(p, 2) - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-12);
+        assert!((axis(p, 0) - Vector3::x()).norm() < 1e-12);
+    }
+    // with the limit at 180° nothing is bridged (and here the raw bisector is still exact)
+    let all = PoseOptions {
+        max_normal_angle_deg: 180.0,
+        ..o.clone()
+    };
+    assert_eq!(
+        torch_poses(&path, &all)
+            .unwrap()
+            .stats
+            .interpolated_bisectors,
+        0
+    );
+    // normals opposite everywhere: no bisector at all
+    path.normals_branch = Some(
+        path.normals_main
+            .as_ref()
+            .unwrap()
+            .iter()
+            .map(|v| -v)
+            .collect(),
+    );
+    let e = torch_poses(&path, &o).unwrap_err().to_string();
+    assert!(e.contains("every path point"), "{e}");
+}
+
+#[test]
+fn stage_outputs_trajectory_and_metrics() {
+    let t = tee();
+    let path = t.path(&t.phis(1.0));
+    let reg = Registry::builtin();
+    let mut p = serde_json::Map::new();
+    p.insert("standoff".into(), 12.0.into());
+    p.insert("travel_angle".into(), 7.0.into());
+    let st = reg.instantiate("TorchPoses", &p).unwrap();
+    let mut ctx = StageContext::new("poses", None);
+    let out = st
+        .run(
+            &Inputs::new().with("path", Value::Polyline(Arc::new(path.clone()))),
+            &mut ctx,
+        )
+        .unwrap();
+    let Some(Value::Trajectory(traj)) = out.get("trajectory") else {
+        panic!("no trajectory")
+    };
+    assert_eq!(traj.poses.len(), path.points.len());
+    let Some(Value::Metrics(m)) = out.get("metrics") else {
+        panic!("no metrics")
+    };
+    assert_eq!(m.get("poses"), Some(path.points.len() as f64));
+    assert!((m.get("min_det").unwrap() - 1.0).abs() < 1e-12);
+    assert!(m.get("max_jump_deg").unwrap() < 5.0);
+    assert_eq!(ctx.log().metrics.get("reversed"), Some(0.0));
+    assert!(ctx.log().warnings.is_empty(), "{:?}", ctx.log().warnings);
+}
+
+/// Laterals, eccentric nozzles and r → R from the synthetic-scan geometry (exact seams and
+/// normals, including the main-pipe ovality): Z on the bisector, the jumps measured.
+#[test]
+fn synthetic_joints_laterals_eccentric_and_near_tangent() {
+    use crate::synth::{Joint, SynthConfig};
+    let cases = [
+        ("tee r/R 0.53", 30.15, 90.0, 0.0, 0.0, 5.0),
+        ("lateral 45°", 30.15, 45.0, 0.0, 0.0, 5.0),
+        ("lateral 60°, r/R 0.8", 45.7, 60.0, 0.0, 0.0, 5.0),
+        ("eccentric 15 mm", 30.15, 90.0, 15.0, 0.0, 5.0),
+        ("oval 3%", 30.15, 90.0, 0.0, 0.03, 5.0),
+        ("tee r/R 0.95", 54.3, 90.0, 0.0, 0.0, 5.0),
+        // r = R: the seam is two ellipses meeting at corners on the flanks (n1 = n2 there),
+        // where the travel direction turns by 90°. The bisector is still exact, but the
+        // torch must turn about its axis at the corner: pinned as a known limit.
+        ("tee r = R", 57.15, 90.0, 0.0, 0.0, -20.0),
+    ];
+    for (name, r, alpha, offset, ovality, jump_limit) in cases {
+        let cfg = SynthConfig {
+            branch_radius: r,
+            axis_angle_deg: alpha,
+            axis_offset: offset,
+            ovality,
+            main_length: 600.0,
+            branch_length: 300.0,
+            ..SynthConfig::default()
+        };
+        let j = Joint::new(&cfg).unwrap();
+        let poly = |spacing: f64| {
+            let s = j.truth(spacing, 16);
+            let mut p = Polyline::new(s.iter().map(|s| s.p).collect(), true);
+            p.normals_main = Some(s.iter().map(|s| s.n_main).collect());
+            p.normals_branch = Some(s.iter().map(|s| s.n_branch).collect());
+            p
+        };
+        let path = poly(1.0);
+        let r = torch_poses(&path, &opts()).unwrap();
+        let rep = check_trajectory(&r.trajectory, &poly(0.1)).unwrap();
+        println!(
+            "{name}: {} poses, max bisector error {:.2e}°, max jump {:.2}° at pose {}, det \
+             [{}, {}], tangent tilt {:.2e}°",
+            r.stats.poses,
+            rep.max_bisector_error_deg,
+            r.stats.max_jump_deg,
+            r.stats.max_jump_at,
+            r.stats.min_det,
+            r.stats.max_det,
+            r.stats.max_tangent_tilt_deg
+        );
+        assert!(rep.max_det_error < 1e-12, "{name}");
+        assert!(rep.max_bisector_error_deg < 0.01, "{name}: {rep:?}");
+        assert!(rep.max_axis_distance_mm < 1e-2, "{name}: {rep:?}");
+        if jump_limit > 0.0 {
+            assert!(
+                r.stats.max_jump_deg < jump_limit,
+                "{name}: {}",
+                r.stats.max_jump_deg
+            );
+        } else {
+            assert!(
+                r.stats.max_jump_deg > -jump_limit,
+                "{name}: {}",
+                r.stats.max_jump_deg
+            );
+        }
+        assert_eq!(r.stats.side_mismatches, 0, "{name}");
+        // the branch goes round once, counter-clockwise
+        assert!(
+            (r.stats.winding_deg.unwrap() - 360.0).abs() < 1e-6,
+            "{name}"
+        );
+    }
+}
