@@ -4,6 +4,9 @@
 //! - [`frame`]: the pose construction as a library function ([`torch_poses`]).
 //! - [`poses`]: the `TorchPoses` stage.
 //! - [`check`]: [`check_trajectory`], poses against the analytic normals of a truth curve.
+//! - [`writers`]: `WriteSeamCsv`, `WriteKeypointsCsv`, `WriteTrajectory` (CSV + JSON) and
+//!   [`read_trajectory_csv`].
+//! - [`ply`]: `WriteDebugPly`, one coloured binary PLY for CloudCompare / MeshLab.
 //!
 //! # Frames (all poses map the torch frame into the base frame; mm)
 //! At path point `p` with outward surface normals `n1` (main pipe) and `n2` (branch pipe):
@@ -18,7 +21,9 @@
 
 pub mod check;
 pub mod frame;
+pub mod ply;
 pub mod poses;
+pub mod writers;
 
 #[cfg(test)]
 mod tests;
@@ -27,7 +32,12 @@ pub(crate) mod testutil;
 
 pub use check::{PoseReport, check_trajectory};
 pub use frame::{Direction, PoseOptions, PoseResult, PoseStats, torch_poses};
+pub use ply::WriteDebugPly;
 pub use poses::TorchPoses;
+pub use writers::{
+    WriteKeypointsCsv, WriteSeamCsv, WriteTrajectory, read_trajectory_csv, trajectory_csv,
+    trajectory_json,
+};
 
 use std::path::PathBuf;
 

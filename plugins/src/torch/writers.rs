@@ -1,0 +1,701 @@
+//! The pipeline's text outputs: `seam.csv`, `keypoints.csv`, `trajectory.csv` and
+//! `trajectory.json`, each written through [`StageContext::output_path`] (a temporary file the
+//! runner renames into place only when the whole run succeeds).
+//!
+//! Numbers are written with Rust's shortest round-trip formatting, so reading a file back
+//! gives the same `f64`s. Curve CSVs use the format of `truth.csv` (see
+//! [`crate::eval::read_curve_csv`], which reads all three).
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
+use seamflow_core::value::{Polyline, Trajectory};
+use seamflow_core::{PortType, stage_params};
+
+use super::TorchError;
+use super::frame::{continuous_sign, rotation_angle};
+
+/// Stage `bytes` as the output file `path`; on a failed write the temporary is removed (the
+/// runner would remove it too).
+pub(crate) fn write_output(
+    ctx: &mut StageContext,
+    path: &str,
+    bytes: &[u8],
+) -> Result<PathBuf, StageError> {
+    let tmp = ctx.output_path(path)?;
+    let target = ctx
+        .log()
+        .files
+        .last()
+        .cloned()
+        .unwrap_or_else(|| tmp.clone());
+    if let Err(e) = std::fs::write(&tmp, bytes) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(StageError::file(&target, e));
+    }
+    Ok(target)
+}
+
+fn check_path_param(name: &str, v: &str) -> Result<(), String> {
+    if v.trim().is_empty() {
+        Err(format!("{name} must name a file"))
+    } else {
+        Ok(())
+    }
+}
+
+/// Refuse an empty or non-finite polyline, or normals of the wrong length.
+fn check_polyline(port: &str, p: &Polyline) -> Result<(), StageError> {
+    let bad = |msg: String| StageError::Input {
+        port: port.to_string(),
+        msg,
+    };
+    if p.points.is_empty() {
+        return Err(bad("no points".into()));
+    }
+    if let Some(i) = p.points.iter().position(|q| !finite3(&q.coords)) {
+        return Err(bad(format!("point {i} is not finite")));
+    }
+    let n = p.points.len();
+    for (name, v) in [
+        ("normals_main", &p.normals_main),
+        ("normals_branch", &p.normals_branch),
+    ] {
+        if let Some(v) = v {
+            if v.len() != n {
+                return Err(bad(format!(
+                    "{name} has {} entries for {n} points",
+                    v.len()
+                )));
+            }
+            if let Some(i) = v.iter().position(|q| !finite3(q)) {
+                return Err(bad(format!("{name}[{i}] is not finite")));
+            }
+        }
+    }
+    Ok(())
+}
+
+fn finite3(v: &Vector3<f64>) -> bool {
+    v.iter().all(|c| c.is_finite())
+}
+
+/// A curve as CSV text: header `x,y,z` (plus `n1x,n1y,n1z` / `n2x,n2y,n2z` when
+/// `with_normals` and present); with `repeat_first` a closed curve repeats its first row.
+pub fn curve_csv(p: &Polyline, with_normals: bool, repeat_first: bool) -> String {
+    let n = p.points.len();
+    let normals: Vec<&Vec<Vector3<f64>>> = if with_normals {
+        [&p.normals_main, &p.normals_branch]
+            .into_iter()
+            .flatten()
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let mut s = String::with_capacity(24 * (n + 1) * (1 + normals.len()));
+    s.push_str("x,y,z");
+    if with_normals && p.normals_main.is_some() {
+        s.push_str(",n1x,n1y,n1z");
+    }
+    if with_normals && p.normals_branch.is_some() {
+        s.push_str(",n2x,n2y,n2z");
+    }
+    s.push('\n');
+    let rows = if repeat_first && p.closed && n > 0 {
+        n + 1
+    } else {
+        n
+    };
+    for r in 0..rows {
+        let i = r % n;
+        let q = p.points[i];
+        let _ = write!(s, "{},{},{}", q.x, q.y, q.z);
+        for v in &normals {
+            let v = v[i];
+            let _ = write!(s, ",{},{},{}", v.x, v.y, v.z);
+        }
+        s.push('\n');
+    }
+    s
+}
+
+stage_params! {
+    /// Write the dense seam curve as `seam.csv` (header `x,y,z`, mm). A closed seam repeats its
+    /// first point as the last row (as `truth.csv` does), so plotting tools draw the loop and
+    /// `seamflow eval` reads it back as closed.
+    pub struct WriteSeamCsv {
+        /// Output file (relative paths go into the run's output folder).
+        path: String = "seam.csv", unit "",
+    }
+}
+
+#[typetag::deserialize]
+impl Stage for WriteSeamCsv {
+    fn inputs(&self) -> Vec<PortSpec> {
+        vec![PortSpec::new(
+            "points",
+            PortType::Polyline,
+            "the seam points (e.g. ResampleArcLength.points)",
+        )]
+    }
+    fn outputs(&self) -> Vec<PortSpec> {
+        vec![]
+    }
+    fn validate(&self) -> Result<(), String> {
+        check_path_param("path", &self.path)
+    }
+    fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
+        let p = inputs.polyline("points")?;
+        check_polyline("points", p)?;
+        write_output(ctx, &self.path, curve_csv(p, false, true).as_bytes())?;
+        ctx.count("rows", p.points.len() as u64 + u64::from(p.closed));
+        Ok(Outputs::new())
+    }
+}
+
+stage_params! {
+    /// Write key points as `keypoints.csv`: header `x,y,z` (mm), plus `n1x,n1y,n1z` (main-pipe
+    /// normal) and `n2x,n2y,n2z` (branch-pipe normal) when the points carry them. Each key
+    /// point is written once (no repeated closing row).
+    pub struct WriteKeypointsCsv {
+        /// Output file (relative paths go into the run's output folder).
+        path: String = "keypoints.csv", unit "",
+    }
+}
+
+#[typetag::deserialize]
+impl Stage for WriteKeypointsCsv {
+    fn inputs(&self) -> Vec<PortSpec> {
+        vec![PortSpec::new(
+            "points",
+            PortType::Polyline,
+            "key points, optionally with normals_main / normals_branch",
+        )]
+    }
+    fn outputs(&self) -> Vec<PortSpec> {
+        vec![]
+    }
+    fn validate(&self) -> Result<(), String> {
+        check_path_param("path", &self.path)
+    }
+    fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
+        let p = inputs.polyline("points")?;
+        check_polyline("points", p)?;
+        write_output(ctx, &self.path, curve_csv(p, true, false).as_bytes())?;
+        ctx.count("rows", p.points.len() as u64);
+        Ok(Outputs::new())
+    }
+}
+
+/// The poses to write, with continuous quaternion signs; a closed trajectory's first pose is
+/// appended when `repeat_first` (its quaternion sign continuous with the last pose, which
+/// after a full turn about the branch may be `−q₀`: the same rotation).
+fn rows(t: &Trajectory, repeat_first: bool) -> Vec<Isometry3<f64>> {
+    let mut out: Vec<Isometry3<f64>> = Vec::with_capacity(t.poses.len() + 1);
+    let extra = (repeat_first && t.closed && !t.poses.is_empty()).then(|| t.poses[0]);
+    for p in t.poses.iter().copied().chain(extra) {
+        let q = continuous_sign(p.rotation, out.last().map(|l| &l.rotation));
+        out.push(Isometry3::from_parts(p.translation, q));
+    }
+    out
+}
+
+/// `trajectory.csv` text: header `x,y,z,qw,qx,qy,qz`, position in mm, unit quaternion.
+pub fn trajectory_csv(t: &Trajectory, repeat_first: bool) -> String {
+    let rows = rows(t, repeat_first);
+    let mut s = String::with_capacity(100 * (rows.len() + 1));
+    s.push_str("x,y,z,qw,qx,qy,qz\n");
+    for p in &rows {
+        let v = p.translation.vector;
+        let q = p.rotation.as_ref();
+        let _ = writeln!(s, "{},{},{},{},{},{},{}", v.x, v.y, v.z, q.w, q.i, q.j, q.k);
+    }
+    s
+}
+
+/// `trajectory.json`: the poses with position (mm), quaternion (w, x, y, z) and rotation
+/// matrix (row-major; its columns are the torch axes in the base frame), and the conventions.
+pub fn trajectory_json(t: &Trajectory, repeat_first: bool) -> serde_json::Value {
+    let rows = rows(t, repeat_first);
+    let poses: Vec<serde_json::Value> = rows
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let v = p.translation.vector;
+            let q = p.rotation.as_ref();
+            let r = p.rotation.to_rotation_matrix();
+            let m = r.matrix();
+            serde_json::json!({
+                "index": i,
+                "position": [v.x, v.y, v.z],
+                "quaternion_wxyz": [q.w, q.i, q.j, q.k],
+                "rotation": [
+                    [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
+                    [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
+                    [m[(2, 0)], m[(2, 1)], m[(2, 2)]],
+                ],
+            })
+        })
+        .collect();
+    serde_json::json!({
+        "format": "seamflow-trajectory",
+        "version": 1,
+        "units": { "position": "mm", "quaternion": "unit, w x y z", "rotation": "3x3, row-major" },
+        "frame": "each pose maps the torch frame into the base frame of the input cloud",
+        "tool_axes": {
+            "x": "travel direction",
+            "y": "z × x",
+            "z": "torch axis, pointing into the joint",
+            "origin": "TCP: the seam point minus standoff along z",
+        },
+        "closed": t.closed,
+        "repeats_first": repeat_first && t.closed && !t.poses.is_empty(),
+        "count": poses.len(),
+        "poses": poses,
+    })
+}
+
+stage_params! {
+    /// Write torch poses as `trajectory.csv` (header `x,y,z,qw,qx,qy,qz`: mm, unit quaternion)
+    /// and `trajectory.json` (position, quaternion w-x-y-z, rotation matrix, units and axis
+    /// conventions). Quaternion signs are continuous along the path, so a controller that
+    /// interpolates them does not spin.
+    pub struct WriteTrajectory {
+        /// CSV output file; "" skips it.
+        csv_path: String = "trajectory.csv", unit "",
+        /// JSON output file; "" skips it.
+        json_path: String = "trajectory.json", unit "",
+        /// A closed trajectory's first pose is written again at the end, so the robot
+        /// completes the loop.
+        repeat_first: bool = true, unit "",
+    }
+}
+
+#[typetag::deserialize]
+impl Stage for WriteTrajectory {
+    fn inputs(&self) -> Vec<PortSpec> {
+        vec![PortSpec::new(
+            "trajectory",
+            PortType::Trajectory,
+            "torch poses (TorchPoses.trajectory)",
+        )]
+    }
+    fn outputs(&self) -> Vec<PortSpec> {
+        vec![]
+    }
+    fn validate(&self) -> Result<(), String> {
+        if self.csv_path.trim().is_empty() && self.json_path.trim().is_empty() {
+            return Err("csv_path and json_path are both empty: nothing to write".into());
+        }
+        Ok(())
+    }
+    fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
+        let t = inputs.trajectory("trajectory")?;
+        let bad = |msg: String| StageError::Input {
+            port: "trajectory".into(),
+            msg,
+        };
+        if t.poses.is_empty() {
+            return Err(bad("no poses".into()));
+        }
+        if let Some(i) = t.poses.iter().position(|p| {
+            !(finite3(&p.translation.vector)
+                && p.rotation.as_ref().coords.iter().all(|c| c.is_finite()))
+        }) {
+            return Err(bad(format!("pose {i} is not finite")));
+        }
+        // Format everything before staging any file: a failure leaves nothing behind.
+        let csv = (!self.csv_path.trim().is_empty()).then(|| trajectory_csv(t, self.repeat_first));
+        let json = if self.json_path.trim().is_empty() {
+            None
+        } else {
+            let v = trajectory_json(t, self.repeat_first);
+            Some(serde_json::to_string_pretty(&v).map_err(|e| StageError::failed(e.to_string()))?)
+        };
+        if let Some(csv) = csv {
+            write_output(ctx, &self.csv_path, csv.as_bytes())?;
+        }
+        if let Some(json) = json {
+            write_output(ctx, &self.json_path, json.as_bytes())?;
+        }
+        ctx.count("poses", t.poses.len() as u64);
+        Ok(Outputs::new())
+    }
+}
+
+/// Read `trajectory.csv` back (columns by name, any order; `#` comments). A last row that
+/// repeats the first pose (same position, same rotation) marks a closed trajectory and is
+/// dropped. Quaternions must be unit to 1e-6 and are renormalised.
+pub fn read_trajectory_csv(path: &Path) -> Result<Trajectory, TorchError> {
+    let text = std::fs::read_to_string(path).map_err(|e| TorchError::File {
+        path: path.to_path_buf(),
+        msg: e.to_string(),
+    })?;
+    parse_trajectory_csv(&text, path)
+}
+
+/// Parse trajectory CSV text; `path` only names the source in errors.
+pub fn parse_trajectory_csv(text: &str, path: &Path) -> Result<Trajectory, TorchError> {
+    const COLS: [&str; 7] = ["x", "y", "z", "qw", "qx", "qy", "qz"];
+    let err = |line: usize, msg: String| TorchError::Parse {
+        path: path.to_path_buf(),
+        line,
+        msg,
+    };
+    let mut cols: Option<([usize; 7], usize)> = None;
+    let mut poses = Vec::new();
+    for (i, raw) in text.lines().enumerate() {
+        let line_no = i + 1;
+        let line = raw.trim().trim_start_matches('\u{feff}');
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        let Some((idx, width)) = cols else {
+            let names: Vec<String> = fields.iter().map(|f| f.to_ascii_lowercase()).collect();
+            let mut idx = [0usize; 7];
+            for (k, c) in COLS.iter().enumerate() {
+                idx[k] = names.iter().position(|n| n == c).ok_or_else(|| {
+                    err(
+                        line_no,
+                        format!("the header must name x,y,z,qw,qx,qy,qz (no `{c}` in `{line}`)"),
+                    )
+                })?;
+            }
+            cols = Some((idx, fields.len()));
+            continue;
+        };
+        if fields.len() != width {
+            return Err(err(
+                line_no,
+                format!("{} field(s), but the header has {width}", fields.len()),
+            ));
+        }
+        let mut v = [0.0; 7];
+        for (k, &c) in idx.iter().enumerate() {
+            v[k] = fields[c]
+                .parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite())
+                .ok_or_else(|| {
+                    err(
+                        line_no,
+                        format!(
+                            "column `{}`: `{}` is not a finite number",
+                            COLS[k], fields[c]
+                        ),
+                    )
+                })?;
+        }
+        let q = nalgebra::Quaternion::new(v[3], v[4], v[5], v[6]);
+        if (q.norm() - 1.0).abs() > 1e-6 {
+            return Err(err(
+                line_no,
+                format!(
+                    "the quaternion has norm {} (expected a unit quaternion)",
+                    q.norm()
+                ),
+            ));
+        }
+        poses.push(Isometry3::from_parts(
+            Translation3::new(v[0], v[1], v[2]),
+            UnitQuaternion::from_quaternion(q),
+        ));
+    }
+    if cols.is_none() {
+        return Err(TorchError::File {
+            path: path.to_path_buf(),
+            msg: "no header (expected `x,y,z,qw,qx,qy,qz`)".into(),
+        });
+    }
+    let n = poses.len();
+    let closed = n > 2 && {
+        let (a, b) = (&poses[0], &poses[n - 1]);
+        let size = poses
+            .iter()
+            .map(|p| {
+                (Point3::from(p.translation.vector) - Point3::from(a.translation.vector)).norm()
+            })
+            .fold(1.0, f64::max);
+        (a.translation.vector - b.translation.vector).norm() <= 1e-9 * size
+            && rotation_angle(&a.rotation, &b.rotation) <= 1e-9
+    };
+    if closed {
+        poses.pop();
+    }
+    Ok(Trajectory { poses, closed })
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use seamflow_core::Value;
+    use seamflow_core::registry::Registry;
+
+    use super::*;
+    use crate::eval::read_curve_csv;
+    use crate::torch::testutil::tee;
+    use crate::torch::{PoseOptions, torch_poses};
+
+    fn run(
+        stage: &str,
+        params: serde_json::Value,
+        inputs: Inputs,
+        dir: &Path,
+    ) -> (Result<Outputs, StageError>, StageContext) {
+        let reg = Registry::builtin();
+        let st = reg.instantiate(stage, params.as_object().unwrap()).unwrap();
+        let mut ctx = StageContext::new("w", Some(dir.to_path_buf()));
+        let r = st.run(&inputs, &mut ctx);
+        (r, ctx)
+    }
+
+    fn files(dir: &Path) -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    }
+
+    #[test]
+    fn seam_and_keypoint_csv_parse_back() {
+        let dir = tempfile::tempdir().unwrap();
+        let t = tee();
+        let path = t.path(&t.phis(1.0));
+        let n = path.points.len();
+        let input = || Inputs::new().with("points", Value::Polyline(Arc::new(path.clone())));
+        let (r, mut ctx) = run("WriteSeamCsv", serde_json::json!({}), input(), dir.path());
+        r.unwrap();
+        // staged only: the final name appears when the runner commits
+        assert!(!dir.path().join("seam.csv").exists());
+        assert_eq!(files(dir.path()).len(), 1);
+        ctx.commit_files().unwrap();
+        assert_eq!(files(dir.path()), ["seam.csv"]);
+        let text = std::fs::read_to_string(dir.path().join("seam.csv")).unwrap();
+        assert_eq!(text.lines().next(), Some("x,y,z"));
+        assert_eq!(text.lines().count(), n + 2);
+        let back = read_curve_csv(&dir.path().join("seam.csv")).unwrap();
+        assert!(back.closed && back.normals_main.is_none());
+        assert_eq!(back.points, path.points);
+
+        let (r, mut ctx) = run(
+            "WriteKeypointsCsv",
+            serde_json::json!({"path": "out/kp.csv"}),
+            input(),
+            dir.path(),
+        );
+        r.unwrap();
+        ctx.commit_files().unwrap();
+        let kp = dir.path().join("out/kp.csv");
+        let text = std::fs::read_to_string(&kp).unwrap();
+        assert_eq!(text.lines().next(), Some("x,y,z,n1x,n1y,n1z,n2x,n2y,n2z"));
+        assert_eq!(text.lines().count(), n + 1);
+        let back = read_curve_csv(&kp).unwrap();
+        assert_eq!(back.points, path.points);
+        assert_eq!(back.normals_main, path.normals_main);
+        assert_eq!(back.normals_branch, path.normals_branch);
+        // key points without normals: plain x,y,z
+        let bare = Polyline::new(path.points[..4].to_vec(), false);
+        assert_eq!(curve_csv(&bare, true, false).lines().next(), Some("x,y,z"));
+    }
+
+    #[test]
+    fn trajectory_csv_and_json_parse_back() {
+        let dir = tempfile::tempdir().unwrap();
+        let t = tee();
+        let traj = torch_poses(
+            &t.path(&t.phis(1.0)),
+            &PoseOptions {
+                standoff_mm: 10.0,
+                work_angle_deg: 5.0,
+                ..PoseOptions::default()
+            },
+        )
+        .unwrap()
+        .trajectory;
+        let n = traj.poses.len();
+        let (r, mut ctx) = run(
+            "WriteTrajectory",
+            serde_json::json!({}),
+            Inputs::new().with("trajectory", Value::Trajectory(Arc::new(traj.clone()))),
+            dir.path(),
+        );
+        r.unwrap();
+        ctx.commit_files().unwrap();
+        assert_eq!(files(dir.path()), ["trajectory.csv", "trajectory.json"]);
+
+        let csv = dir.path().join("trajectory.csv");
+        let text = std::fs::read_to_string(&csv).unwrap();
+        assert_eq!(text.lines().next(), Some("x,y,z,qw,qx,qy,qz"));
+        assert_eq!(
+            text.lines().count(),
+            n + 2,
+            "header, poses, the repeated first"
+        );
+        for line in text.lines().skip(1) {
+            let v: Vec<f64> = line.split(',').map(|f| f.parse().unwrap()).collect();
+            assert_eq!(v.len(), 7);
+            let qn = (v[3] * v[3] + v[4] * v[4] + v[5] * v[5] + v[6] * v[6]).sqrt();
+            assert!((qn - 1.0).abs() < 1e-12);
+        }
+        let back = read_trajectory_csv(&csv).unwrap();
+        assert!(back.closed);
+        assert_eq!(back.poses.len(), n);
+        for (a, b) in back.poses.iter().zip(&traj.poses) {
+            assert_eq!(a.translation, b.translation);
+            assert!(rotation_angle(&a.rotation, &b.rotation) < 1e-12);
+        }
+
+        let json: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.path().join("trajectory.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(json["units"]["position"], "mm");
+        assert_eq!(json["closed"], true);
+        assert_eq!(json["repeats_first"], true);
+        assert_eq!(json["count"], n + 1);
+        let poses = json["poses"].as_array().unwrap();
+        assert_eq!(poses.len(), n + 1);
+        for (i, p) in poses.iter().enumerate().take(n) {
+            let f = |v: &serde_json::Value| v.as_f64().unwrap();
+            // (serde_json's default float parser is not exactly round-trip; the text is)
+            let pos: Vec<f64> = p["position"].as_array().unwrap().iter().map(f).collect();
+            let pos = Vector3::new(pos[0], pos[1], pos[2]);
+            assert!((pos - traj.poses[i].translation.vector).norm() < 1e-12);
+            let q: Vec<f64> = p["quaternion_wxyz"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(f)
+                .collect();
+            let q =
+                UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]));
+            assert!(rotation_angle(&q, &traj.poses[i].rotation) < 1e-12);
+            let rows: Vec<Vec<f64>> = p["rotation"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|r| r.as_array().unwrap().iter().map(f).collect())
+                .collect();
+            let m = nalgebra::Matrix3::from_fn(|r, c| rows[r][c]);
+            assert!((m.determinant() - 1.0).abs() < 1e-12);
+            // the matrix's third column is the torch axis
+            let z = traj.poses[i].rotation * Vector3::z();
+            assert!((m.column(2) - z).norm() < 1e-12);
+        }
+        // the repeated last pose is the first
+        assert_eq!(poses[n]["position"], poses[0]["position"]);
+    }
+
+    #[test]
+    fn nothing_is_left_behind_on_failure() {
+        let dir = tempfile::tempdir().unwrap();
+        // bad input: refused before anything is staged
+        let empty = Inputs::new().with(
+            "trajectory",
+            Value::Trajectory(Arc::new(Trajectory::default())),
+        );
+        let (r, ctx) = run("WriteTrajectory", serde_json::json!({}), empty, dir.path());
+        assert!(r.unwrap_err().to_string().contains("no poses"));
+        assert!(ctx.log().files.is_empty());
+        let mut nan = Polyline::new(
+            vec![Point3::new(0.0, 0.0, 0.0), Point3::new(1.0, f64::NAN, 0.0)],
+            false,
+        );
+        let (r, _) = run(
+            "WriteSeamCsv",
+            serde_json::json!({}),
+            Inputs::new().with("points", Value::Polyline(Arc::new(nan.clone()))),
+            dir.path(),
+        );
+        assert!(r.unwrap_err().to_string().contains("point 1 is not finite"));
+        nan.points[1].y = 0.0;
+        nan.normals_main = Some(vec![Vector3::z()]);
+        let (r, _) = run(
+            "WriteKeypointsCsv",
+            serde_json::json!({}),
+            Inputs::new().with("points", Value::Polyline(Arc::new(nan.clone()))),
+            dir.path(),
+        );
+        assert!(
+            r.unwrap_err()
+                .to_string()
+                .contains("1 entries for 2 points")
+        );
+        assert!(files(dir.path()).is_empty());
+        // a stage that succeeded in a run that failed later: the runner discards its files
+        nan.normals_main = None;
+        let (r, mut ctx) = run(
+            "WriteSeamCsv",
+            serde_json::json!({}),
+            Inputs::new().with("points", Value::Polyline(Arc::new(nan))),
+            dir.path(),
+        );
+        r.unwrap();
+        assert_eq!(files(dir.path()).len(), 1);
+        assert!(files(dir.path())[0].ends_with(".tmp"));
+        ctx.discard_files();
+        assert!(files(dir.path()).is_empty());
+        // no output folder: a clear error, nothing written anywhere
+        let reg = Registry::builtin();
+        let st = reg
+            .instantiate("WriteSeamCsv", &Default::default())
+            .unwrap();
+        let mut ctx = StageContext::new("w", None);
+        let pts = Polyline::new(vec![Point3::origin()], false);
+        let e = st
+            .run(
+                &Inputs::new().with("points", Value::Polyline(Arc::new(pts))),
+                &mut ctx,
+            )
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("--out"), "{e}");
+        // parameters
+        let mut p = serde_json::Map::new();
+        p.insert("csv_path".into(), "".into());
+        p.insert("json_path".into(), "".into());
+        let e = reg
+            .instantiate("WriteTrajectory", &p)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("csv_path"), "{e}");
+        p.remove("csv_path");
+        reg.instantiate("WriteTrajectory", &p).unwrap();
+    }
+
+    #[test]
+    fn trajectory_csv_reader_names_bad_lines() {
+        let p = Path::new("t.csv");
+        let e = parse_trajectory_csv("x,y,z,qw,qx,qy\n", p)
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("t.csv:1:") && e.contains("qz"), "{e}");
+        let e = parse_trajectory_csv("x,y,z,qw,qx,qy,qz\n1,2,3,1,0,0\n", p)
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("t.csv:2:"), "{e}");
+        let e = parse_trajectory_csv("x,y,z,qw,qx,qy,qz\n1,2,3,2,0,0,0\n", p)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("norm 2"), "{e}");
+        let e = parse_trajectory_csv("x,y,z,qw,qx,qy,qz\n1,nan,3,1,0,0,0\n", p)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("column `y`"), "{e}");
+        let e = parse_trajectory_csv("# only a comment\n", p)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("no header"), "{e}");
+        // column order is free; an open trajectory stays open
+        let t =
+            parse_trajectory_csv("qw,qx,qy,qz,x,y,z\n1,0,0,0,1,2,3\n1,0,0,0,4,5,6\n", p).unwrap();
+        assert!(!t.closed);
+        assert_eq!(t.poses[1].translation.vector, Vector3::new(4.0, 5.0, 6.0));
+    }
+}
