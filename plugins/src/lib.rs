@@ -12,6 +12,8 @@
 //! - [`saddle`]: the saddle joint as a model: `CylinderFit`, `CylinderIntersection`, `SeamRefine`.
 //! - [`stitch`]: `Transform` (robot pose × hand-eye) and `Icp` (point-to-plane / point-to-point).
 //! - [`synth`]: synthetic scans with analytic ground truth (`seamflow synth`, `SynthScan`).
+//! - [`torch`]: `TorchPoses`, pose checks, and the writers (seam / key-point / trajectory CSV,
+//!   trajectory JSON, debug PLY).
 
 pub mod calib;
 pub mod curves;
@@ -24,6 +26,7 @@ pub mod normals;
 pub mod saddle;
 pub mod stitch;
 pub mod synth;
+pub mod torch;
 
 /// Call from a binary to make sure the linker keeps this crate's stage registrations.
 pub fn link() {}
