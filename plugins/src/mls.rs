@@ -20,13 +20,11 @@
 //! point, and PCL treats order 1 as "plane only" while here order 1 fits a weighted plane.
 
 use nalgebra::{Matrix6, Point3, Vector3, Vector6};
-use rayon::prelude::*;
 use seamflow_core::PointCloud;
-use seamflow_core::geom::{Covariance, Pca};
-use seamflow_core::spatial::KdIndex;
 use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
 use seamflow_core::stage_params;
 
+use crate::normals::grid::{self, Candidates, Neighbours, RadiusGrid};
 use crate::normals::orient;
 
 /// Settings of [`smooth`].
@@ -41,18 +39,19 @@ pub struct MlsSettings {
 }
 
 /// How the fit of one point went.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum MlsFit {
     /// Projected onto the fitted polynomial.
     Polynomial,
     /// Projected onto the local PCA plane (order 0, too few neighbours or a singular fit).
     Plane,
     /// Fewer than 3 neighbours: no surface, the point is dropped.
+    #[default]
     Dropped,
 }
 
 /// The MLS projection of one point.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 pub struct MlsPoint {
     pub point: Point3<f32>,
     pub normal: Vector3<f32>,
@@ -61,31 +60,28 @@ pub struct MlsPoint {
     pub fit: MlsFit,
 }
 
-/// Smooth every point of `points` (indexed by `index`). Results are in input order; points
-/// with `fit == Dropped` keep their input position.
-pub fn smooth(points: &[Point3<f32>], index: &KdIndex, s: &MlsSettings) -> Vec<MlsPoint> {
-    (0..points.len())
-        .into_par_iter()
-        .map_init(Vec::new, |buf, i| smooth_one(points[i], index, s, buf))
-        .collect()
+/// Smooth every point of `points` (finite). Results are in input order; points with
+/// `fit == Dropped` keep their input position.
+///
+/// Neighbourhoods come from a [`RadiusGrid`] (all points are queries with one radius).
+pub fn smooth(points: &[Point3<f32>], s: &MlsSettings) -> Vec<MlsPoint> {
+    let grid = RadiusGrid::new(points, s.radius as f32);
+    grid.map(Neighbours::default, |nbrs, cands, q| {
+        smooth_one(*q, cands, s, nbrs)
+    })
 }
 
 fn smooth_one(
     q: Point3<f32>,
-    index: &KdIndex,
+    cands: &Candidates,
     s: &MlsSettings,
-    nbrs: &mut Vec<[f64; 3]>,
+    nbrs: &mut Neighbours,
 ) -> MlsPoint {
-    // Pass 1: gather neighbours relative to q and their moments.
-    let (qx, qy, qz) = (q.x as f64, q.y as f64, q.z as f64);
-    let mut cov = Covariance::default();
-    nbrs.clear();
-    index.visit_within(&q, s.radius as f32, |_, p, _| {
-        let d = [p[0] as f64 - qx, p[1] as f64 - qy, p[2] as f64 - qz];
-        cov.add_f64(&Point3::from(d));
-        nbrs.push(d);
-    });
-    if nbrs.len() < 3 {
+    // Pass 1: the local plane from the moments of the neighbours (relative to q).
+    let r2 = (s.radius * s.radius) as f32;
+    let rq = cands.relative(&q);
+    let m = grid::moments(cands, rq, r2);
+    if m.n < 3.0 {
         return MlsPoint {
             point: q,
             normal: Vector3::z(),
@@ -93,12 +89,12 @@ fn smooth_one(
             fit: MlsFit::Dropped,
         };
     }
-    let pca = Pca::from_covariance(cov.mean(), &cov.matrix());
+    let pca = m.pca();
     let n = pca.normal().into_inner();
     let sv = pca.surface_variation() as f32;
     // Origin: q projected onto the plane (coordinates relative to q).
-    let o = -n * (-pca.centroid.coords).dot(&n);
-    let q64 = Vector3::new(qx, qy, qz);
+    let o = n * pca.centroid.coords.dot(&n);
+    let q64 = q.coords.cast::<f64>();
     let plane = |fit| MlsPoint {
         point: Point3::from(q64 + o).cast(),
         normal: n.cast(),
@@ -106,35 +102,26 @@ fn smooth_one(
         fit,
     };
     let ncoeff = (s.order + 1) * (s.order + 2) / 2;
-    if s.order == 0 || nbrs.len() < ncoeff {
+    if s.order == 0 || (m.n as usize) < ncoeff {
         return plane(MlsFit::Plane);
     }
 
     // Pass 2: weighted least squares for the height field in the Darboux frame at o, with
     // tangent coordinates scaled by 1/radius.
+    grid::gather_within(cands, rq, r2, nbrs);
     let (ua, va) = tangent_frame(&n);
-    let inv_r = 1.0 / s.radius;
-    let inv_h2 = 1.0 / s.sqr_gauss;
-    let mut ata = [0.0f64; 21];
-    let mut atb = [0.0f64; 6];
-    for d in nbrs.iter() {
-        let d = Vector3::new(d[0], d[1], d[2]) - o;
-        let w = (-d.norm_squared() * inv_h2).exp();
-        let (u, v, f) = (d.dot(&ua) * inv_r, d.dot(&va) * inv_r, d.dot(&n));
-        let m = [1.0, u, v, u * u, u * v, v * v];
-        let mut t = 0;
-        for i in 0..6 {
-            let wm = w * m[i];
-            atb[i] += wm * f;
-            for mj in &m[..=i] {
-                ata[t] += wm * mj;
-                t += 1;
-            }
-        }
-    }
-    let Some(c) = solve_normal_equations(&ata, &atb, ncoeff) else {
+    let frame = Frame {
+        o: o.cast(),
+        n: n.cast(),
+        u: (ua / s.radius).cast(),
+        v: (va / s.radius).cast(),
+        neg_inv_h2: (-1.0 / s.sqr_gauss) as f32,
+    };
+    let (mom, rhs) = poly_moments(nbrs, &frame);
+    let Some(c) = solve_normal_equations(&normal_matrix(&mom), &rhs, ncoeff) else {
         return plane(MlsFit::Plane);
     };
+    let inv_r = 1.0 / s.radius;
     let normal = (n - ua * (c[1] * inv_r) - va * (c[2] * inv_r)).normalize();
     if !(c[0].is_finite() && normal.iter().all(|x| x.is_finite())) {
         return plane(MlsFit::Plane);
@@ -145,6 +132,182 @@ fn smooth_one(
         surface_variation: sv,
         fit: MlsFit::Polynomial,
     }
+}
+
+/// The local frame of the fit, relative to the query point: origin, normal, and the tangent
+/// axes pre-divided by the radius (so u, v ∈ [−1, 1] and the normal equations stay well
+/// conditioned).
+struct Frame {
+    o: Vector3<f32>,
+    n: Vector3<f32>,
+    u: Vector3<f32>,
+    v: Vector3<f32>,
+    neg_inv_h2: f32,
+}
+
+/// Weighted moments of the fit: `mom[idx(a, b)]` = Σ w u^a v^b for a + b ≤ 4 and
+/// `rhs` = Σ w f m for the monomials m = [1, u, v, u², uv, v²], f the height along n.
+type PolyMoments = ([f64; 15], [f64; 6]);
+
+/// Index of Σ w u^a v^b in [`PolyMoments`]: by total degree, then by the power of v.
+const fn idx(a: usize, b: usize) -> usize {
+    let d = a + b;
+    d * (d + 1) / 2 + b
+}
+
+fn poly_moments(nb: &Neighbours, f: &Frame) -> PolyMoments {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512vl") {
+            // SAFETY: the CPU supports AVX-512 F and VL (VL implies F), checked just above.
+            return unsafe { poly_moments_avx512(nb, f) };
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked just above.
+            return unsafe { poly_moments_avx2(nb, f) };
+        }
+    }
+    poly_moments_impl(nb, f)
+}
+
+/// The 21 accumulators need more than AVX2's 16 vector registers; AVX-512VL gives 32 (still
+/// with 8-lane vectors, which measured faster than 16 lanes here).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,avx512f,avx512vl")]
+fn poly_moments_avx512(nb: &Neighbours, f: &Frame) -> PolyMoments {
+    poly_moments_impl(nb, f)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn poly_moments_avx2(nb: &Neighbours, f: &Frame) -> PolyMoments {
+    poly_moments_impl(nb, f)
+}
+
+/// The products are formed in f32 lanes and summed per block of 256 neighbours, then in f64
+/// (as [`grid::moments`]); u, v ≤ 1 after scaling, so the f32 terms carry ~1e-7 relative
+/// error, far below the noise of any scan.
+#[inline(always)]
+fn poly_moments_impl(nb: &Neighbours, fr: &Frame) -> PolyMoments {
+    const L: usize = grid::LANES;
+    const BLOCK: usize = 256 / L;
+    let mut mom = [0.0f64; 15];
+    let mut rhs = [0.0f64; 6];
+    let (xc, xt) = nb.x.as_chunks::<L>();
+    let (yc, yt) = nb.y.as_chunks::<L>();
+    let (zc, zt) = nb.z.as_chunks::<L>();
+    let chunks = xc.len().min(yc.len()).min(zc.len());
+    let mut b = 0;
+    while b < chunks {
+        let e = (b + BLOCK).min(chunks);
+        let mut acc = [[0.0f32; L]; 21];
+        for i in b..e {
+            let (x8, y8, z8) = (&xc[i], &yc[i], &zc[i]);
+            let mut t = [[0.0f32; L]; 21];
+            for l in 0..L {
+                let terms = poly_terms(x8[l], y8[l], z8[l], fr);
+                for k in 0..21 {
+                    t[k][l] = terms[k];
+                }
+            }
+            for k in 0..21 {
+                for l in 0..L {
+                    acc[k][l] += t[k][l];
+                }
+            }
+        }
+        for k in 0..21 {
+            let s: f64 = acc[k].iter().map(|&v| v as f64).sum();
+            if k < 15 {
+                mom[k] += s;
+            } else {
+                rhs[k - 15] += s;
+            }
+        }
+        b = e;
+    }
+    for ((x, y), z) in xt.iter().zip(yt).zip(zt) {
+        let terms = poly_terms(*x, *y, *z, fr);
+        for k in 0..21 {
+            if k < 15 {
+                mom[k] += terms[k] as f64;
+            } else {
+                rhs[k - 15] += terms[k] as f64;
+            }
+        }
+    }
+    (mom, rhs)
+}
+
+/// The 15 moment terms w u^a v^b (order of [`idx`]) and the 6 right-hand-side terms w f m of
+/// one neighbour at (x, y, z) relative to the query point.
+#[inline(always)]
+fn poly_terms(x: f32, y: f32, z: f32, fr: &Frame) -> [f32; 21] {
+    let (dx, dy, dz) = (x - fr.o.x, y - fr.o.y, z - fr.o.z);
+    let w = exp_neg(fr.neg_inv_h2 * (dx * dx + dy * dy + dz * dz));
+    let u = dx * fr.u.x + dy * fr.u.y + dz * fr.u.z;
+    let v = dx * fr.v.x + dy * fr.v.y + dz * fr.v.z;
+    let f = dx * fr.n.x + dy * fr.n.y + dz * fr.n.z;
+    let (wu, wv) = (w * u, w * v);
+    let (wuu, wuv, wvv) = (wu * u, wu * v, wv * v);
+    let (wuuu, wuuv, wuvv, wvvv) = (wuu * u, wuu * v, wuv * v, wvv * v);
+    [
+        w,
+        wu,
+        wv,
+        wuu,
+        wuv,
+        wvv,
+        wuuu,
+        wuuv,
+        wuvv,
+        wvvv,
+        wuuu * u,
+        wuuu * v,
+        wuuv * v,
+        wuvv * v,
+        wvvv * v,
+        w * f,
+        wu * f,
+        wv * f,
+        wuu * f,
+        wuv * f,
+        wvv * f,
+    ]
+}
+
+/// e^x for x ≤ 0 in f32, branch-free so that it vectorises: x = k ln2 + r with |r| ≤ ln2/2,
+/// e^r by its degree-6 Taylor polynomial (relative error < 2e-7), times 2^k built from the
+/// exponent bits. Inputs below −87 count as −87 (a weight of 2e-38: nothing).
+#[inline(always)]
+fn exp_neg(x: f32) -> f32 {
+    const LN2_HI: f32 = 0.693_145_75;
+    const LN2_LO: f32 = 1.428_606_8e-6;
+    let x = x.clamp(-87.0, 0.0);
+    // k = x / ln2 rounded (x ≤ 0, so truncation of the positive −x/ln2 + ½ is a floor).
+    let k = -(((-x * std::f32::consts::LOG2_E + 0.5) as i32) as f32);
+    let r = x - k * LN2_HI - k * LN2_LO;
+    let p = 1.0
+        + r * (1.0
+            + r * (0.5
+                + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0))))));
+    let scale = f32::from_bits(((k as i32 + 127) as u32) << 23);
+    p * scale
+}
+
+/// The normal matrix A_ij = Σ w m_i m_j (packed lower triangle, row by row) from the moments.
+fn normal_matrix(mom: &[f64; 15]) -> [f64; 21] {
+    // (a, b) powers of u, v of the monomials [1, u, v, u², uv, v²].
+    const POW: [(usize, usize); 6] = [(0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2)];
+    let mut a = [0.0; 21];
+    let mut t = 0;
+    for i in 0..6 {
+        for j in 0..=i {
+            a[t] = mom[idx(POW[i].0 + POW[j].0, POW[i].1 + POW[j].1)];
+            t += 1;
+        }
+    }
+    a
 }
 
 /// Solve the leading `m`×`m` block (m = 3 or 6) of the packed lower-triangular normal
@@ -165,11 +328,13 @@ fn solve_normal_equations(ata: &[f64; 21], atb: &[f64; 6], m: usize) -> Option<V
     for x in b.iter_mut().skip(m) {
         *x = 0.0;
     }
-    // A relative pivot floor rejects numerically singular fits (all neighbours on a line).
+    // A relative pivot floor rejects (nearly) singular fits, e.g. neighbours on two lines,
+    // where u² and u coincide. A pivot² is the share of a monomial not explained by the
+    // previous ones; a well-spread disc gives ≥ 0.05, the f32 products leave ~1e-6 of noise.
     let chol = a.cholesky()?;
     let l = chol.l_dirty();
     let dmax = (0..m).map(|i| l[(i, i)]).fold(0.0, f64::max);
-    if (0..m).any(|i| l[(i, i)] <= 1e-7 * dmax) {
+    if (0..m).any(|i| l[(i, i)] * l[(i, i)] <= 1e-5 * dmax * dmax) {
         return None;
     }
     Some(chol.solve(&b))
@@ -229,7 +394,7 @@ impl MlsSmooth {
             ctx.count("non_finite_dropped", bad as u64);
             ctx.warn(format!("dropped {bad} points with non-finite coordinates"));
         }
-        let res = smooth(cloud.points(), &cloud.kdtree(), &self.settings());
+        let res = smooth(cloud.points(), &self.settings());
         let kept: Vec<u32> = (0..res.len() as u32)
             .filter(|&i| res[i as usize].fit != MlsFit::Dropped)
             .collect();
@@ -508,6 +673,20 @@ mod tests {
         assert!(msg.contains("too small"), "{msg}");
         let (out, _) = run(&*stage(json!({})), PointCloud::default());
         assert!(matches!(out, Err(StageError::Input { .. })));
+    }
+
+    #[test]
+    fn fast_exponential_is_accurate() {
+        for i in 0..=17400 {
+            let x = -(i as f32) * 0.005;
+            let (got, want) = (exp_neg(x) as f64, (x as f64).exp());
+            assert!(
+                (got / want - 1.0).abs() < 3e-7,
+                "exp({x}) = {got}, want {want}"
+            );
+        }
+        assert_eq!(exp_neg(-1e30), exp_neg(-87.0));
+        assert_eq!(exp_neg(0.0), 1.0);
     }
 
     #[test]

@@ -11,6 +11,7 @@
 //! `E[xx'] − mm'` does not cancel far from the origin. 1M points × 750 neighbours is
 //! 750M visits; see `examples/bench_normals.rs`.
 
+pub mod grid;
 pub mod orient;
 #[cfg(test)]
 pub(crate) mod synth;
@@ -49,8 +50,39 @@ pub struct PcaEstimate {
 ///
 /// A point whose neighbourhood is degenerate (a single point, or collinear points) still gets
 /// a unit vector, but it is arbitrary; callers check `neighbors`.
+///
+/// Radius neighbourhoods of the whole cloud are computed on a [`grid::RadiusGrid`] (all points
+/// are queries with one radius: a batch problem, several times faster than per-point kd-tree
+/// queries); k-NN neighbourhoods use `index`.
 pub fn estimate(points: &[Point3<f32>], index: &KdIndex, hood: Neighborhood) -> PcaEstimate {
-    estimate_subset(points, index, hood, None)
+    match hood {
+        Neighborhood::Radius(r) => estimate_radius_grid(points, r as f32),
+        Neighborhood::Knn(_) => estimate_subset(points, index, hood, None),
+    }
+}
+
+fn estimate_radius_grid(points: &[Point3<f32>], r: f32) -> PcaEstimate {
+    let grid = grid::RadiusGrid::new(points, r);
+    let r2 = r * r;
+    let rows = grid.map(
+        || (),
+        |_, cands, q| {
+            let m = grid::moments(cands, cands.relative(q), r2);
+            let pca = m.pca();
+            (
+                pca.normal().into_inner().cast::<f32>(),
+                pca.surface_variation() as f32,
+                m.n as u32,
+            )
+        },
+    );
+    let mut out = PcaEstimate::default();
+    for (n, v, c) in rows {
+        out.normals.push(n);
+        out.surface_variation.push(v);
+        out.neighbors.push(c);
+    }
+    out
 }
 
 /// Like [`estimate`], for the points `subset` only (results in `subset` order).
@@ -60,7 +92,7 @@ pub fn estimate_subset(
     hood: Neighborhood,
     subset: Option<&[u32]>,
 ) -> PcaEstimate {
-    let one = |buf: &mut Vec<(u32, f32)>, i: usize| -> (Vector3<f32>, f32, u32) {
+    let one = |buf: &mut Vec<(u32, f32)>, i: usize| -> (Vector3<f32>, (f32, u32)) {
         let q = &points[i];
         let cov = match hood {
             Neighborhood::Radius(r) => radius_moments(index, q, r as f32),
@@ -74,33 +106,27 @@ pub fn estimate_subset(
                 c
             }
         };
-        let pca = Pca::from_covariance(cov.mean(), &cov.matrix());
+        // The moments are relative to q.
+        let pca = Pca::from_covariance(q.cast::<f64>() + cov.mean().coords, &cov.matrix());
         (
             pca.normal().into_inner().cast::<f32>(),
-            pca.surface_variation() as f32,
-            cov.len() as u32,
+            (pca.surface_variation() as f32, cov.len() as u32),
         )
     };
-    let rows: Vec<(Vector3<f32>, f32, u32)> = match subset {
+    let mut out = PcaEstimate::default();
+    let (normals, (variation, neighbors)): (Vec<_>, (Vec<_>, Vec<_>)) = match subset {
         None => (0..points.len())
             .into_par_iter()
             .map_init(Vec::new, one)
-            .collect(),
+            .unzip(),
         Some(s) => s
             .par_iter()
             .map_init(Vec::new, |buf, &i| one(buf, i as usize))
-            .collect(),
+            .unzip(),
     };
-    let mut out = PcaEstimate {
-        normals: Vec::with_capacity(rows.len()),
-        surface_variation: Vec::with_capacity(rows.len()),
-        neighbors: Vec::with_capacity(rows.len()),
-    };
-    for (n, s, c) in rows {
-        out.normals.push(n);
-        out.surface_variation.push(s);
-        out.neighbors.push(c);
-    }
+    out.normals = normals;
+    out.surface_variation = variation;
+    out.neighbors = neighbors;
     out
 }
 

@@ -1,0 +1,473 @@
+//! Fixed-radius neighbourhoods of every point of a cloud at once, on a uniform cell grid.
+//!
+//! A kd-tree answers one query at a time; here all points share one radius and all of them
+//! are queries, so the work is organised by cell instead. Points are sorted by the cell of
+//! edge `radius` that holds them; for each occupied cell, the points of its 27 neighbouring
+//! cells (9 contiguous runs of the sorted array) are copied once into a small
+//! structure-of-arrays buffer, relative to an anchor in the cell, and every query point of the
+//! cell scans that buffer with branch-free, vectorisable arithmetic. On a dense scan (750
+//! neighbours within 3 mm) this is several times faster than per-point kd-tree queries.
+//!
+//! Exactness: a candidate is a neighbour iff its squared distance (f32, computed from
+//! coordinates relative to the anchor) is ≤ radius²; this matches the kd-tree's inclusive
+//! test up to f32 rounding of points lying exactly on the sphere.
+
+use nalgebra::{Matrix3, Point3, Vector3};
+use rayon::prelude::*;
+use seamflow_core::geom::Pca;
+
+/// Points sorted into cells of edge `radius`.
+pub struct RadiusGrid {
+    radius: f32,
+    /// Cell coordinates of each sorted run, sorted (z, y, x) lexicographically.
+    cells: Vec<Cell>,
+    /// Sorted position → original index.
+    order: Vec<u32>,
+    /// Positions in sorted order.
+    sorted: Vec<Point3<f32>>,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Cell {
+    key: [i64; 3],
+    start: u32,
+    end: u32,
+}
+
+/// The candidate neighbours of the query points of one cell: coordinates relative to the
+/// cell's anchor, padded with far-away points to a multiple of [`LANES`].
+pub struct Candidates {
+    pub x: Vec<f32>,
+    pub y: Vec<f32>,
+    pub z: Vec<f32>,
+    anchor: Point3<f64>,
+}
+
+/// Vector width the scans are written for (8 × f32 = one AVX register).
+pub const LANES: usize = 8;
+/// Padding coordinate: far outside any radius, yet its square stays finite in f32.
+const FAR: f32 = 1.0e9;
+
+impl Candidates {
+    fn new() -> Self {
+        Self {
+            x: Vec::new(),
+            y: Vec::new(),
+            z: Vec::new(),
+            anchor: Point3::origin(),
+        }
+    }
+
+    /// `p` relative to the anchor (f32; the anchor is within a cell of `p`).
+    #[inline]
+    pub fn relative(&self, p: &Point3<f32>) -> [f32; 3] {
+        [
+            (p.x as f64 - self.anchor.x) as f32,
+            (p.y as f64 - self.anchor.y) as f32,
+            (p.z as f64 - self.anchor.z) as f32,
+        ]
+    }
+
+    pub fn anchor(&self) -> &Point3<f64> {
+        &self.anchor
+    }
+}
+
+/// Per-thread scratch of [`RadiusGrid::map`].
+pub struct Scratch<S> {
+    pub candidates: Candidates,
+    pub user: S,
+}
+
+impl RadiusGrid {
+    /// Sort `points` (finite) into cells of edge `radius` (> 0).
+    pub fn new(points: &[Point3<f32>], radius: f32) -> Self {
+        let inv = 1.0 / radius as f64;
+        // `as i64` saturates, so even absurd coordinates get a (shared) cell; the cell map
+        // stays monotone, which is all the neighbour search needs.
+        let key = |p: &Point3<f32>| {
+            [
+                (p.z as f64 * inv).floor() as i64,
+                (p.y as f64 * inv).floor() as i64,
+                (p.x as f64 * inv).floor() as i64,
+            ]
+        };
+        let mut keyed: Vec<([i64; 3], u32)> = points
+            .par_iter()
+            .enumerate()
+            .map(|(i, p)| (key(p), i as u32))
+            .collect();
+        keyed.par_sort_unstable();
+        let mut cells = Vec::new();
+        let mut start = 0usize;
+        for i in 1..=keyed.len() {
+            if i == keyed.len() || keyed[i].0 != keyed[start].0 {
+                cells.push(Cell {
+                    key: keyed[start].0,
+                    start: start as u32,
+                    end: i as u32,
+                });
+                start = i;
+            }
+        }
+        let order: Vec<u32> = keyed.iter().map(|k| k.1).collect();
+        let sorted = order.iter().map(|&i| points[i as usize]).collect();
+        Self {
+            radius,
+            cells,
+            order,
+            sorted,
+        }
+    }
+
+    pub fn radius(&self) -> f32 {
+        self.radius
+    }
+
+    /// Compute `f(scratch, candidates, query)` for every point (in input order), in
+    /// parallel over cells. `query` is the point itself; use [`Candidates::relative`].
+    pub fn map<R, S, I, F>(&self, init: I, f: F) -> Vec<R>
+    where
+        R: Send + Default + Clone,
+        S: Send,
+        I: Fn() -> S + Sync + Send,
+        F: Fn(&mut S, &Candidates, &Point3<f32>) -> R + Sync + Send,
+    {
+        let n = self.sorted.len();
+        let mut by_sorted = vec![R::default(); n];
+        // Disjoint output slices, one per cell.
+        let mut slices: Vec<&mut [R]> = Vec::with_capacity(self.cells.len());
+        let mut rest: &mut [R] = &mut by_sorted;
+        for c in &self.cells {
+            let (head, tail) = rest.split_at_mut((c.end - c.start) as usize);
+            slices.push(head);
+            rest = tail;
+        }
+        self.cells
+            .par_iter()
+            .zip(slices.into_par_iter())
+            .for_each_init(
+                || Scratch {
+                    candidates: Candidates::new(),
+                    user: init(),
+                },
+                |scratch, (cell, out)| {
+                    self.gather(cell, &mut scratch.candidates);
+                    let pts = &self.sorted[cell.start as usize..cell.end as usize];
+                    for (slot, q) in out.iter_mut().zip(pts) {
+                        *slot = f(&mut scratch.user, &scratch.candidates, q);
+                    }
+                },
+            );
+        let mut result = vec![R::default(); n];
+        for (r, &i) in by_sorted.into_iter().zip(&self.order) {
+            result[i as usize] = r;
+        }
+        result
+    }
+
+    /// Copy the points of the 27 cells around `cell` into `c`, relative to the cell's corner.
+    fn gather(&self, cell: &Cell, c: &mut Candidates) {
+        c.x.clear();
+        c.y.clear();
+        c.z.clear();
+        let r = self.radius as f64;
+        let [kz, ky, kx] = cell.key;
+        c.anchor = Point3::new(kx as f64 * r, ky as f64 * r, kz as f64 * r);
+        for dz in -1..=1i64 {
+            for dy in -1..=1i64 {
+                let row = [kz.saturating_add(dz), ky.saturating_add(dy)];
+                let lo = kx.saturating_sub(1);
+                let hi = kx.saturating_add(1);
+                // Cells are sorted (z, y, x): the ≤ 3 cells of this row are adjacent.
+                let first = self
+                    .cells
+                    .partition_point(|e| (e.key[0], e.key[1], e.key[2]) < (row[0], row[1], lo));
+                let mut end_cell = first;
+                while end_cell < self.cells.len() {
+                    let k = self.cells[end_cell].key;
+                    if k[0] != row[0] || k[1] != row[1] || k[2] > hi {
+                        break;
+                    }
+                    end_cell += 1;
+                }
+                if end_cell == first {
+                    continue;
+                }
+                let (s, e) = (
+                    self.cells[first].start as usize,
+                    self.cells[end_cell - 1].end as usize,
+                );
+                for p in &self.sorted[s..e] {
+                    let [x, y, z] = c.relative(p);
+                    c.x.push(x);
+                    c.y.push(y);
+                    c.z.push(z);
+                }
+            }
+        }
+        let padded = c.x.len().div_ceil(LANES) * LANES;
+        c.x.resize(padded, FAR);
+        c.y.resize(padded, FAR);
+        c.z.resize(padded, FAR);
+    }
+}
+
+/// First and second moments of the candidates within `r2` (squared radius) of `q`, relative
+/// to `q`: count, Σd, and Σ d dᵀ as (xx, xy, xz, yy, yz, zz). Accumulated in f32 lanes over
+/// blocks of 256 candidates (32 per lane, exact to ~1e-7 relative), then in f64.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Moments {
+    pub n: f64,
+    pub s: [f64; 3],
+    pub ss: [f64; 6],
+}
+
+pub fn moments(c: &Candidates, q: [f32; 3], r2: f32) -> Moments {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked just above.
+            return unsafe { moments_avx2(c, q, r2) };
+        }
+    }
+    moments_impl(c, q, r2)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn moments_avx2(c: &Candidates, q: [f32; 3], r2: f32) -> Moments {
+    moments_impl(c, q, r2)
+}
+
+const BLOCK: usize = 256;
+
+#[inline(always)]
+fn moments_impl(c: &Candidates, q: [f32; 3], r2: f32) -> Moments {
+    let mut m = Moments::default();
+    let (xc, _) = c.x.as_chunks::<LANES>();
+    let (yc, _) = c.y.as_chunks::<LANES>();
+    let (zc, _) = c.z.as_chunks::<LANES>();
+    let nchunks = xc.len().min(yc.len()).min(zc.len());
+    let sum = |a: &[f32; LANES]| a.iter().map(|&v| v as f64).sum::<f64>();
+    let mut b = 0;
+    while b < nchunks {
+        let e = (b + BLOCK / LANES).min(nchunks);
+        // Ten separate lane accumulators: the loop below maps onto vector registers.
+        let mut an = [0.0f32; LANES];
+        let (mut ax, mut ay, mut az) = ([0.0f32; LANES], [0.0f32; LANES], [0.0f32; LANES]);
+        let (mut axx, mut axy, mut axz) = ([0.0f32; LANES], [0.0f32; LANES], [0.0f32; LANES]);
+        let (mut ayy, mut ayz, mut azz) = ([0.0f32; LANES], [0.0f32; LANES], [0.0f32; LANES]);
+        for i in b..e {
+            let (x8, y8, z8) = (&xc[i], &yc[i], &zc[i]);
+            for l in 0..LANES {
+                let dx = x8[l] - q[0];
+                let dy = y8[l] - q[1];
+                let dz = z8[l] - q[2];
+                let d2 = dx * dx + dy * dy + dz * dz;
+                let w = if d2 <= r2 { 1.0f32 } else { 0.0 };
+                let (wx, wy, wz) = (w * dx, w * dy, w * dz);
+                an[l] += w;
+                ax[l] += wx;
+                ay[l] += wy;
+                az[l] += wz;
+                axx[l] += wx * dx;
+                axy[l] += wx * dy;
+                axz[l] += wx * dz;
+                ayy[l] += wy * dy;
+                ayz[l] += wy * dz;
+                azz[l] += wz * dz;
+            }
+        }
+        m.n += sum(&an);
+        m.s[0] += sum(&ax);
+        m.s[1] += sum(&ay);
+        m.s[2] += sum(&az);
+        m.ss[0] += sum(&axx);
+        m.ss[1] += sum(&axy);
+        m.ss[2] += sum(&axz);
+        m.ss[3] += sum(&ayy);
+        m.ss[4] += sum(&ayz);
+        m.ss[5] += sum(&azz);
+        b = e;
+    }
+    m
+}
+
+impl Moments {
+    /// PCA of the neighbourhood; the centroid is relative to the query point.
+    pub fn pca(&self) -> Pca {
+        let n = self.n.max(1.0);
+        let mean = Vector3::new(self.s[0], self.s[1], self.s[2]) / n;
+        let [xx, xy, xz, yy, yz, zz] = self.ss.map(|v| v / n);
+        let cov = Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz) - mean * mean.transpose();
+        Pca::from_covariance(Point3::from(mean), &cov)
+    }
+}
+
+/// The neighbours of one query point, relative to it (f32, structure of arrays).
+#[derive(Debug, Clone, Default)]
+pub struct Neighbours {
+    pub x: Vec<f32>,
+    pub y: Vec<f32>,
+    pub z: Vec<f32>,
+}
+
+impl Neighbours {
+    pub fn len(&self) -> usize {
+        self.x.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.x.is_empty()
+    }
+}
+
+/// The candidates within `r2` of `q` (both relative to the anchor), relative to `q`.
+pub fn gather_within(c: &Candidates, q: [f32; 3], r2: f32, out: &mut Neighbours) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked just above.
+            return unsafe { gather_within_avx2(c, q, r2, out) };
+        }
+    }
+    gather_within_impl(c, q, r2, out)
+}
+
+/// Left-packing with AVX2: eight distance tests give a bit mask, a table turns the mask
+/// into a permutation that moves the hits to the front, and all eight lanes are stored at
+/// the cursor, which then advances by the number of hits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn gather_within_avx2(c: &Candidates, q: [f32; 3], r2: f32, out: &mut Neighbours) {
+    use std::arch::x86_64::*;
+    let n = c.x.len().min(c.y.len()).min(c.z.len()) / LANES * LANES;
+    for v in [&mut out.x, &mut out.y, &mut out.z] {
+        v.clear();
+        v.resize(n + LANES, 0.0);
+    }
+    let (qx, qy, qz, rr) = (
+        _mm256_set1_ps(q[0]),
+        _mm256_set1_ps(q[1]),
+        _mm256_set1_ps(q[2]),
+        _mm256_set1_ps(r2),
+    );
+    let mut k = 0usize;
+    let mut i = 0usize;
+    while i < n {
+        // SAFETY: i + 8 ≤ n ≤ each input's length; k ≤ i, so k + 8 ≤ n + 8 = each output's
+        // length. Unaligned loads and stores are used throughout.
+        unsafe {
+            let dx = _mm256_sub_ps(_mm256_loadu_ps(c.x.as_ptr().add(i)), qx);
+            let dy = _mm256_sub_ps(_mm256_loadu_ps(c.y.as_ptr().add(i)), qy);
+            let dz = _mm256_sub_ps(_mm256_loadu_ps(c.z.as_ptr().add(i)), qz);
+            let d2 = _mm256_add_ps(
+                _mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy)),
+                _mm256_mul_ps(dz, dz),
+            );
+            let bits = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(d2, rr)) as usize;
+            let perm = _mm256_loadu_si256(LEFT_PACK[bits].as_ptr().cast());
+            _mm256_storeu_ps(
+                out.x.as_mut_ptr().add(k),
+                _mm256_permutevar8x32_ps(dx, perm),
+            );
+            _mm256_storeu_ps(
+                out.y.as_mut_ptr().add(k),
+                _mm256_permutevar8x32_ps(dy, perm),
+            );
+            _mm256_storeu_ps(
+                out.z.as_mut_ptr().add(k),
+                _mm256_permutevar8x32_ps(dz, perm),
+            );
+            k += bits.count_ones() as usize;
+        }
+        i += LANES;
+    }
+    for v in [&mut out.x, &mut out.y, &mut out.z] {
+        v.truncate(k);
+    }
+}
+
+/// For each 8-bit mask, the lane indices of its set bits, in order, then zeros.
+#[cfg(target_arch = "x86_64")]
+static LEFT_PACK: [[u32; 8]; 256] = {
+    let mut t = [[0u32; 8]; 256];
+    let mut m = 0;
+    while m < 256 {
+        let (mut l, mut k) = (0, 0);
+        while l < 8 {
+            if m & (1 << l) != 0 {
+                t[m][k] = l as u32;
+                k += 1;
+            }
+            l += 1;
+        }
+        m += 1;
+    }
+    t
+};
+
+/// Portable fallback: branch-free compaction, one candidate at a time.
+fn gather_within_impl(c: &Candidates, q: [f32; 3], r2: f32, out: &mut Neighbours) {
+    let len = c.x.len().min(c.y.len()).min(c.z.len());
+    for v in [&mut out.x, &mut out.y, &mut out.z] {
+        v.clear();
+        v.resize(len + 1, 0.0);
+    }
+    let mut k = 0usize;
+    for j in 0..len {
+        let dx = c.x[j] - q[0];
+        let dy = c.y[j] - q[1];
+        let dz = c.z[j] - q[2];
+        out.x[k] = dx;
+        out.y[k] = dy;
+        out.z[k] = dz;
+        k += usize::from(dx * dx + dy * dy + dz * dz <= r2);
+    }
+    for v in [&mut out.x, &mut out.y, &mut out.z] {
+        v.truncate(k);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::normals::synth::Rng;
+
+    #[test]
+    fn grid_neighbourhoods_match_brute_force() {
+        let mut rng = Rng::new(3);
+        let pts: Vec<Point3<f32>> = (0..3000)
+            .map(|_| {
+                Point3::new(
+                    (rng.uniform() * 20.0 - 10.0) as f32,
+                    (rng.uniform() * 20.0 + 100.0) as f32,
+                    (rng.uniform() * 2.0) as f32,
+                )
+            })
+            .collect();
+        let r = 1.3f32;
+        let grid = RadiusGrid::new(&pts, r);
+        let got = grid.map(Neighbours::default, |buf, c, q| {
+            let rq = c.relative(q);
+            gather_within(c, rq, r * r, buf);
+            let fast: Vec<f32> = buf.x.clone();
+            gather_within_impl(c, rq, r * r, buf);
+            assert_eq!(fast, buf.x);
+            let m = moments(c, rq, r * r);
+            assert_eq!(m.n, moments_impl(c, rq, r * r).n);
+            (buf.len(), m.n, m.s[0])
+        });
+        for (i, q) in pts.iter().enumerate() {
+            let want: Vec<&Point3<f32>> = pts
+                .iter()
+                .filter(|p| (*p - q).norm_squared() <= r * r)
+                .collect();
+            assert_eq!(got[i].0, want.len(), "point {i}");
+            assert_eq!(got[i].1, want.len() as f64);
+            let sx: f64 = want.iter().map(|p| (p.x - q.x) as f64).sum();
+            assert!((got[i].2 - sx).abs() < 1e-4, "{} vs {sx}", got[i].2);
+        }
+    }
+}
