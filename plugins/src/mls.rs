@@ -89,11 +89,11 @@ fn smooth_one(
             fit: MlsFit::Dropped,
         };
     }
-    let pca = m.pca();
-    let n = pca.normal().into_inner();
-    let sv = pca.surface_variation() as f32;
+    let plane = m.plane();
+    let n = plane.normal;
+    let sv = plane.variation as f32;
     // Origin: q projected onto the plane (coordinates relative to q).
-    let o = n * pca.centroid.coords.dot(&n);
+    let o = n * plane.centroid.dot(&n);
     let q64 = q.coords.cast::<f64>();
     let plane = |fit| MlsPoint {
         point: Point3::from(q64 + o).cast(),

@@ -19,7 +19,11 @@ use seamflow_core::geom::Pca;
 /// Points sorted into cells of edge `radius`.
 pub struct RadiusGrid {
     radius: f32,
-    /// Cell coordinates of each sorted run, sorted (z, y, x) lexicographically.
+    /// Cell edge: radius / SPAN.
+    cell: f64,
+    /// Corner of cell (0, 0, 0): the cloud's lower bounds.
+    origin: [f64; 3],
+    /// The occupied cells, by packed key (z, y, x).
     cells: Vec<Cell>,
     /// Sorted position → original index.
     order: Vec<u32>,
@@ -29,9 +33,26 @@ pub struct RadiusGrid {
 
 #[derive(Clone, Copy, Debug)]
 struct Cell {
-    key: [i64; 3],
+    key: u64,
     start: u32,
     end: u32,
+}
+
+/// Bits per axis of a packed cell key; cell coordinates are clamped to [0, AXIS_MAX].
+const AXIS_BITS: u32 = 21;
+const AXIS_MAX: i64 = (1 << AXIS_BITS) - 1;
+
+fn pack(c: [i64; 3]) -> u64 {
+    ((c[2] as u64) << (2 * AXIS_BITS)) | ((c[1] as u64) << AXIS_BITS) | c[0] as u64
+}
+
+fn unpack(k: u64) -> [i64; 3] {
+    let m = AXIS_MAX as u64;
+    [
+        (k & m) as i64,
+        ((k >> AXIS_BITS) & m) as i64,
+        (k >> (2 * AXIS_BITS)) as i64,
+    ]
 }
 
 /// The candidate neighbours of the query points of one cell: coordinates relative to the
@@ -42,6 +63,10 @@ pub struct Candidates {
     pub z: Vec<f32>,
     anchor: Point3<f64>,
 }
+
+/// Cells per radius: a query cell's candidates are the (2 SPAN + 1)³ cells around it, a cube
+/// of edge (2 + 1/SPAN) radius. 2 gives a quarter fewer candidates than 1, for more cells.
+const SPAN: usize = 2;
 
 /// Vector width the scans are written for (8 × f32 = one AVX register).
 pub const LANES: usize = 8;
@@ -82,17 +107,32 @@ pub struct Scratch<S> {
 impl RadiusGrid {
     /// Sort `points` (finite) into cells of edge `radius` (> 0).
     pub fn new(points: &[Point3<f32>], radius: f32) -> Self {
-        let inv = 1.0 / radius as f64;
-        // `as i64` saturates, so even absurd coordinates get a (shared) cell; the cell map
-        // stays monotone, which is all the neighbour search needs.
+        let cell = radius as f64 / SPAN as f64;
+        let inv = 1.0 / cell;
+        let origin = points
+            .par_iter()
+            .fold(
+                || [f64::INFINITY; 3],
+                |m, p| {
+                    [
+                        m[0].min(p.x as f64),
+                        m[1].min(p.y as f64),
+                        m[2].min(p.z as f64),
+                    ]
+                },
+            )
+            .reduce(
+                || [f64::INFINITY; 3],
+                |a, b| [a[0].min(b[0]), a[1].min(b[1]), a[2].min(b[2])],
+            );
+        // Cell coordinates along each axis, clamped to 21 bits (2 million cells, 3 km at
+        // r = 3 mm): clamping keeps the cell map monotone, which is all the search needs, so
+        // a far outlier only shares an edge cell.
         let key = |p: &Point3<f32>| {
-            [
-                (p.z as f64 * inv).floor() as i64,
-                (p.y as f64 * inv).floor() as i64,
-                (p.x as f64 * inv).floor() as i64,
-            ]
+            let c = |v: f32, o: f64| (((v as f64 - o) * inv).floor() as i64).clamp(0, AXIS_MAX);
+            pack([c(p.x, origin[0]), c(p.y, origin[1]), c(p.z, origin[2])])
         };
-        let mut keyed: Vec<([i64; 3], u32)> = points
+        let mut keyed: Vec<(u64, u32)> = points
             .par_iter()
             .enumerate()
             .map(|(i, p)| (key(p), i as u32))
@@ -114,6 +154,8 @@ impl RadiusGrid {
         let sorted = order.iter().map(|&i| points[i as usize]).collect();
         Self {
             radius,
+            cell,
+            origin,
             cells,
             order,
             sorted,
@@ -171,24 +213,22 @@ impl RadiusGrid {
         c.x.clear();
         c.y.clear();
         c.z.clear();
-        let r = self.radius as f64;
-        let [kz, ky, kx] = cell.key;
-        c.anchor = Point3::new(kx as f64 * r, ky as f64 * r, kz as f64 * r);
-        for dz in -1..=1i64 {
-            for dy in -1..=1i64 {
-                let row = [kz.saturating_add(dz), ky.saturating_add(dy)];
-                let lo = kx.saturating_sub(1);
-                let hi = kx.saturating_add(1);
-                // Cells are sorted (z, y, x): the ≤ 3 cells of this row are adjacent.
-                let first = self
-                    .cells
-                    .partition_point(|e| (e.key[0], e.key[1], e.key[2]) < (row[0], row[1], lo));
+        let e = self.cell;
+        let [kx, ky, kz] = unpack(cell.key);
+        c.anchor = Point3::new(
+            self.origin[0] + kx as f64 * e,
+            self.origin[1] + ky as f64 * e,
+            self.origin[2] + kz as f64 * e,
+        );
+        const S: i64 = SPAN as i64;
+        let (lo_x, hi_x) = ((kx - S).max(0), (kx + S).min(AXIS_MAX));
+        for z in (kz - S).max(0)..=(kz + S).min(AXIS_MAX) {
+            for y in (ky - S).max(0)..=(ky + S).min(AXIS_MAX) {
+                // Keys are (z, y, x): the ≤ 2 SPAN + 1 cells of this row are adjacent.
+                let (lo, hi) = (pack([lo_x, y, z]), pack([hi_x, y, z]));
+                let first = self.cells.partition_point(|c| c.key < lo);
                 let mut end_cell = first;
-                while end_cell < self.cells.len() {
-                    let k = self.cells[end_cell].key;
-                    if k[0] != row[0] || k[1] != row[1] || k[2] > hi {
-                        break;
-                    }
+                while end_cell < self.cells.len() && self.cells[end_cell].key <= hi {
                     end_cell += 1;
                 }
                 if end_cell == first {
@@ -294,15 +334,95 @@ fn moments_impl(c: &Candidates, q: [f32; 3], r2: f32) -> Moments {
     m
 }
 
+/// The least-squares plane of a neighbourhood.
+#[derive(Debug, Clone, Copy)]
+pub struct LocalPlane {
+    /// Centroid, relative to the query point.
+    pub centroid: Vector3<f64>,
+    /// Unit eigenvector of the smallest eigenvalue of the covariance.
+    pub normal: Vector3<f64>,
+    /// λ0 / (λ0 + λ1 + λ2).
+    pub variation: f64,
+}
+
 impl Moments {
-    /// PCA of the neighbourhood; the centroid is relative to the query point.
-    pub fn pca(&self) -> Pca {
+    /// Mean and (biased, 1/n) covariance, relative to the query point.
+    pub fn mean_and_covariance(&self) -> (Vector3<f64>, Matrix3<f64>) {
         let n = self.n.max(1.0);
         let mean = Vector3::new(self.s[0], self.s[1], self.s[2]) / n;
         let [xx, xy, xz, yy, yz, zz] = self.ss.map(|v| v / n);
         let cov = Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz) - mean * mean.transpose();
+        (mean, cov)
+    }
+
+    /// PCA of the neighbourhood (centroid relative to the query point).
+    pub fn pca(&self) -> Pca {
+        let (mean, cov) = self.mean_and_covariance();
         Pca::from_covariance(Point3::from(mean), &cov)
     }
+
+    /// The plane: closed-form smallest eigenpair where it is well conditioned (the usual
+    /// case: a surface patch), [`Pca`] (iterative) otherwise.
+    pub fn plane(&self) -> LocalPlane {
+        let (centroid, cov) = self.mean_and_covariance();
+        if let Some((normal, l0)) = smallest_eigenpair(&cov) {
+            let trace = cov.trace();
+            let variation = if trace > 0.0 {
+                (l0.max(0.0) / trace).min(1.0 / 3.0)
+            } else {
+                0.0
+            };
+            return LocalPlane {
+                centroid,
+                normal,
+                variation,
+            };
+        }
+        let pca = Pca::from_covariance(Point3::from(centroid), &cov);
+        LocalPlane {
+            centroid,
+            normal: pca.normal().into_inner(),
+            variation: pca.surface_variation(),
+        }
+    }
+}
+
+/// The smallest eigenvalue of a symmetric 3×3 matrix and its unit eigenvector, in closed form:
+/// eigenvalues by the trigonometric solution of the characteristic cubic (Smith, "Eigenvalues
+/// of a symmetric 3 × 3 matrix", CACM 1961), the eigenvector as the largest cross product of
+/// two rows of A − λ0 I (as PCL's `eigen33`). `None` when λ0 is not separated from λ1 by at
+/// least 1e-5 of the spread (a line or a ball), where the caller falls back to the iterative
+/// solver.
+pub fn smallest_eigenpair(a: &Matrix3<f64>) -> Option<(Vector3<f64>, f64)> {
+    let q = a.trace() / 3.0;
+    let p1 = a[(0, 1)].powi(2) + a[(0, 2)].powi(2) + a[(1, 2)].powi(2);
+    let p2 = (a[(0, 0)] - q).powi(2) + (a[(1, 1)] - q).powi(2) + (a[(2, 2)] - q).powi(2) + 2.0 * p1;
+    let p = (p2 / 6.0).sqrt();
+    // (is_finite also rejects NaN.)
+    if !p.is_finite() || p <= 0.0 {
+        return None;
+    }
+    let b = (a - Matrix3::identity() * q) / p;
+    let r = (b.determinant() / 2.0).clamp(-1.0, 1.0);
+    let phi = r.acos() / 3.0;
+    // Eigenvalues q + 2p cos(φ + 2πk/3); k = 1 gives the smallest.
+    let l0 = q + 2.0 * p * (phi + 2.0 * std::f64::consts::FRAC_PI_3).cos();
+    let m = a - Matrix3::identity() * l0;
+    let (r0, r1, r2) = (
+        m.row(0).transpose(),
+        m.row(1).transpose(),
+        m.row(2).transpose(),
+    );
+    let c = [r0.cross(&r1), r0.cross(&r2), r1.cross(&r2)];
+    let best = c
+        .iter()
+        .max_by(|x, y| x.norm_squared().total_cmp(&y.norm_squared()))?;
+    // |best| ≈ (λ1 − λ0)(λ2 − λ0) with λ2 − λ0 ≈ 3p at most.
+    let norm = best.norm();
+    if norm.is_nan() || norm <= 1e-5 * p * p {
+        return None;
+    }
+    Some((best / norm, l0))
 }
 
 /// The neighbours of one query point, relative to it (f32, structure of arrays).
@@ -434,6 +554,37 @@ fn gather_within_impl(c: &Candidates, q: [f32; 3], r2: f32, out: &mut Neighbours
 mod tests {
     use super::*;
     use crate::normals::synth::Rng;
+
+    #[test]
+    fn closed_form_eigenpair_matches_the_iterative_solver() {
+        let mut rng = Rng::new(5);
+        for t in 0..2000 {
+            // Random rotations of diagonal matrices, from planar (λ0 ≪ λ1) to nearly round.
+            let axis = Vector3::new(rng.gauss(), rng.gauss(), rng.gauss()).normalize();
+            let rot = nalgebra::Rotation3::from_axis_angle(
+                &nalgebra::Unit::new_normalize(axis),
+                rng.uniform() * 6.0,
+            );
+            let l0 = 10f64.powf(-6.0 + 5.0 * rng.uniform());
+            let d =
+                Matrix3::from_diagonal(&Vector3::new(l0, 1.0 + rng.uniform(), 2.0 + rng.uniform()));
+            let a = rot.matrix() * d * rot.matrix().transpose() * (0.01 + rng.uniform() * 100.0);
+            let pca = Pca::from_covariance(Point3::origin(), &a);
+            let (n, got) = smallest_eigenpair(&a).expect("well separated");
+            let want = pca.values[0];
+            assert!(
+                (got - want).abs() <= 1e-9 * pca.values[2],
+                "case {t}: {got} vs {want}"
+            );
+            let cos = n.dot(&pca.normal()).abs();
+            assert!(cos > 1.0 - 1e-10, "case {t}: cos {cos}");
+        }
+        // Degenerate: a line (λ0 = λ1) and a ball give None.
+        assert!(
+            smallest_eigenpair(&Matrix3::from_diagonal(&Vector3::new(0.0, 0.0, 1.0))).is_none()
+        );
+        assert!(smallest_eigenpair(&Matrix3::identity()).is_none());
+    }
 
     #[test]
     fn grid_neighbourhoods_match_brute_force() {

@@ -68,10 +68,10 @@ fn estimate_radius_grid(points: &[Point3<f32>], r: f32) -> PcaEstimate {
         || (),
         |_, cands, q| {
             let m = grid::moments(cands, cands.relative(q), r2);
-            let pca = m.pca();
+            let plane = m.plane();
             (
-                pca.normal().into_inner().cast::<f32>(),
-                pca.surface_variation() as f32,
+                plane.normal.cast::<f32>(),
+                plane.variation as f32,
                 m.n as u32,
             )
         },

@@ -3,9 +3,6 @@
 //!
 //! Each function flips normals in place and returns how many it flipped.
 
-use std::cmp::Reverse;
-use std::collections::BinaryHeap;
-
 use nalgebra::{Point3, Vector3};
 use rayon::prelude::*;
 use seamflow_core::spatial::KdIndex;
@@ -56,11 +53,13 @@ pub struct MstReport {
 /// Consistent orientation by propagation along a minimum spanning tree (Hoppe, DeRose, Duchamp,
 /// McDonald, Stuetzle, "Surface reconstruction from unorganized points", SIGGRAPH 1992, §3.3).
 ///
-/// The graph joins every point to its `k` nearest neighbours (made symmetric); the edge weight
-/// `1 − |n_i · n_j|` is small between nearly parallel normals, so the tree prefers to travel
-/// along smooth surface and crosses creases last. Prim's algorithm with a binary heap grows the
-/// tree over each connected component; each newly reached point is flipped to agree with its
-/// tree parent (`n_j · n_parent ≥ 0`).
+/// The graph joins every point to its `k` nearest neighbours (either direction); the edge
+/// weight `1 − |n_i · n_j|` is small between nearly parallel normals, so the tree prefers to
+/// travel along smooth surface and crosses creases last. The minimum spanning forest is built
+/// with Kruskal's algorithm (edges sorted in parallel, union–find) — the same tree Prim's
+/// algorithm grows, up to ties, at a fraction of the cost of a heap — and then walked
+/// breadth-first from one root per component, each point flipped to agree with its parent
+/// (`n_child · n_parent ≥ 0`).
 ///
 /// That makes each component consistent up to one sign, chosen afterwards by the divergence
 /// theorem: for outward normals of a closed surface `Σ (p_i − c) · n_i` (c = the component's
@@ -69,8 +68,8 @@ pub struct MstReport {
 /// it is negligible (|Σ| < 2 % of `Σ |p_i − c|`: a flat patch) does Hoppe's own rule decide:
 /// the normals face +z on average.
 ///
-/// Memory: about `8 k` bytes per point for the graph. Time: O(n k log(n k)), sequential
-/// after the parallel k-NN queries.
+/// Memory: about `12 k` bytes per point for the edge list. Time: O(n k log(n k)), the k-NN
+/// queries and the sort in parallel.
 pub fn minimum_spanning_tree(
     points: &[Point3<f32>],
     normals: &mut [Vector3<f32>],
@@ -85,31 +84,38 @@ pub fn minimum_spanning_tree(
     if n == 0 {
         return report;
     }
-    let graph = SymmetricKnnGraph::build(points, index, k);
+    let tree = spanning_forest(points, normals, index, k);
 
+    // Walk each tree breadth-first from its first point, orienting children by parents.
     const UNSEEN: u32 = u32::MAX;
     let mut component = vec![UNSEEN; n];
     let mut flipped = vec![false; n];
-    let mut heap: BinaryHeap<Reverse<(u32, u32, u32)>> = BinaryHeap::new();
-    for seed in 0..n {
-        if component[seed] != UNSEEN {
+    let mut queue: Vec<u32> = Vec::with_capacity(n);
+    for root in 0..n {
+        if component[root] != UNSEEN {
             continue;
         }
         let id = report.components as u32;
         report.components += 1;
-        component[seed] = id;
-        push_edges(&graph, normals, &component, seed, &mut heap);
-        while let Some(Reverse((_, j, parent))) = heap.pop() {
-            let j = j as usize;
-            if component[j] != UNSEEN {
-                continue;
+        component[root] = id;
+        queue.clear();
+        queue.push(root as u32);
+        let mut head = 0;
+        while head < queue.len() {
+            let i = queue[head] as usize;
+            head += 1;
+            for &j in tree.neighbours(i) {
+                let j = j as usize;
+                if component[j] != UNSEEN {
+                    continue;
+                }
+                component[j] = id;
+                if normals[j].dot(&normals[i]) < 0.0 {
+                    normals[j] = -normals[j];
+                    flipped[j] = true;
+                }
+                queue.push(j as u32);
             }
-            component[j] = id;
-            if normals[j].dot(&normals[parent as usize]) < 0.0 {
-                normals[j] = -normals[j];
-                flipped[j] = true;
-            }
-            push_edges(&graph, normals, &component, j, &mut heap);
         }
     }
 
@@ -151,69 +157,103 @@ pub fn minimum_spanning_tree(
     report
 }
 
-fn push_edges(
-    graph: &SymmetricKnnGraph,
+/// The minimum spanning forest of the k-NN graph under `1 − |n_i · n_j|`, as adjacency lists.
+fn spanning_forest(
+    points: &[Point3<f32>],
     normals: &[Vector3<f32>],
-    component: &[u32],
-    i: usize,
-    heap: &mut BinaryHeap<Reverse<(u32, u32, u32)>>,
-) {
-    let ni = normals[i];
-    for &j in graph.neighbours(i) {
-        if component[j as usize] != u32::MAX {
-            continue;
+    index: &KdIndex,
+    k: usize,
+) -> Adjacency {
+    let n = points.len();
+    let k = k.min(n.saturating_sub(1)).max(1);
+    // Every point's k nearest others (u32::MAX where fewer exist), with the edge weights.
+    let mut edges = vec![(f32::INFINITY, u32::MAX, u32::MAX); n * k];
+    edges
+        .par_chunks_mut(k)
+        .enumerate()
+        .for_each_init(Vec::new, |buf, (i, row)| {
+            // k + 1: the query point is its own nearest neighbour.
+            index.knn(&points[i], k + 1, buf);
+            let others = buf.iter().map(|&(j, _)| j).filter(|&j| j as usize != i);
+            for (slot, j) in row.iter_mut().zip(others) {
+                let w = 1.0 - normals[i].dot(&normals[j as usize]).abs();
+                *slot = (w.max(0.0), i as u32, j);
+            }
+        });
+    edges.retain(|e| e.1 != u32::MAX);
+    edges.par_sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+
+    let mut sets = UnionFind::new(n);
+    let tree: Vec<(u32, u32)> = edges
+        .iter()
+        .filter(|&&(_, i, j)| sets.union(i, j))
+        .map(|&(_, i, j)| (i, j))
+        .collect();
+    drop(edges);
+    Adjacency::undirected(n, &tree)
+}
+
+/// Disjoint sets with union by size and path halving.
+struct UnionFind {
+    parent: Vec<u32>,
+    size: Vec<u32>,
+}
+
+impl UnionFind {
+    fn new(n: usize) -> Self {
+        Self {
+            parent: (0..n as u32).collect(),
+            size: vec![1; n],
         }
-        let w = (1.0 - ni.dot(&normals[j as usize]).abs()).max(0.0);
-        // Non-negative f32s order like their bit patterns: a cheap total order for the heap.
-        heap.push(Reverse((w.to_bits(), j, i as u32)));
+    }
+
+    fn find(&mut self, mut x: u32) -> u32 {
+        while self.parent[x as usize] != x {
+            let g = self.parent[self.parent[x as usize] as usize];
+            self.parent[x as usize] = g;
+            x = g;
+        }
+        x
+    }
+
+    /// Join the sets of a and b; false if they were already one.
+    fn union(&mut self, a: u32, b: u32) -> bool {
+        let (mut a, mut b) = (self.find(a), self.find(b));
+        if a == b {
+            return false;
+        }
+        if self.size[a as usize] < self.size[b as usize] {
+            std::mem::swap(&mut a, &mut b);
+        }
+        self.parent[b as usize] = a;
+        self.size[a as usize] += self.size[b as usize];
+        true
     }
 }
 
-/// The k-NN graph made symmetric (i ~ j if either is among the other's k nearest), as
-/// compressed adjacency lists.
-struct SymmetricKnnGraph {
+/// Compressed adjacency lists.
+struct Adjacency {
     offsets: Vec<u32>,
     targets: Vec<u32>,
 }
 
-impl SymmetricKnnGraph {
-    fn build(points: &[Point3<f32>], index: &KdIndex, k: usize) -> Self {
-        let n = points.len();
-        let k = k.min(n.saturating_sub(1)).max(1);
-        // Row i holds i's k nearest others (u32::MAX where fewer exist).
-        let mut knn = vec![u32::MAX; n * k];
-        knn.par_chunks_mut(k)
-            .enumerate()
-            .for_each_init(Vec::new, |buf, (i, row)| {
-                // k + 1: the query point is its own nearest neighbour.
-                index.knn(&points[i], k + 1, buf);
-                let others = buf.iter().map(|&(j, _)| j).filter(|&j| j as usize != i);
-                for (slot, j) in row.iter_mut().zip(others) {
-                    *slot = j;
-                }
-            });
-        let edges = || {
-            knn.chunks(k).enumerate().flat_map(|(i, row)| {
-                row.iter()
-                    .filter(|&&j| j != u32::MAX)
-                    .map(move |&j| (i, j as usize))
-            })
-        };
+impl Adjacency {
+    fn undirected(n: usize, edges: &[(u32, u32)]) -> Self {
         let mut offsets = vec![0u32; n + 1];
-        for (i, j) in edges() {
-            offsets[i + 1] += 1;
-            offsets[j + 1] += 1;
+        for &(i, j) in edges {
+            offsets[i as usize + 1] += 1;
+            offsets[j as usize + 1] += 1;
         }
         for i in 0..n {
             offsets[i + 1] += offsets[i];
         }
         let mut fill: Vec<u32> = offsets[..n].to_vec();
         let mut targets = vec![0u32; offsets[n] as usize];
-        for (i, j) in edges() {
-            targets[fill[i] as usize] = j as u32;
-            fill[i] += 1;
-            targets[fill[j] as usize] = i as u32;
-            fill[j] += 1;
+        for &(i, j) in edges {
+            targets[fill[i as usize] as usize] = j;
+            fill[i as usize] += 1;
+            targets[fill[j as usize] as usize] = i;
+            fill[j as usize] += 1;
         }
         Self { offsets, targets }
     }
