@@ -5,7 +5,7 @@
 //! ```
 //! `points` defaults to 1,000,000 (density chosen for ~750 neighbours within 3 mm);
 //! `order` is `random` (as sampled) or `sorted` (grid order, like a scanner's rows); a third
-//! argument `raw`, `voxel` or `mls` runs one part only.
+//! argument `raw`, `knn`, `voxel` or `mls` runs one part only.
 //! The stage runs with default parameters (radius 3 mm, viewpoint orientation), as the
 //! comparison with PCL (`pcl_normal_estimation -radius 3`) and Open3D
 //! (`estimate_normals(KDTreeSearchParamRadius(3))`) does.
@@ -156,6 +156,19 @@ fn main() {
         println!(
             "PcaNormals r=3 mm on {n} raw: {t} (mean neighbours {:.0}, mean error {:.3} deg)",
             ctx.log().metrics.get("mean_neighbors").unwrap_or(0.0),
+            mean_angle_deg(out.normals().unwrap(), &truth)
+        );
+    }
+
+    if only == "all" || only == "knn" {
+        let knn = PcaNormals {
+            k: 30,
+            ..PcaNormals::default()
+        };
+        let mut ctx = StageContext::new("normals", None);
+        let (out, t) = timed(|| knn.apply(&cloud, &mut ctx).expect("normals"));
+        println!(
+            "PcaNormals k=30 on {n} raw: {t} (mean error {:.3} deg)",
             mean_angle_deg(out.normals().unwrap(), &truth)
         );
     }

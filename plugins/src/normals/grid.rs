@@ -105,7 +105,9 @@ pub struct Scratch<S> {
 }
 
 impl RadiusGrid {
-    /// Sort `points` (finite) into cells of edge `radius` (> 0).
+    /// Sort `points` into cells of edge `radius` (> 0). Points should be finite: a NaN point
+    /// is never anyone's neighbour (its own neighbourhood is empty), an infinite one spoils
+    /// the grid's origin (the stages drop non-finite points first).
     pub fn new(points: &[Point3<f32>], radius: f32) -> Self {
         let cell = radius as f64 / SPAN as f64;
         let inv = 1.0 / cell;
@@ -253,6 +255,65 @@ impl RadiusGrid {
     }
 }
 
+/// The indices of `points` in Morton (Z-curve) order of their coordinates quantised to 21
+/// bits over the bounding box: neighbours in space end up near each other, so per-point
+/// kd-tree queries made in this order hit warm caches (about 2× faster on a shuffled cloud).
+pub fn morton_order(points: &[Point3<f32>]) -> Vec<u32> {
+    let (lo, hi) = points
+        .par_iter()
+        .fold(
+            || ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
+            |(lo, hi), p| {
+                let v = [p.x as f64, p.y as f64, p.z as f64];
+                (
+                    [0, 1, 2].map(|i| lo[i].min(v[i])),
+                    [0, 1, 2].map(|i| hi[i].max(v[i])),
+                )
+            },
+        )
+        .reduce(
+            || ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
+            |a, b| {
+                (
+                    [0, 1, 2].map(|i| a.0[i].min(b.0[i])),
+                    [0, 1, 2].map(|i| a.1[i].max(b.1[i])),
+                )
+            },
+        );
+    let scale = [0, 1, 2].map(|i| {
+        let e = hi[i] - lo[i];
+        if e > 0.0 && e.is_finite() {
+            AXIS_MAX as f64 / e
+        } else {
+            0.0
+        }
+    });
+    let spread = |v: u64| {
+        // Insert two zero bits between each of the low 21 bits.
+        let mut x = v & 0x1f_ffff;
+        x = (x | (x << 32)) & 0x1f_0000_0000_ffff;
+        x = (x | (x << 16)) & 0x1f_0000_ff00_00ff;
+        x = (x | (x << 8)) & 0x100f_00f0_0f00_f00f;
+        x = (x | (x << 4)) & 0x10c3_0c30_c30c_30c3;
+        (x | (x << 2)) & 0x1249_2492_4924_9249
+    };
+    let mut keyed: Vec<(u64, u32)> = points
+        .par_iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let v = [p.x as f64, p.y as f64, p.z as f64];
+            let c =
+                [0, 1, 2].map(|a| (((v[a] - lo[a]) * scale[a]) as i64).clamp(0, AXIS_MAX) as u64);
+            (
+                spread(c[0]) | (spread(c[1]) << 1) | (spread(c[2]) << 2),
+                i as u32,
+            )
+        })
+        .collect();
+    keyed.par_sort_unstable();
+    keyed.into_iter().map(|k| k.1).collect()
+}
+
 /// First and second moments of the candidates within `r2` (squared radius) of `q`, relative
 /// to `q`: count, Σd, and Σ d dᵀ as (xx, xy, xz, yy, yz, zz). Accumulated in f32 lanes over
 /// blocks of 256 candidates (32 per lane, exact to ~1e-7 relative), then in f64.
@@ -266,24 +327,50 @@ pub struct Moments {
 pub fn moments(c: &Candidates, q: [f32; 3], r2: f32) -> Moments {
     #[cfg(target_arch = "x86_64")]
     {
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2, checked just above.
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            // SAFETY: the CPU supports AVX2 and FMA, checked just above.
             return unsafe { moments_avx2(c, q, r2) };
         }
     }
-    moments_impl(c, q, r2)
+    moments_impl::<Plain>(c, q, r2)
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 fn moments_avx2(c: &Candidates, q: [f32; 3], r2: f32) -> Moments {
-    moments_impl(c, q, r2)
+    moments_impl::<Fused>(c, q, r2)
+}
+
+/// a·b + c, fused where the kernel is compiled for FMA, plain otherwise (without hardware
+/// FMA, `mul_add` would be a slow library call).
+pub trait MulAdd {
+    fn mul_add(a: f32, b: f32, c: f32) -> f32;
+}
+
+/// One rounding: `f32::mul_add`.
+pub struct Fused;
+/// Two roundings: `a * b + c`.
+pub struct Plain;
+
+impl MulAdd for Fused {
+    #[inline(always)]
+    fn mul_add(a: f32, b: f32, c: f32) -> f32 {
+        a.mul_add(b, c)
+    }
+}
+
+impl MulAdd for Plain {
+    #[inline(always)]
+    fn mul_add(a: f32, b: f32, c: f32) -> f32 {
+        a * b + c
+    }
 }
 
 const BLOCK: usize = 256;
 
 #[inline(always)]
-fn moments_impl(c: &Candidates, q: [f32; 3], r2: f32) -> Moments {
+fn moments_impl<M: MulAdd>(c: &Candidates, q: [f32; 3], r2: f32) -> Moments {
     let mut m = Moments::default();
     let (xc, _) = c.x.as_chunks::<LANES>();
     let (yc, _) = c.y.as_chunks::<LANES>();
@@ -304,19 +391,23 @@ fn moments_impl(c: &Candidates, q: [f32; 3], r2: f32) -> Moments {
                 let dx = x8[l] - q[0];
                 let dy = y8[l] - q[1];
                 let dz = z8[l] - q[2];
-                let d2 = dx * dx + dy * dy + dz * dz;
-                let w = if d2 <= r2 { 1.0f32 } else { 0.0 };
-                let (wx, wy, wz) = (w * dx, w * dy, w * dz);
+                let d2 = M::mul_add(dx, dx, M::mul_add(dy, dy, dz * dz));
+                // Select rather than multiply: a NaN candidate is dropped, not spread.
+                let hit = d2 <= r2;
+                let w = if hit { 1.0f32 } else { 0.0 };
+                let wx = if hit { dx } else { 0.0 };
+                let wy = if hit { dy } else { 0.0 };
+                let wz = if hit { dz } else { 0.0 };
                 an[l] += w;
                 ax[l] += wx;
                 ay[l] += wy;
                 az[l] += wz;
-                axx[l] += wx * dx;
-                axy[l] += wx * dy;
-                axz[l] += wx * dz;
-                ayy[l] += wy * dy;
-                ayz[l] += wy * dz;
-                azz[l] += wz * dz;
+                axx[l] = M::mul_add(wx, wx, axx[l]);
+                axy[l] = M::mul_add(wx, wy, axy[l]);
+                axz[l] = M::mul_add(wx, wz, axz[l]);
+                ayy[l] = M::mul_add(wy, wy, ayy[l]);
+                ayz[l] = M::mul_add(wy, wz, ayz[l]);
+                azz[l] = M::mul_add(wz, wz, azz[l]);
             }
         }
         m.n += sum(&an);
@@ -587,6 +678,52 @@ mod tests {
     }
 
     #[test]
+    fn morton_order_is_a_permutation_along_the_z_curve() {
+        let pts: Vec<Point3<f32>> = (0..64)
+            .map(|i| Point3::new((i % 4) as f32, ((i / 4) % 4) as f32, (i / 16) as f32))
+            .collect();
+        let order = morton_order(&pts);
+        let mut seen = order.clone();
+        seen.sort();
+        assert_eq!(seen, (0..64).collect::<Vec<u32>>());
+        // The first eight are the 2×2×2 corner block, x fastest.
+        let first: Vec<[f32; 3]> = order[..8]
+            .iter()
+            .map(|&i| {
+                let p = pts[i as usize];
+                [p.x, p.y, p.z]
+            })
+            .collect();
+        assert_eq!(
+            first[..4],
+            [
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0],
+                [1.0, 1.0, 0.0]
+            ]
+        );
+        assert!(first.iter().all(|p| p.iter().all(|&c| c <= 1.0)));
+    }
+
+    #[test]
+    fn nan_points_are_nobodys_neighbours() {
+        let mut pts: Vec<Point3<f32>> = (0..50)
+            .map(|i| Point3::new(i as f32 * 0.1, 0.0, 0.0))
+            .collect();
+        pts.push(Point3::new(f32::NAN, 0.0, 0.0));
+        let grid = RadiusGrid::new(&pts, 0.25);
+        let got = grid.map(|| (), |_, c, q| moments(c, c.relative(q), 0.0625));
+        assert!(
+            got[..50]
+                .iter()
+                .all(|m| m.n >= 3.0 && m.ss.iter().all(|v| v.is_finite()))
+        );
+        assert_eq!(got[20].n, 5.0);
+        assert_eq!(got[50].n, 0.0);
+    }
+
+    #[test]
     fn grid_neighbourhoods_match_brute_force() {
         let mut rng = Rng::new(3);
         let pts: Vec<Point3<f32>> = (0..3000)
@@ -607,7 +744,7 @@ mod tests {
             gather_within_impl(c, rq, r * r, buf);
             assert_eq!(fast, buf.x);
             let m = moments(c, rq, r * r);
-            assert_eq!(m.n, moments_impl(c, rq, r * r).n);
+            assert_eq!(m.n, moments_impl::<Plain>(c, rq, r * r).n);
             (buf.len(), m.n, m.s[0])
         });
         for (i, q) in pts.iter().enumerate() {

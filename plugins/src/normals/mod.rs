@@ -46,18 +46,34 @@ pub struct PcaEstimate {
     pub neighbors: Vec<u32>,
 }
 
-/// PCA normals of every point of `points` (indexed by `index`, built over the same points).
+/// PCA normals of every point of `cloud` (its points must be finite).
 ///
 /// A point whose neighbourhood is degenerate (a single point, or collinear points) still gets
 /// a unit vector, but it is arbitrary; callers check `neighbors`.
 ///
 /// Radius neighbourhoods of the whole cloud are computed on a [`grid::RadiusGrid`] (all points
 /// are queries with one radius: a batch problem, several times faster than per-point kd-tree
-/// queries); k-NN neighbourhoods use `index`.
-pub fn estimate(points: &[Point3<f32>], index: &KdIndex, hood: Neighborhood) -> PcaEstimate {
+/// queries, and no kd-tree is built); k-NN neighbourhoods use the cloud's kd-tree.
+pub fn estimate(cloud: &PointCloud, hood: Neighborhood) -> PcaEstimate {
     match hood {
-        Neighborhood::Radius(r) => estimate_radius_grid(points, r as f32),
-        Neighborhood::Knn(_) => estimate_subset(points, index, hood, None),
+        Neighborhood::Radius(r) => estimate_radius_grid(cloud.points(), r as f32),
+        Neighborhood::Knn(_) => {
+            // Query in Morton order (warm caches), then put the results back in input order.
+            let order = grid::morton_order(cloud.points());
+            let est = estimate_subset(cloud.points(), &cloud.kdtree(), hood, Some(&order));
+            let n = cloud.len();
+            let mut out = PcaEstimate {
+                normals: vec![Vector3::zeros(); n],
+                surface_variation: vec![0.0; n],
+                neighbors: vec![0; n],
+            };
+            for (t, &i) in order.iter().enumerate() {
+                out.normals[i as usize] = est.normals[t];
+                out.surface_variation[i as usize] = est.surface_variation[t];
+                out.neighbors[i as usize] = est.neighbors[t];
+            }
+            out
+        }
     }
 }
 
@@ -204,9 +220,8 @@ impl PcaNormals {
                 cloud.len()
             )));
         }
-        let index = cloud.kdtree();
         let hood = self.neighborhood();
-        let mut est = estimate(cloud.points(), &index, hood);
+        let mut est = estimate(&cloud, hood);
 
         let sparse: Vec<u32> = match hood {
             Neighborhood::Radius(_) => (0..cloud.len() as u32)
@@ -271,7 +286,7 @@ impl PcaNormals {
                     ));
                     let fix = estimate_subset(
                         cloud.points(),
-                        &index,
+                        &cloud.kdtree(),
                         Neighborhood::Knn(self.min_neighbors),
                         Some(&sparse),
                     );

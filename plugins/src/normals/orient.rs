@@ -167,11 +167,14 @@ fn spanning_forest(
     let n = points.len();
     let k = k.min(n.saturating_sub(1)).max(1);
     // Every point's k nearest others (u32::MAX where fewer exist), with the edge weights.
+    // Rows are filled in Morton order of their points (warm caches); Kruskal ignores order.
+    let order = super::grid::morton_order(points);
     let mut edges = vec![(f32::INFINITY, u32::MAX, u32::MAX); n * k];
     edges
         .par_chunks_mut(k)
-        .enumerate()
-        .for_each_init(Vec::new, |buf, (i, row)| {
+        .zip(order.par_iter())
+        .for_each_init(Vec::new, |buf, (row, &i)| {
+            let i = i as usize;
             // k + 1: the query point is its own nearest neighbour.
             index.knn(&points[i], k + 1, buf);
             let others = buf.iter().map(|&(j, _)| j).filter(|&j| j as usize != i);

@@ -259,7 +259,7 @@ fn sparse_points_are_kept_dropped_or_refused() {
 fn library_estimate_reports_neighbour_counts() {
     let pts = synth::plane(10.0, 1.0, 0.0, 0.0, 14);
     let cloud = PointCloud::from_points(pts);
-    let est = estimate(cloud.points(), &cloud.kdtree(), Neighborhood::Radius(1.0));
+    let est = estimate(&cloud, Neighborhood::Radius(1.0));
     // An interior grid point has itself and its 4 axis neighbours within 1 mm.
     assert_eq!(est.neighbors[5 * 10 + 5], 5);
     assert_eq!(est.neighbors[0], 3);
