@@ -5,7 +5,8 @@
 //! ```
 //! `points` defaults to 1,000,000 (density chosen for ~750 neighbours within 3 mm);
 //! `order` is `random` (as sampled) or `sorted` (grid order, like a scanner's rows); a third
-//! argument `raw`, `knn`, `voxel` or `mls` runs one part only.
+//! argument `raw`, `knn`, `voxel` or `mls` runs one part only (`kdtree`: the radius normals
+//! from per-point kd-tree queries instead of the grid, for comparison).
 //! The stage runs with default parameters (radius 3 mm, viewpoint orientation), as the
 //! comparison with PCL (`pcl_normal_estimation -radius 3`) and Open3D
 //! (`estimate_normals(KDTreeSearchParamRadius(3))`) does.
@@ -157,6 +158,24 @@ fn main() {
             "PcaNormals r=3 mm on {n} raw: {t} (mean neighbours {:.0}, mean error {:.3} deg)",
             ctx.log().metrics.get("mean_neighbors").unwrap_or(0.0),
             mean_angle_deg(out.normals().unwrap(), &truth)
+        );
+    }
+
+    if only == "kdtree" {
+        // The same radius normals from per-point kd-tree queries (visitor accumulating the
+        // moments), for comparison with the grid.
+        let index = cloud.kdtree();
+        let (est, t) = timed(|| {
+            seamflow_plugins::normals::estimate_subset(
+                cloud.points(),
+                &index,
+                seamflow_plugins::normals::Neighborhood::Radius(3.0),
+                None,
+            )
+        });
+        println!(
+            "kd-tree radius normals r=3 mm on {n} raw: {t} (mean error {:.3} deg)",
+            mean_angle_deg(&est.normals, &truth)
         );
     }
 

@@ -7,7 +7,7 @@
 //!    of the smallest eigenvalue; the origin o = p projected onto that plane;
 //! 2. in the frame (u, v, n) at o, a weighted least-squares fit of the height field
 //!    f(u, v) = c0 + c1 u + c2 v + c3 u² + c4 uv + c5 v² (order 2; order 1 keeps c0..c2) to
-//!    the heights of N, weights exp(−|q − o|² / h²) with h² = `sqr_gauss_param`;
+//!    the heights of N, neighbour x weighted by exp(−|x − o|² / h²), h² = `sqr_gauss_param`;
 //! 3. p moves to o + c0 n (along the plane normal onto the polynomial) and its normal becomes
 //!    n − c1 u − c2 v, normalised (the polynomial's normal at the origin).
 //!
@@ -15,9 +15,15 @@
 //! the point is projected onto the plane (PCL does the same); points with fewer than 3
 //! neighbours are dropped (as PCL drops them). Both are counted.
 //!
-//! Differences from PCL, all numerical: the fit is solved in coordinates scaled by 1/radius
-//! (better conditioned, same polynomial), moments are accumulated in f64 relative to the query
-//! point, and PCL treats order 1 as "plane only" while here order 1 fits a weighted plane.
+//! Differences from PCL: the fit is solved in coordinates scaled by 1/radius (better
+//! conditioned, same polynomial); moments are taken relative to the query point, their terms
+//! formed in f32 vector lanes and summed per block of 32 in f32, then in f64 (agreeing with an
+//! all-f64 version to ~1e-9 mm here); the weight uses a vectorised exponential (relative error
+//! < 3e-7); and PCL treats order 1 as "plane only" while here order 1 fits a weighted plane.
+//!
+//! Speed: neighbourhoods come from the same cell grid as `PcaNormals` ([`RadiusGrid`]); on
+//! 1M points with ~710 neighbours each this takes about 10 CPU-seconds
+//! (`examples/bench_normals.rs`); PCL takes 63.5 s wall.
 
 use nalgebra::{Matrix6, Point3, Vector3, Vector6};
 use seamflow_core::PointCloud;
@@ -361,7 +367,8 @@ stage_params! {
         /// Polynomial order: 0 = project onto the local plane, 1 = weighted plane fit,
         /// 2 = quadratic (PCL `setPolynomialOrder`).
         order: usize = 2, unit "",
-        /// h² of the weight exp(−d²/h²) (PCL `setSqrGaussParam`); default radius².
+        /// h² of the weight exp(−d²/h²) (PCL `setSqrGaussParam`); default radius², which is
+        /// also what PCL ≥ 1.9 uses whatever this is set to (its fit ignores the setting).
         sqr_gauss_param: Option<f64> = None, unit "mm²",
         /// Replace the normals with the polynomial's normals and add the scalar
         /// `surface_variation` (PCL `setComputeNormals`). Otherwise input normals are kept.
@@ -521,6 +528,12 @@ impl Stage for MlsSmooth {
                 self.viewpoint
             ));
         }
+        if !self.compute_normals && self.orient != "none" {
+            return Err(format!(
+                "`orient` = \"{}\" orients the computed normals: it needs `compute_normals` = true",
+                self.orient
+            ));
+        }
         Ok(())
     }
     fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
@@ -675,6 +688,63 @@ mod tests {
         assert!(matches!(out, Err(StageError::Input { .. })));
     }
 
+    /// PCL's algorithm written out directly in f64 (brute-force neighbours, nalgebra's
+    /// eigen-solver, the 6 × n weighted least-squares system solved by SVD), against the
+    /// vectorised implementation.
+    #[test]
+    fn matches_a_direct_f64_implementation_of_pcl_mls() {
+        use nalgebra::{DMatrix, DVector, SymmetricEigen};
+        let s = synth::cylinder(50.0, 20.0, (0.3, 1.3), 0.7, 0.1, 26);
+        let pts = s.points;
+        let r = 3.0f64;
+        let got = smooth(
+            &pts,
+            &MlsSettings {
+                radius: r,
+                order: 2,
+                sqr_gauss: r * r,
+            },
+        );
+        for i in (0..pts.len()).step_by(97) {
+            let p = pts[i].cast::<f64>();
+            let nb: Vec<Point3<f64>> = pts
+                .iter()
+                .map(|x| x.cast::<f64>())
+                .filter(|x| (x - p).norm() <= r)
+                .collect();
+            let c = nb.iter().fold(Vector3::zeros(), |a, x| a + x.coords) / nb.len() as f64;
+            let cov = nb.iter().fold(nalgebra::Matrix3::zeros(), |a, x| {
+                a + (x.coords - c) * (x.coords - c).transpose()
+            }) / nb.len() as f64;
+            let e = SymmetricEigen::new(cov);
+            let k = (0..3)
+                .min_by(|&a, &b| e.eigenvalues[a].total_cmp(&e.eigenvalues[b]))
+                .unwrap();
+            let n: Vector3<f64> = e.eigenvectors.column(k).into_owned();
+            let o = p.coords - n * (p.coords - c).dot(&n);
+            let (u, v) = tangent_frame(&n);
+            let mut a = DMatrix::zeros(nb.len(), 6);
+            let mut b = DVector::zeros(nb.len());
+            for (row, x) in nb.iter().enumerate() {
+                let d = x.coords - o;
+                let w = (-d.norm_squared() / (r * r)).exp().sqrt();
+                let (du, dv) = (d.dot(&u), d.dot(&v));
+                for (col, m) in [1.0, du, dv, du * du, du * dv, dv * dv].iter().enumerate() {
+                    a[(row, col)] = w * m;
+                }
+                b[row] = w * d.dot(&n);
+            }
+            let coef = a.svd(true, true).solve(&b, 1e-14).unwrap();
+            let want = o + n * coef[0];
+            let err = (got[i].point.cast::<f64>().coords - want).norm();
+            assert!(err < 2e-5, "point {i}: off by {err} mm");
+            let want_n = (n - u * coef[1] - v * coef[2]).normalize();
+            let g = got[i].normal.cast::<f64>();
+            let angle = g.cross(&want_n).norm().atan2(g.dot(&want_n).abs());
+            assert!(angle < 1e-5, "point {i}: normal off by {angle} rad");
+        }
+    }
+
     #[test]
     fn fast_exponential_is_accurate() {
         for i in 0..=17400 {
@@ -697,6 +767,10 @@ mod tests {
             (json!({"order": 3}), "order"),
             (json!({"sqr_gauss_param": -1.0}), "sqr_gauss_param"),
             (json!({"orient": "sideways"}), "orient"),
+            (
+                json!({"orient": "outward", "compute_normals": false}),
+                "orient",
+            ),
         ] {
             let err = reg
                 .instantiate("MlsSmooth", p.as_object().unwrap())

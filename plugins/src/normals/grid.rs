@@ -2,11 +2,13 @@
 //!
 //! A kd-tree answers one query at a time; here all points share one radius and all of them
 //! are queries, so the work is organised by cell instead. Points are sorted by the cell of
-//! edge `radius` that holds them; for each occupied cell, the points of its 27 neighbouring
-//! cells (9 contiguous runs of the sorted array) are copied once into a small
-//! structure-of-arrays buffer, relative to an anchor in the cell, and every query point of the
-//! cell scans that buffer with branch-free, vectorisable arithmetic. On a dense scan (750
-//! neighbours within 3 mm) this is several times faster than per-point kd-tree queries.
+//! edge `radius / 2` that holds them; for each occupied cell, the points of the 5 × 5 × 5
+//! cells around it (25 contiguous runs of the sorted array) are copied once into a small
+//! structure-of-arrays buffer, relative to the cell's corner, and every query point of the
+//! cell scans that buffer with branch-free, vectorised arithmetic (AVX2/FMA or AVX-512 where
+//! the CPU has them, chosen at run time). On a dense scan (1M points, 710 neighbours within
+//! 3 mm) PCA normals take about 2 CPU-seconds this way against 35 with per-point kd-tree
+//! queries and an accumulating visitor (`examples/bench_normals.rs`, part `kdtree`).
 //!
 //! Exactness: a candidate is a neighbour iff its squared distance (f32, computed from
 //! coordinates relative to the anchor) is ≤ radius²; this matches the kd-tree's inclusive
@@ -16,7 +18,7 @@ use nalgebra::{Matrix3, Point3, Vector3};
 use rayon::prelude::*;
 use seamflow_core::geom::Pca;
 
-/// Points sorted into cells of edge `radius`.
+/// Points sorted into cells of edge `radius / SPAN`.
 pub struct RadiusGrid {
     radius: f32,
     /// Cell edge: radius / SPAN.
@@ -83,7 +85,8 @@ impl Candidates {
         }
     }
 
-    /// `p` relative to the anchor (f32; the anchor is within a cell of `p`).
+    /// `p` relative to the anchor (f32; the anchor is within a few cells of `p`, so no
+    /// digits are lost).
     #[inline]
     pub fn relative(&self, p: &Point3<f32>) -> [f32; 3] {
         [
@@ -105,7 +108,7 @@ pub struct Scratch<S> {
 }
 
 impl RadiusGrid {
-    /// Sort `points` into cells of edge `radius` (> 0). Points should be finite: a NaN point
+    /// Sort `points` into cells for neighbourhoods of `radius` (> 0). Points should be finite: a NaN point
     /// is never anyone's neighbour (its own neighbourhood is empty), an infinite one spoils
     /// the grid's origin (the stages drop non-finite points first).
     pub fn new(points: &[Point3<f32>], radius: f32) -> Self {
@@ -210,7 +213,8 @@ impl RadiusGrid {
         result
     }
 
-    /// Copy the points of the 27 cells around `cell` into `c`, relative to the cell's corner.
+    /// Copy the points of the (2 SPAN + 1)³ cells around `cell` into `c`, relative to the
+    /// cell's corner.
     fn gather(&self, cell: &Cell, c: &mut Candidates) {
         c.x.clear();
         c.y.clear();

@@ -6,10 +6,14 @@
 //! λ0 / (λ0 + λ1 + λ2) (Pauly, Gross, Kobbelt 2002; PCL calls it "curvature") is stored as
 //! the scalar `surface_variation`.
 //!
-//! Speed: the radius query visits the kd-tree's leaves and accumulates first and second
-//! moments on the fly (no neighbour list is built), in f64 and relative to the query point, so
-//! `E[xx'] − mm'` does not cancel far from the origin. 1M points × 750 neighbours is
-//! 750M visits; see `examples/bench_normals.rs`.
+//! Speed: with a radius every point is a query with the same radius, so the work is done
+//! per cell of a uniform grid ([`grid`]): the candidates of a cell are copied once into
+//! structure-of-arrays buffers and every query point of the cell scans them with vectorised,
+//! branch-free arithmetic, accumulating first and second moments relative to the query point
+//! (products in f32 lanes, sums in f64 per block: no `E[xx'] − mm'` cancellation), then a
+//! closed-form smallest eigenpair. On 1M points with ~710 neighbours each this takes about
+//! 2 CPU-seconds (`examples/bench_normals.rs`); PCL takes 33.6 s and Open3D 22.3 s wall.
+//! With `k` the cloud's kd-tree answers, queried in Morton order.
 
 pub mod grid;
 pub mod orient;
@@ -80,25 +84,25 @@ pub fn estimate(cloud: &PointCloud, hood: Neighborhood) -> PcaEstimate {
 fn estimate_radius_grid(points: &[Point3<f32>], r: f32) -> PcaEstimate {
     let grid = grid::RadiusGrid::new(points, r);
     let r2 = r * r;
-    let rows = grid.map(
-        || (),
-        |_, cands, q| {
-            let m = grid::moments(cands, cands.relative(q), r2);
-            let plane = m.plane();
-            (
-                plane.normal.cast::<f32>(),
-                plane.variation as f32,
-                m.n as u32,
-            )
-        },
-    );
-    let mut out = PcaEstimate::default();
-    for (n, v, c) in rows {
-        out.normals.push(n);
-        out.surface_variation.push(v);
-        out.neighbors.push(c);
+    let (normals, (surface_variation, neighbors)) = grid
+        .map(
+            || (),
+            |_, cands, q| {
+                let m = grid::moments(cands, cands.relative(q), r2);
+                let plane = m.plane();
+                (
+                    plane.normal.cast::<f32>(),
+                    (plane.variation as f32, m.n as u32),
+                )
+            },
+        )
+        .into_iter()
+        .unzip();
+    PcaEstimate {
+        normals,
+        surface_variation,
+        neighbors,
     }
-    out
 }
 
 /// Like [`estimate`], for the points `subset` only (results in `subset` order).
@@ -183,9 +187,10 @@ stage_params! {
         /// "fail" = stop with an error. Their number is reported as `sparse_points`.
         sparse: String = "knn", unit "",
         /// Orientation: "viewpoint" (toward `viewpoint`, PCL flipNormalTowardsViewpoint),
-        /// "mst" (consistent propagation over the k-NN graph, Hoppe et al. 1992; seed: highest
-        /// point faces +z), "outward" (away from the centroid; closed convex parts only), or
-        /// "none" (sign as computed).
+        /// "mst" (consistent propagation along a minimum spanning tree of the k-NN graph,
+        /// Hoppe et al. 1992; one sign per connected part, outward by Σ (p − c)·n > 0),
+        /// "outward" (away from the centroid; closed convex parts only), or "none" (sign as
+        /// computed).
         orient: String = "viewpoint", unit "",
         /// The sensor position for `orient = "viewpoint"`, [x, y, z].
         viewpoint: Vec<f64> = vec![0.0, 0.0, 0.0], unit "mm",

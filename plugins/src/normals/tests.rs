@@ -266,3 +266,30 @@ fn library_estimate_reports_neighbour_counts() {
     let n: Vector3<f32> = est.normals[55];
     assert!(n.z.abs() > 1.0 - 1e-6);
 }
+
+/// The grid path (f32 lanes, closed-form eigenpair) against per-point kd-tree queries (f64
+/// accumulation, iterative eigen-solver): same neighbourhoods, same normals.
+#[test]
+fn grid_and_kd_tree_estimates_agree() {
+    let s = synth::cylinder(30.0, 30.0, (0.0, 2.0), 0.5, 0.05, 15);
+    let cloud = PointCloud::from_points(s.points);
+    let grid = estimate(&cloud, Neighborhood::Radius(2.0));
+    let tree = estimate_subset(
+        cloud.points(),
+        &cloud.kdtree(),
+        Neighborhood::Radius(2.0),
+        None,
+    );
+    let mut worst = 0.0f64;
+    for i in 0..cloud.len() {
+        assert_eq!(grid.neighbors[i], tree.neighbors[i], "point {i}");
+        let (a, b) = (grid.normals[i].cast::<f64>(), tree.normals[i].cast::<f64>());
+        worst = worst.max(a.cross(&b).norm().atan2(a.dot(&b).abs()));
+        let (va, vb) = (grid.surface_variation[i], tree.surface_variation[i]);
+        assert!(
+            (va - vb).abs() <= 1e-4 * vb.max(1e-3),
+            "point {i}: {va} vs {vb}"
+        );
+    }
+    assert!(worst < 1e-5, "normals differ by up to {worst} rad");
+}
