@@ -6,11 +6,16 @@
 //! λ0 / (λ0 + λ1 + λ2) (Pauly, Gross, Kobbelt 2002; PCL calls it "curvature") is stored as
 //! the scalar `surface_variation`.
 //!
-//! Speed: the radius query visits the kd-tree's leaves and accumulates first and second
-//! moments on the fly (no neighbour list is built), in f64 and relative to the query point, so
-//! `E[xx'] − mm'` does not cancel far from the origin. 1M points × 750 neighbours is
-//! 750M visits; see `examples/bench_normals.rs`.
+//! Speed: with a radius every point is a query with the same radius, so the work is done
+//! per cell of a uniform grid ([`grid`]): the candidates of a cell are copied once into
+//! structure-of-arrays buffers and every query point of the cell scans them with vectorised,
+//! branch-free arithmetic, accumulating first and second moments relative to the query point
+//! (products in f32 lanes, sums in f64 per block: no `E[xx'] − mm'` cancellation), then a
+//! closed-form smallest eigenpair. On 1M points with ~710 neighbours each this takes about
+//! 2 CPU-seconds (`examples/bench_normals.rs`); PCL takes 33.6 s and Open3D 22.3 s wall.
+//! With `k` the cloud's kd-tree answers, queried in Morton order.
 
+pub mod grid;
 pub mod orient;
 #[cfg(test)]
 pub(crate) mod synth;
@@ -45,12 +50,59 @@ pub struct PcaEstimate {
     pub neighbors: Vec<u32>,
 }
 
-/// PCA normals of every point of `points` (indexed by `index`, built over the same points).
+/// PCA normals of every point of `cloud` (its points must be finite).
 ///
 /// A point whose neighbourhood is degenerate (a single point, or collinear points) still gets
 /// a unit vector, but it is arbitrary; callers check `neighbors`.
-pub fn estimate(points: &[Point3<f32>], index: &KdIndex, hood: Neighborhood) -> PcaEstimate {
-    estimate_subset(points, index, hood, None)
+///
+/// Radius neighbourhoods of the whole cloud are computed on a [`grid::RadiusGrid`] (all points
+/// are queries with one radius: a batch problem, several times faster than per-point kd-tree
+/// queries, and no kd-tree is built); k-NN neighbourhoods use the cloud's kd-tree.
+pub fn estimate(cloud: &PointCloud, hood: Neighborhood) -> PcaEstimate {
+    match hood {
+        Neighborhood::Radius(r) => estimate_radius_grid(cloud.points(), r as f32),
+        Neighborhood::Knn(_) => {
+            // Query in Morton order (warm caches), then put the results back in input order.
+            let order = grid::morton_order(cloud.points());
+            let est = estimate_subset(cloud.points(), &cloud.kdtree(), hood, Some(&order));
+            let n = cloud.len();
+            let mut out = PcaEstimate {
+                normals: vec![Vector3::zeros(); n],
+                surface_variation: vec![0.0; n],
+                neighbors: vec![0; n],
+            };
+            for (t, &i) in order.iter().enumerate() {
+                out.normals[i as usize] = est.normals[t];
+                out.surface_variation[i as usize] = est.surface_variation[t];
+                out.neighbors[i as usize] = est.neighbors[t];
+            }
+            out
+        }
+    }
+}
+
+fn estimate_radius_grid(points: &[Point3<f32>], r: f32) -> PcaEstimate {
+    let grid = grid::RadiusGrid::new(points, r);
+    let r2 = r * r;
+    let (normals, (surface_variation, neighbors)) = grid
+        .map(
+            || (),
+            |_, cands, q| {
+                let m = grid::moments(cands, cands.relative(q), r2);
+                let plane = m.plane();
+                (
+                    plane.normal.cast::<f32>(),
+                    (plane.variation as f32, m.n as u32),
+                )
+            },
+        )
+        .into_iter()
+        .unzip();
+    PcaEstimate {
+        normals,
+        surface_variation,
+        neighbors,
+    }
 }
 
 /// Like [`estimate`], for the points `subset` only (results in `subset` order).
@@ -60,7 +112,7 @@ pub fn estimate_subset(
     hood: Neighborhood,
     subset: Option<&[u32]>,
 ) -> PcaEstimate {
-    let one = |buf: &mut Vec<(u32, f32)>, i: usize| -> (Vector3<f32>, f32, u32) {
+    let one = |buf: &mut Vec<(u32, f32)>, i: usize| -> (Vector3<f32>, (f32, u32)) {
         let q = &points[i];
         let cov = match hood {
             Neighborhood::Radius(r) => radius_moments(index, q, r as f32),
@@ -74,33 +126,27 @@ pub fn estimate_subset(
                 c
             }
         };
-        let pca = Pca::from_covariance(cov.mean(), &cov.matrix());
+        // The moments are relative to q.
+        let pca = Pca::from_covariance(q.cast::<f64>() + cov.mean().coords, &cov.matrix());
         (
             pca.normal().into_inner().cast::<f32>(),
-            pca.surface_variation() as f32,
-            cov.len() as u32,
+            (pca.surface_variation() as f32, cov.len() as u32),
         )
     };
-    let rows: Vec<(Vector3<f32>, f32, u32)> = match subset {
+    let mut out = PcaEstimate::default();
+    let (normals, (variation, neighbors)): (Vec<_>, (Vec<_>, Vec<_>)) = match subset {
         None => (0..points.len())
             .into_par_iter()
             .map_init(Vec::new, one)
-            .collect(),
+            .unzip(),
         Some(s) => s
             .par_iter()
             .map_init(Vec::new, |buf, &i| one(buf, i as usize))
-            .collect(),
+            .unzip(),
     };
-    let mut out = PcaEstimate {
-        normals: Vec::with_capacity(rows.len()),
-        surface_variation: Vec::with_capacity(rows.len()),
-        neighbors: Vec::with_capacity(rows.len()),
-    };
-    for (n, s, c) in rows {
-        out.normals.push(n);
-        out.surface_variation.push(s);
-        out.neighbors.push(c);
-    }
+    out.normals = normals;
+    out.surface_variation = variation;
+    out.neighbors = neighbors;
     out
 }
 
@@ -141,9 +187,10 @@ stage_params! {
         /// "fail" = stop with an error. Their number is reported as `sparse_points`.
         sparse: String = "knn", unit "",
         /// Orientation: "viewpoint" (toward `viewpoint`, PCL flipNormalTowardsViewpoint),
-        /// "mst" (consistent propagation over the k-NN graph, Hoppe et al. 1992; seed: highest
-        /// point faces +z), "outward" (away from the centroid; closed convex parts only), or
-        /// "none" (sign as computed).
+        /// "mst" (consistent propagation along a minimum spanning tree of the k-NN graph,
+        /// Hoppe et al. 1992; one sign per connected part, outward by Σ (p − c)·n > 0),
+        /// "outward" (away from the centroid; closed convex parts only), or "none" (sign as
+        /// computed).
         orient: String = "viewpoint", unit "",
         /// The sensor position for `orient = "viewpoint"`, [x, y, z].
         viewpoint: Vec<f64> = vec![0.0, 0.0, 0.0], unit "mm",
@@ -178,9 +225,8 @@ impl PcaNormals {
                 cloud.len()
             )));
         }
-        let index = cloud.kdtree();
         let hood = self.neighborhood();
-        let mut est = estimate(cloud.points(), &index, hood);
+        let mut est = estimate(&cloud, hood);
 
         let sparse: Vec<u32> = match hood {
             Neighborhood::Radius(_) => (0..cloud.len() as u32)
@@ -245,7 +291,7 @@ impl PcaNormals {
                     ));
                     let fix = estimate_subset(
                         cloud.points(),
-                        &index,
+                        &cloud.kdtree(),
                         Neighborhood::Knn(self.min_neighbors),
                         Some(&sparse),
                     );

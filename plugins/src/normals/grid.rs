@@ -1,0 +1,765 @@
+//! Fixed-radius neighbourhoods of every point of a cloud at once, on a uniform cell grid.
+//!
+//! A kd-tree answers one query at a time; here all points share one radius and all of them
+//! are queries, so the work is organised by cell instead. Points are sorted by the cell of
+//! edge `radius / 2` that holds them; for each occupied cell, the points of the 5 × 5 × 5
+//! cells around it (25 contiguous runs of the sorted array) are copied once into a small
+//! structure-of-arrays buffer, relative to the cell's corner, and every query point of the
+//! cell scans that buffer with branch-free, vectorised arithmetic (AVX2/FMA or AVX-512 where
+//! the CPU has them, chosen at run time). On a dense scan (1M points, 710 neighbours within
+//! 3 mm) PCA normals take about 2 CPU-seconds this way against 35 with per-point kd-tree
+//! queries and an accumulating visitor (`examples/bench_normals.rs`, part `kdtree`).
+//!
+//! Exactness: a candidate is a neighbour iff its squared distance (f32, computed from
+//! coordinates relative to the anchor) is ≤ radius²; this matches the kd-tree's inclusive
+//! test up to f32 rounding of points lying exactly on the sphere.
+
+use nalgebra::{Matrix3, Point3, Vector3};
+use rayon::prelude::*;
+use seamflow_core::geom::Pca;
+
+/// Points sorted into cells of edge `radius / SPAN`.
+pub struct RadiusGrid {
+    radius: f32,
+    /// Cell edge: radius / SPAN.
+    cell: f64,
+    /// Corner of cell (0, 0, 0): the cloud's lower bounds.
+    origin: [f64; 3],
+    /// The occupied cells, by packed key (z, y, x).
+    cells: Vec<Cell>,
+    /// Sorted position → original index.
+    order: Vec<u32>,
+    /// Positions in sorted order.
+    sorted: Vec<Point3<f32>>,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Cell {
+    key: u64,
+    start: u32,
+    end: u32,
+}
+
+/// Bits per axis of a packed cell key; cell coordinates are clamped to [0, AXIS_MAX].
+const AXIS_BITS: u32 = 21;
+const AXIS_MAX: i64 = (1 << AXIS_BITS) - 1;
+
+fn pack(c: [i64; 3]) -> u64 {
+    ((c[2] as u64) << (2 * AXIS_BITS)) | ((c[1] as u64) << AXIS_BITS) | c[0] as u64
+}
+
+fn unpack(k: u64) -> [i64; 3] {
+    let m = AXIS_MAX as u64;
+    [
+        (k & m) as i64,
+        ((k >> AXIS_BITS) & m) as i64,
+        (k >> (2 * AXIS_BITS)) as i64,
+    ]
+}
+
+/// The candidate neighbours of the query points of one cell: coordinates relative to the
+/// cell's anchor, padded with far-away points to a multiple of [`LANES`].
+pub struct Candidates {
+    pub x: Vec<f32>,
+    pub y: Vec<f32>,
+    pub z: Vec<f32>,
+    anchor: Point3<f64>,
+}
+
+/// Cells per radius: a query cell's candidates are the (2 SPAN + 1)³ cells around it, a cube
+/// of edge (2 + 1/SPAN) radius. 2 gives a quarter fewer candidates than 1, for more cells.
+const SPAN: usize = 2;
+
+/// Vector width the scans are written for (8 × f32 = one AVX register).
+pub const LANES: usize = 8;
+/// Padding coordinate: far outside any radius, yet its square stays finite in f32.
+const FAR: f32 = 1.0e9;
+
+impl Candidates {
+    fn new() -> Self {
+        Self {
+            x: Vec::new(),
+            y: Vec::new(),
+            z: Vec::new(),
+            anchor: Point3::origin(),
+        }
+    }
+
+    /// `p` relative to the anchor (f32; the anchor is within a few cells of `p`, so no
+    /// digits are lost).
+    #[inline]
+    pub fn relative(&self, p: &Point3<f32>) -> [f32; 3] {
+        [
+            (p.x as f64 - self.anchor.x) as f32,
+            (p.y as f64 - self.anchor.y) as f32,
+            (p.z as f64 - self.anchor.z) as f32,
+        ]
+    }
+
+    pub fn anchor(&self) -> &Point3<f64> {
+        &self.anchor
+    }
+}
+
+/// Per-thread scratch of [`RadiusGrid::map`].
+pub struct Scratch<S> {
+    pub candidates: Candidates,
+    pub user: S,
+}
+
+impl RadiusGrid {
+    /// Sort `points` into cells for neighbourhoods of `radius` (> 0). Points should be finite: a NaN point
+    /// is never anyone's neighbour (its own neighbourhood is empty), an infinite one spoils
+    /// the grid's origin (the stages drop non-finite points first).
+    pub fn new(points: &[Point3<f32>], radius: f32) -> Self {
+        let cell = radius as f64 / SPAN as f64;
+        let inv = 1.0 / cell;
+        let origin = points
+            .par_iter()
+            .fold(
+                || [f64::INFINITY; 3],
+                |m, p| {
+                    [
+                        m[0].min(p.x as f64),
+                        m[1].min(p.y as f64),
+                        m[2].min(p.z as f64),
+                    ]
+                },
+            )
+            .reduce(
+                || [f64::INFINITY; 3],
+                |a, b| [a[0].min(b[0]), a[1].min(b[1]), a[2].min(b[2])],
+            );
+        // Cell coordinates along each axis, clamped to 21 bits (2 million cells, 3 km at
+        // r = 3 mm): clamping keeps the cell map monotone, which is all the search needs, so
+        // a far outlier only shares an edge cell.
+        let key = |p: &Point3<f32>| {
+            let c = |v: f32, o: f64| (((v as f64 - o) * inv).floor() as i64).clamp(0, AXIS_MAX);
+            pack([c(p.x, origin[0]), c(p.y, origin[1]), c(p.z, origin[2])])
+        };
+        let mut keyed: Vec<(u64, u32)> = points
+            .par_iter()
+            .enumerate()
+            .map(|(i, p)| (key(p), i as u32))
+            .collect();
+        keyed.par_sort_unstable();
+        let mut cells = Vec::new();
+        let mut start = 0usize;
+        for i in 1..=keyed.len() {
+            if i == keyed.len() || keyed[i].0 != keyed[start].0 {
+                cells.push(Cell {
+                    key: keyed[start].0,
+                    start: start as u32,
+                    end: i as u32,
+                });
+                start = i;
+            }
+        }
+        let order: Vec<u32> = keyed.iter().map(|k| k.1).collect();
+        let sorted = order.iter().map(|&i| points[i as usize]).collect();
+        Self {
+            radius,
+            cell,
+            origin,
+            cells,
+            order,
+            sorted,
+        }
+    }
+
+    pub fn radius(&self) -> f32 {
+        self.radius
+    }
+
+    /// Compute `f(scratch, candidates, query)` for every point (in input order), in
+    /// parallel over cells. `query` is the point itself; use [`Candidates::relative`].
+    pub fn map<R, S, I, F>(&self, init: I, f: F) -> Vec<R>
+    where
+        R: Send + Default + Clone,
+        S: Send,
+        I: Fn() -> S + Sync + Send,
+        F: Fn(&mut S, &Candidates, &Point3<f32>) -> R + Sync + Send,
+    {
+        let n = self.sorted.len();
+        let mut by_sorted = vec![R::default(); n];
+        // Disjoint output slices, one per cell.
+        let mut slices: Vec<&mut [R]> = Vec::with_capacity(self.cells.len());
+        let mut rest: &mut [R] = &mut by_sorted;
+        for c in &self.cells {
+            let (head, tail) = rest.split_at_mut((c.end - c.start) as usize);
+            slices.push(head);
+            rest = tail;
+        }
+        self.cells
+            .par_iter()
+            .zip(slices.into_par_iter())
+            .for_each_init(
+                || Scratch {
+                    candidates: Candidates::new(),
+                    user: init(),
+                },
+                |scratch, (cell, out)| {
+                    self.gather(cell, &mut scratch.candidates);
+                    let pts = &self.sorted[cell.start as usize..cell.end as usize];
+                    for (slot, q) in out.iter_mut().zip(pts) {
+                        *slot = f(&mut scratch.user, &scratch.candidates, q);
+                    }
+                },
+            );
+        let mut result = vec![R::default(); n];
+        for (r, &i) in by_sorted.into_iter().zip(&self.order) {
+            result[i as usize] = r;
+        }
+        result
+    }
+
+    /// Copy the points of the (2 SPAN + 1)³ cells around `cell` into `c`, relative to the
+    /// cell's corner.
+    fn gather(&self, cell: &Cell, c: &mut Candidates) {
+        c.x.clear();
+        c.y.clear();
+        c.z.clear();
+        let e = self.cell;
+        let [kx, ky, kz] = unpack(cell.key);
+        c.anchor = Point3::new(
+            self.origin[0] + kx as f64 * e,
+            self.origin[1] + ky as f64 * e,
+            self.origin[2] + kz as f64 * e,
+        );
+        const S: i64 = SPAN as i64;
+        let (lo_x, hi_x) = ((kx - S).max(0), (kx + S).min(AXIS_MAX));
+        for z in (kz - S).max(0)..=(kz + S).min(AXIS_MAX) {
+            for y in (ky - S).max(0)..=(ky + S).min(AXIS_MAX) {
+                // Keys are (z, y, x): the ≤ 2 SPAN + 1 cells of this row are adjacent.
+                let (lo, hi) = (pack([lo_x, y, z]), pack([hi_x, y, z]));
+                let first = self.cells.partition_point(|c| c.key < lo);
+                let mut end_cell = first;
+                while end_cell < self.cells.len() && self.cells[end_cell].key <= hi {
+                    end_cell += 1;
+                }
+                if end_cell == first {
+                    continue;
+                }
+                let (s, e) = (
+                    self.cells[first].start as usize,
+                    self.cells[end_cell - 1].end as usize,
+                );
+                for p in &self.sorted[s..e] {
+                    let [x, y, z] = c.relative(p);
+                    c.x.push(x);
+                    c.y.push(y);
+                    c.z.push(z);
+                }
+            }
+        }
+        let padded = c.x.len().div_ceil(LANES) * LANES;
+        c.x.resize(padded, FAR);
+        c.y.resize(padded, FAR);
+        c.z.resize(padded, FAR);
+    }
+}
+
+/// The indices of `points` in Morton (Z-curve) order of their coordinates quantised to 21
+/// bits over the bounding box: neighbours in space end up near each other, so per-point
+/// kd-tree queries made in this order hit warm caches (about 2× faster on a shuffled cloud).
+pub fn morton_order(points: &[Point3<f32>]) -> Vec<u32> {
+    let (lo, hi) = points
+        .par_iter()
+        .fold(
+            || ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
+            |(lo, hi), p| {
+                let v = [p.x as f64, p.y as f64, p.z as f64];
+                (
+                    [0, 1, 2].map(|i| lo[i].min(v[i])),
+                    [0, 1, 2].map(|i| hi[i].max(v[i])),
+                )
+            },
+        )
+        .reduce(
+            || ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
+            |a, b| {
+                (
+                    [0, 1, 2].map(|i| a.0[i].min(b.0[i])),
+                    [0, 1, 2].map(|i| a.1[i].max(b.1[i])),
+                )
+            },
+        );
+    let scale = [0, 1, 2].map(|i| {
+        let e = hi[i] - lo[i];
+        if e > 0.0 && e.is_finite() {
+            AXIS_MAX as f64 / e
+        } else {
+            0.0
+        }
+    });
+    let spread = |v: u64| {
+        // Insert two zero bits between each of the low 21 bits.
+        let mut x = v & 0x1f_ffff;
+        x = (x | (x << 32)) & 0x1f_0000_0000_ffff;
+        x = (x | (x << 16)) & 0x1f_0000_ff00_00ff;
+        x = (x | (x << 8)) & 0x100f_00f0_0f00_f00f;
+        x = (x | (x << 4)) & 0x10c3_0c30_c30c_30c3;
+        (x | (x << 2)) & 0x1249_2492_4924_9249
+    };
+    let mut keyed: Vec<(u64, u32)> = points
+        .par_iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let v = [p.x as f64, p.y as f64, p.z as f64];
+            let c =
+                [0, 1, 2].map(|a| (((v[a] - lo[a]) * scale[a]) as i64).clamp(0, AXIS_MAX) as u64);
+            (
+                spread(c[0]) | (spread(c[1]) << 1) | (spread(c[2]) << 2),
+                i as u32,
+            )
+        })
+        .collect();
+    keyed.par_sort_unstable();
+    keyed.into_iter().map(|k| k.1).collect()
+}
+
+/// First and second moments of the candidates within `r2` (squared radius) of `q`, relative
+/// to `q`: count, Σd, and Σ d dᵀ as (xx, xy, xz, yy, yz, zz). Accumulated in f32 lanes over
+/// blocks of 256 candidates (32 per lane, exact to ~1e-7 relative), then in f64.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Moments {
+    pub n: f64,
+    pub s: [f64; 3],
+    pub ss: [f64; 6],
+}
+
+pub fn moments(c: &Candidates, q: [f32; 3], r2: f32) -> Moments {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            // SAFETY: the CPU supports AVX2 and FMA, checked just above.
+            return unsafe { moments_avx2(c, q, r2) };
+        }
+    }
+    moments_impl::<Plain>(c, q, r2)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn moments_avx2(c: &Candidates, q: [f32; 3], r2: f32) -> Moments {
+    moments_impl::<Fused>(c, q, r2)
+}
+
+/// a·b + c, fused where the kernel is compiled for FMA, plain otherwise (without hardware
+/// FMA, `mul_add` would be a slow library call).
+pub trait MulAdd {
+    fn mul_add(a: f32, b: f32, c: f32) -> f32;
+}
+
+/// One rounding: `f32::mul_add`.
+pub struct Fused;
+/// Two roundings: `a * b + c`.
+pub struct Plain;
+
+impl MulAdd for Fused {
+    #[inline(always)]
+    fn mul_add(a: f32, b: f32, c: f32) -> f32 {
+        a.mul_add(b, c)
+    }
+}
+
+impl MulAdd for Plain {
+    #[inline(always)]
+    fn mul_add(a: f32, b: f32, c: f32) -> f32 {
+        a * b + c
+    }
+}
+
+const BLOCK: usize = 256;
+
+#[inline(always)]
+fn moments_impl<M: MulAdd>(c: &Candidates, q: [f32; 3], r2: f32) -> Moments {
+    let mut m = Moments::default();
+    let (xc, _) = c.x.as_chunks::<LANES>();
+    let (yc, _) = c.y.as_chunks::<LANES>();
+    let (zc, _) = c.z.as_chunks::<LANES>();
+    let nchunks = xc.len().min(yc.len()).min(zc.len());
+    let sum = |a: &[f32; LANES]| a.iter().map(|&v| v as f64).sum::<f64>();
+    let mut b = 0;
+    while b < nchunks {
+        let e = (b + BLOCK / LANES).min(nchunks);
+        // Ten separate lane accumulators: the loop below maps onto vector registers.
+        let mut an = [0.0f32; LANES];
+        let (mut ax, mut ay, mut az) = ([0.0f32; LANES], [0.0f32; LANES], [0.0f32; LANES]);
+        let (mut axx, mut axy, mut axz) = ([0.0f32; LANES], [0.0f32; LANES], [0.0f32; LANES]);
+        let (mut ayy, mut ayz, mut azz) = ([0.0f32; LANES], [0.0f32; LANES], [0.0f32; LANES]);
+        for i in b..e {
+            let (x8, y8, z8) = (&xc[i], &yc[i], &zc[i]);
+            for l in 0..LANES {
+                let dx = x8[l] - q[0];
+                let dy = y8[l] - q[1];
+                let dz = z8[l] - q[2];
+                let d2 = M::mul_add(dx, dx, M::mul_add(dy, dy, dz * dz));
+                // Select rather than multiply: a NaN candidate is dropped, not spread.
+                let hit = d2 <= r2;
+                let w = if hit { 1.0f32 } else { 0.0 };
+                let wx = if hit { dx } else { 0.0 };
+                let wy = if hit { dy } else { 0.0 };
+                let wz = if hit { dz } else { 0.0 };
+                an[l] += w;
+                ax[l] += wx;
+                ay[l] += wy;
+                az[l] += wz;
+                axx[l] = M::mul_add(wx, wx, axx[l]);
+                axy[l] = M::mul_add(wx, wy, axy[l]);
+                axz[l] = M::mul_add(wx, wz, axz[l]);
+                ayy[l] = M::mul_add(wy, wy, ayy[l]);
+                ayz[l] = M::mul_add(wy, wz, ayz[l]);
+                azz[l] = M::mul_add(wz, wz, azz[l]);
+            }
+        }
+        m.n += sum(&an);
+        m.s[0] += sum(&ax);
+        m.s[1] += sum(&ay);
+        m.s[2] += sum(&az);
+        m.ss[0] += sum(&axx);
+        m.ss[1] += sum(&axy);
+        m.ss[2] += sum(&axz);
+        m.ss[3] += sum(&ayy);
+        m.ss[4] += sum(&ayz);
+        m.ss[5] += sum(&azz);
+        b = e;
+    }
+    m
+}
+
+/// The least-squares plane of a neighbourhood.
+#[derive(Debug, Clone, Copy)]
+pub struct LocalPlane {
+    /// Centroid, relative to the query point.
+    pub centroid: Vector3<f64>,
+    /// Unit eigenvector of the smallest eigenvalue of the covariance.
+    pub normal: Vector3<f64>,
+    /// λ0 / (λ0 + λ1 + λ2).
+    pub variation: f64,
+}
+
+impl Moments {
+    /// Mean and (biased, 1/n) covariance, relative to the query point.
+    pub fn mean_and_covariance(&self) -> (Vector3<f64>, Matrix3<f64>) {
+        let n = self.n.max(1.0);
+        let mean = Vector3::new(self.s[0], self.s[1], self.s[2]) / n;
+        let [xx, xy, xz, yy, yz, zz] = self.ss.map(|v| v / n);
+        let cov = Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz) - mean * mean.transpose();
+        (mean, cov)
+    }
+
+    /// PCA of the neighbourhood (centroid relative to the query point).
+    pub fn pca(&self) -> Pca {
+        let (mean, cov) = self.mean_and_covariance();
+        Pca::from_covariance(Point3::from(mean), &cov)
+    }
+
+    /// The plane: closed-form smallest eigenpair where it is well conditioned (the usual
+    /// case: a surface patch), [`Pca`] (iterative) otherwise.
+    pub fn plane(&self) -> LocalPlane {
+        let (centroid, cov) = self.mean_and_covariance();
+        if let Some((normal, l0)) = smallest_eigenpair(&cov) {
+            let trace = cov.trace();
+            let variation = if trace > 0.0 {
+                (l0.max(0.0) / trace).min(1.0 / 3.0)
+            } else {
+                0.0
+            };
+            return LocalPlane {
+                centroid,
+                normal,
+                variation,
+            };
+        }
+        let pca = Pca::from_covariance(Point3::from(centroid), &cov);
+        LocalPlane {
+            centroid,
+            normal: pca.normal().into_inner(),
+            variation: pca.surface_variation(),
+        }
+    }
+}
+
+/// The smallest eigenvalue of a symmetric 3×3 matrix and its unit eigenvector, in closed form:
+/// eigenvalues by the trigonometric solution of the characteristic cubic (Smith, "Eigenvalues
+/// of a symmetric 3 × 3 matrix", CACM 1961), the eigenvector as the largest cross product of
+/// two rows of A − λ0 I (as PCL's `eigen33`). `None` when λ0 is not separated from λ1 by at
+/// least 1e-5 of the spread (a line or a ball), where the caller falls back to the iterative
+/// solver.
+pub fn smallest_eigenpair(a: &Matrix3<f64>) -> Option<(Vector3<f64>, f64)> {
+    let q = a.trace() / 3.0;
+    let p1 = a[(0, 1)].powi(2) + a[(0, 2)].powi(2) + a[(1, 2)].powi(2);
+    let p2 = (a[(0, 0)] - q).powi(2) + (a[(1, 1)] - q).powi(2) + (a[(2, 2)] - q).powi(2) + 2.0 * p1;
+    let p = (p2 / 6.0).sqrt();
+    // (is_finite also rejects NaN.)
+    if !p.is_finite() || p <= 0.0 {
+        return None;
+    }
+    let b = (a - Matrix3::identity() * q) / p;
+    let r = (b.determinant() / 2.0).clamp(-1.0, 1.0);
+    let phi = r.acos() / 3.0;
+    // Eigenvalues q + 2p cos(φ + 2πk/3); k = 1 gives the smallest.
+    let l0 = q + 2.0 * p * (phi + 2.0 * std::f64::consts::FRAC_PI_3).cos();
+    let m = a - Matrix3::identity() * l0;
+    let (r0, r1, r2) = (
+        m.row(0).transpose(),
+        m.row(1).transpose(),
+        m.row(2).transpose(),
+    );
+    let c = [r0.cross(&r1), r0.cross(&r2), r1.cross(&r2)];
+    let best = c
+        .iter()
+        .max_by(|x, y| x.norm_squared().total_cmp(&y.norm_squared()))?;
+    // |best| ≈ (λ1 − λ0)(λ2 − λ0) with λ2 − λ0 ≈ 3p at most.
+    let norm = best.norm();
+    if norm.is_nan() || norm <= 1e-5 * p * p {
+        return None;
+    }
+    Some((best / norm, l0))
+}
+
+/// The neighbours of one query point, relative to it (f32, structure of arrays).
+#[derive(Debug, Clone, Default)]
+pub struct Neighbours {
+    pub x: Vec<f32>,
+    pub y: Vec<f32>,
+    pub z: Vec<f32>,
+}
+
+impl Neighbours {
+    pub fn len(&self) -> usize {
+        self.x.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.x.is_empty()
+    }
+}
+
+/// The candidates within `r2` of `q` (both relative to the anchor), relative to `q`.
+pub fn gather_within(c: &Candidates, q: [f32; 3], r2: f32, out: &mut Neighbours) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked just above.
+            return unsafe { gather_within_avx2(c, q, r2, out) };
+        }
+    }
+    gather_within_impl(c, q, r2, out)
+}
+
+/// Left-packing with AVX2: eight distance tests give a bit mask, a table turns the mask
+/// into a permutation that moves the hits to the front, and all eight lanes are stored at
+/// the cursor, which then advances by the number of hits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn gather_within_avx2(c: &Candidates, q: [f32; 3], r2: f32, out: &mut Neighbours) {
+    use std::arch::x86_64::*;
+    let n = c.x.len().min(c.y.len()).min(c.z.len()) / LANES * LANES;
+    for v in [&mut out.x, &mut out.y, &mut out.z] {
+        v.clear();
+        v.resize(n + LANES, 0.0);
+    }
+    let (qx, qy, qz, rr) = (
+        _mm256_set1_ps(q[0]),
+        _mm256_set1_ps(q[1]),
+        _mm256_set1_ps(q[2]),
+        _mm256_set1_ps(r2),
+    );
+    let mut k = 0usize;
+    let mut i = 0usize;
+    while i < n {
+        // SAFETY: i + 8 ≤ n ≤ each input's length; k ≤ i, so k + 8 ≤ n + 8 = each output's
+        // length. Unaligned loads and stores are used throughout.
+        unsafe {
+            let dx = _mm256_sub_ps(_mm256_loadu_ps(c.x.as_ptr().add(i)), qx);
+            let dy = _mm256_sub_ps(_mm256_loadu_ps(c.y.as_ptr().add(i)), qy);
+            let dz = _mm256_sub_ps(_mm256_loadu_ps(c.z.as_ptr().add(i)), qz);
+            let d2 = _mm256_add_ps(
+                _mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy)),
+                _mm256_mul_ps(dz, dz),
+            );
+            let bits = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(d2, rr)) as usize;
+            let perm = _mm256_loadu_si256(LEFT_PACK[bits].as_ptr().cast());
+            _mm256_storeu_ps(
+                out.x.as_mut_ptr().add(k),
+                _mm256_permutevar8x32_ps(dx, perm),
+            );
+            _mm256_storeu_ps(
+                out.y.as_mut_ptr().add(k),
+                _mm256_permutevar8x32_ps(dy, perm),
+            );
+            _mm256_storeu_ps(
+                out.z.as_mut_ptr().add(k),
+                _mm256_permutevar8x32_ps(dz, perm),
+            );
+            k += bits.count_ones() as usize;
+        }
+        i += LANES;
+    }
+    for v in [&mut out.x, &mut out.y, &mut out.z] {
+        v.truncate(k);
+    }
+}
+
+/// For each 8-bit mask, the lane indices of its set bits, in order, then zeros.
+#[cfg(target_arch = "x86_64")]
+static LEFT_PACK: [[u32; 8]; 256] = {
+    let mut t = [[0u32; 8]; 256];
+    let mut m = 0;
+    while m < 256 {
+        let (mut l, mut k) = (0, 0);
+        while l < 8 {
+            if m & (1 << l) != 0 {
+                t[m][k] = l as u32;
+                k += 1;
+            }
+            l += 1;
+        }
+        m += 1;
+    }
+    t
+};
+
+/// Portable fallback: branch-free compaction, one candidate at a time.
+fn gather_within_impl(c: &Candidates, q: [f32; 3], r2: f32, out: &mut Neighbours) {
+    let len = c.x.len().min(c.y.len()).min(c.z.len());
+    for v in [&mut out.x, &mut out.y, &mut out.z] {
+        v.clear();
+        v.resize(len + 1, 0.0);
+    }
+    let mut k = 0usize;
+    for j in 0..len {
+        let dx = c.x[j] - q[0];
+        let dy = c.y[j] - q[1];
+        let dz = c.z[j] - q[2];
+        out.x[k] = dx;
+        out.y[k] = dy;
+        out.z[k] = dz;
+        k += usize::from(dx * dx + dy * dy + dz * dz <= r2);
+    }
+    for v in [&mut out.x, &mut out.y, &mut out.z] {
+        v.truncate(k);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::normals::synth::Rng;
+
+    #[test]
+    fn closed_form_eigenpair_matches_the_iterative_solver() {
+        let mut rng = Rng::new(5);
+        for t in 0..2000 {
+            // Random rotations of diagonal matrices, from planar (λ0 ≪ λ1) to nearly round.
+            let axis = Vector3::new(rng.gauss(), rng.gauss(), rng.gauss()).normalize();
+            let rot = nalgebra::Rotation3::from_axis_angle(
+                &nalgebra::Unit::new_normalize(axis),
+                rng.uniform() * 6.0,
+            );
+            let l0 = 10f64.powf(-6.0 + 5.0 * rng.uniform());
+            let d =
+                Matrix3::from_diagonal(&Vector3::new(l0, 1.0 + rng.uniform(), 2.0 + rng.uniform()));
+            let a = rot.matrix() * d * rot.matrix().transpose() * (0.01 + rng.uniform() * 100.0);
+            let pca = Pca::from_covariance(Point3::origin(), &a);
+            let (n, got) = smallest_eigenpair(&a).expect("well separated");
+            let want = pca.values[0];
+            assert!(
+                (got - want).abs() <= 1e-9 * pca.values[2],
+                "case {t}: {got} vs {want}"
+            );
+            let cos = n.dot(&pca.normal()).abs();
+            assert!(cos > 1.0 - 1e-10, "case {t}: cos {cos}");
+        }
+        // Degenerate: a line (λ0 = λ1) and a ball give None.
+        assert!(
+            smallest_eigenpair(&Matrix3::from_diagonal(&Vector3::new(0.0, 0.0, 1.0))).is_none()
+        );
+        assert!(smallest_eigenpair(&Matrix3::identity()).is_none());
+    }
+
+    #[test]
+    fn morton_order_is_a_permutation_along_the_z_curve() {
+        let pts: Vec<Point3<f32>> = (0..64)
+            .map(|i| Point3::new((i % 4) as f32, ((i / 4) % 4) as f32, (i / 16) as f32))
+            .collect();
+        let order = morton_order(&pts);
+        let mut seen = order.clone();
+        seen.sort();
+        assert_eq!(seen, (0..64).collect::<Vec<u32>>());
+        // The first eight are the 2×2×2 corner block, x fastest.
+        let first: Vec<[f32; 3]> = order[..8]
+            .iter()
+            .map(|&i| {
+                let p = pts[i as usize];
+                [p.x, p.y, p.z]
+            })
+            .collect();
+        assert_eq!(
+            first[..4],
+            [
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0],
+                [1.0, 1.0, 0.0]
+            ]
+        );
+        assert!(first.iter().all(|p| p.iter().all(|&c| c <= 1.0)));
+    }
+
+    #[test]
+    fn nan_points_are_nobodys_neighbours() {
+        let mut pts: Vec<Point3<f32>> = (0..50)
+            .map(|i| Point3::new(i as f32 * 0.1, 0.0, 0.0))
+            .collect();
+        pts.push(Point3::new(f32::NAN, 0.0, 0.0));
+        let grid = RadiusGrid::new(&pts, 0.25);
+        let got = grid.map(|| (), |_, c, q| moments(c, c.relative(q), 0.0625));
+        assert!(
+            got[..50]
+                .iter()
+                .all(|m| m.n >= 3.0 && m.ss.iter().all(|v| v.is_finite()))
+        );
+        assert_eq!(got[20].n, 5.0);
+        assert_eq!(got[50].n, 0.0);
+    }
+
+    #[test]
+    fn grid_neighbourhoods_match_brute_force() {
+        let mut rng = Rng::new(3);
+        let pts: Vec<Point3<f32>> = (0..3000)
+            .map(|_| {
+                Point3::new(
+                    (rng.uniform() * 20.0 - 10.0) as f32,
+                    (rng.uniform() * 20.0 + 100.0) as f32,
+                    (rng.uniform() * 2.0) as f32,
+                )
+            })
+            .collect();
+        let r = 1.3f32;
+        let grid = RadiusGrid::new(&pts, r);
+        let got = grid.map(Neighbours::default, |buf, c, q| {
+            let rq = c.relative(q);
+            gather_within(c, rq, r * r, buf);
+            let fast: Vec<f32> = buf.x.clone();
+            gather_within_impl(c, rq, r * r, buf);
+            assert_eq!(fast, buf.x);
+            let m = moments(c, rq, r * r);
+            assert_eq!(m.n, moments_impl::<Plain>(c, rq, r * r).n);
+            (buf.len(), m.n, m.s[0])
+        });
+        for (i, q) in pts.iter().enumerate() {
+            let want: Vec<&Point3<f32>> = pts
+                .iter()
+                .filter(|p| (*p - q).norm_squared() <= r * r)
+                .collect();
+            assert_eq!(got[i].0, want.len(), "point {i}");
+            assert_eq!(got[i].1, want.len() as f64);
+            let sx: f64 = want.iter().map(|p| (p.x - q.x) as f64).sum();
+            assert!((got[i].2 - sx).abs() < 1e-4, "{} vs {sx}", got[i].2);
+        }
+    }
+}
