@@ -1,6 +1,8 @@
 //! seamflow-plugins: the built-in stages. Each module is one family; each stage registers
 //! itself (see `seamflow_core::stage_params!`), so linking this crate makes them available.
 //!
+//! - [`beta`]: the paper's seam detector (`BetaDetector`, eqs. 1–4) and sector key points
+//!   (`SliceKeypoints`, §3.3).
 //! - [`calib`]: hand-eye calibration (Tsai–Lenz, Park–Martin) and pose files.
 //! - [`curves`]: B-spline interpolation / approximation and arc-length resampling.
 //! - [`eval`]: evaluation against ground truth (Table 1, coverage, Hausdorff), curve CSV.
@@ -15,6 +17,7 @@
 //! - [`torch`]: `TorchPoses`, pose checks, and the writers (seam / key-point / trajectory CSV,
 //!   trajectory JSON, debug PLY).
 
+pub mod beta;
 pub mod calib;
 pub mod curves;
 pub mod eval;

@@ -1,0 +1,218 @@
+//! Leave-one-out consistency of key points along the closed loop (METHOD.md §11, tack welds).
+//!
+//! A tack weld lies in the feature band, so the D_T test cannot see it, but a sector that
+//! locks onto it puts its key point 1–3.5 mm off a seam that is smooth at the scale of a few
+//! sectors. For each key point, a quadratic in the angle φ around the branch axis is fitted
+//! (least squares, per coordinate) to up to `neighbors` surviving key points on each side
+//! within `span` of it, leaving the point itself out; its deviation is its distance from that
+//! curve at its own φ. The worst point beyond `tolerance` is dropped and the deviations are
+//! recomputed, until none exceeds it, so one bad point cannot condemn its good neighbours
+//! (and two adjacent bad ones are removed one after the other). A point without at least one
+//! neighbour on each side within `span` cannot be judged (interpolation only, never
+//! extrapolation across a gap) and is kept.
+
+use std::f64::consts::TAU;
+
+use nalgebra::{Matrix3, Point3, Vector3};
+
+/// Settings of [`leave_one_out`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LooSettings {
+    /// Neighbours used on each side.
+    pub neighbors: usize,
+    /// Largest deviation kept (mm).
+    pub tolerance: f64,
+    /// Neighbours farther than this in φ are not used (radians).
+    pub span: f64,
+}
+
+/// The outcome of [`leave_one_out`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct LooResult {
+    /// Whether each key point survived.
+    pub kept: Vec<bool>,
+    /// Each point's deviation when it was last judged (mm); `None` if it never could be.
+    pub deviation: Vec<Option<f64>>,
+}
+
+/// Judge key points `points` at angles `phis` (radians, any order, a closed loop).
+pub fn leave_one_out(phis: &[f64], points: &[Point3<f64>], s: &LooSettings) -> LooResult {
+    let n = points.len();
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&a, &b| phis[a].total_cmp(&phis[b]));
+    let mut alive = vec![true; n];
+    let mut deviation = vec![None; n];
+    loop {
+        let live: Vec<usize> = order.iter().copied().filter(|&i| alive[i]).collect();
+        let mut worst: Option<(usize, f64)> = None;
+        for (pos, &i) in live.iter().enumerate() {
+            let dev = judge(pos, &live, phis, points, s);
+            deviation[i] = dev;
+            if let Some(d) = dev
+                && worst.is_none_or(|(_, w)| d > w)
+            {
+                worst = Some((i, d));
+            }
+        }
+        match worst {
+            Some((i, d)) if d > s.tolerance => alive[i] = false,
+            _ => break,
+        }
+    }
+    LooResult {
+        kept: alive,
+        deviation,
+    }
+}
+
+/// Deviation of `live[pos]` from the quadratic through its neighbours, if it can be judged.
+fn judge(
+    pos: usize,
+    live: &[usize],
+    phis: &[f64],
+    points: &[Point3<f64>],
+    s: &LooSettings,
+) -> Option<f64> {
+    let m = live.len();
+    if m < 3 {
+        return None;
+    }
+    let i = live[pos];
+    let k = s.neighbors.min((m - 1) / 2);
+    let mut rows: Vec<(f64, Vector3<f64>)> = Vec::with_capacity(2 * k);
+    let (mut before, mut after) = (0, 0);
+    for step in 1..=k {
+        for (dir, count) in [(-1isize, &mut before), (1, &mut after)] {
+            let j = live[(pos as isize + dir * step as isize).rem_euclid(m as isize) as usize];
+            let mut dphi = (phis[j] - phis[i]).rem_euclid(TAU);
+            if dphi > std::f64::consts::PI {
+                dphi -= TAU;
+            }
+            if dphi.abs() <= s.span && dphi.signum() == dir as f64 {
+                rows.push((dphi, points[j] - points[i]));
+                *count += 1;
+            }
+        }
+    }
+    if before == 0 || after == 0 {
+        return None;
+    }
+    // Trim: a neighbour that is itself off the curve through the others (another tack
+    // sector, an unjudged end point) is left out and the fit repeated, as long as both sides
+    // keep a neighbour. Each neighbour is judged against a fit without it, so that one outlier
+    // cannot hide by pulling the fit (masking).
+    while rows.len() > 2 {
+        let mut worst: Option<(usize, f64)> = None;
+        for j in 0..rows.len() {
+            let others: Vec<(f64, Vector3<f64>)> = rows
+                .iter()
+                .enumerate()
+                .filter_map(|(k, r)| (k != j).then_some(*r))
+                .collect();
+            if let Some(fit) = predict(&others) {
+                let res = (rows[j].1 - fit.at(rows[j].0)).norm();
+                if worst.is_none_or(|(_, w)| res > w) {
+                    worst = Some((j, res));
+                }
+            }
+        }
+        let Some((j, res)) = worst else { break };
+        if res <= s.tolerance {
+            break;
+        }
+        let side = rows[j].0.signum();
+        if rows.iter().filter(|r| r.0.signum() == side).count() == 1 {
+            return None; // the only neighbour on that side is itself suspect
+        }
+        rows.swap_remove(j);
+    }
+    predict(&rows).map(|fit| fit.at(0.0).norm())
+}
+
+/// y(φ) = a + bφ + cφ² by least squares from four or more rows; a + bφ from two or three.
+struct Fit {
+    coef: [Vector3<f64>; 3],
+}
+
+impl Fit {
+    fn at(&self, x: f64) -> Vector3<f64> {
+        self.coef[0] + self.coef[1] * x + self.coef[2] * (x * x)
+    }
+}
+
+fn predict(rows: &[(f64, Vector3<f64>)]) -> Option<Fit> {
+    let terms = if rows.len() >= 4 { 3 } else { 2 };
+    if rows.len() < 2 {
+        return None;
+    }
+    let mut ata = Matrix3::<f64>::identity();
+    let mut aty = [Vector3::zeros(); 3];
+    for r in 0..terms {
+        ata[(r, r)] = 0.0;
+    }
+    for (x, y) in rows {
+        let basis = [1.0, *x, x * x];
+        for r in 0..terms {
+            for c in 0..terms {
+                ata[(r, c)] += basis[r] * basis[c];
+            }
+            aty[r] += y * basis[r];
+        }
+    }
+    let inv = ata.try_inverse()?;
+    let coef =
+        [0, 1, 2].map(|r| aty[0] * inv[(r, 0)] + aty[1] * inv[(r, 1)] + aty[2] * inv[(r, 2)]);
+    Some(Fit { coef })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn saddle(phi: f64) -> Point3<f64> {
+        Point3::new(
+            30.0 * phi.cos(),
+            30.0 * phi.sin(),
+            50.0 - 4.0 * (2.0 * phi).cos(),
+        )
+    }
+
+    #[test]
+    fn a_smooth_loop_keeps_every_point_and_bumps_are_dropped_one_by_one() {
+        let n = 72;
+        let phis: Vec<f64> = (0..n).map(|i| TAU * (i as f64 + 0.5) / n as f64).collect();
+        let mut pts: Vec<Point3<f64>> = phis.iter().map(|&p| saddle(p)).collect();
+        let s = LooSettings {
+            neighbors: 3,
+            tolerance: 0.3,
+            span: 30f64.to_radians(),
+        };
+        let r = leave_one_out(&phis, &pts, &s);
+        assert!(r.kept.iter().all(|&k| k));
+        let worst = r.deviation.iter().flatten().fold(0.0f64, |a, &b| a.max(b));
+        assert!(worst < 0.01, "smooth deviation {worst}");
+        // a tack weld: two adjacent key points 2 mm and 1.5 mm off, one 1 mm off elsewhere
+        pts[10].z += 2.0;
+        pts[11].z += 1.5;
+        pts[40].x += 1.0;
+        let r = leave_one_out(&phis, &pts, &s);
+        let dropped: Vec<usize> = (0..n).filter(|&i| !r.kept[i]).collect();
+        assert_eq!(dropped, vec![10, 11, 40]);
+    }
+
+    #[test]
+    fn points_next_to_a_gap_are_not_judged_by_extrapolation() {
+        // key points only on half the loop: the two ends have a neighbour on one side only
+        let phis: Vec<f64> = (0..36).map(|i| TAU * (i as f64 + 0.5) / 72.0).collect();
+        let mut pts: Vec<Point3<f64>> = phis.iter().map(|&p| saddle(p)).collect();
+        pts[0].z += 5.0;
+        let s = LooSettings {
+            neighbors: 3,
+            tolerance: 0.3,
+            span: 30f64.to_radians(),
+        };
+        let r = leave_one_out(&phis, &pts, &s);
+        assert!(r.kept[0] && r.deviation[0].is_none());
+        assert!(r.kept.iter().all(|&k| k));
+    }
+}

@@ -1,0 +1,446 @@
+//! `BetaDetector`: the paper's seam-feature detector (Fang et al. 2024, §3.2, eqs. 1–4;
+//! METHOD.md §4).
+//!
+//! For every point p_i with (unoriented) normal n_i and its neighbours p_j within R_s:
+//!
+//! - eq. (1): θ_ij = arccos |n_i · n_j| ∈ [0, π/2] (unoriented normals, so the absolute value);
+//! - eq. (2): d_ij = |p_i − p_j|;
+//! - eq. (3): β_i = Σ_j w(d_ij) θ_ij² / n, n the number of neighbours (p_i itself excluded),
+//!   with the distance kernel the paper leaves open: Gaussian w = exp(−d²/(2σ²)), σ = R_s/2
+//!   (default: smooth, and a neighbour at the sphere's edge still counts 0.135), or linear
+//!   w = 1 − d/R_s (the tent kernel; 0 at the edge);
+//! - edge points: fewer than `min_neighbors` neighbours. The paper's n < 4 is for its density;
+//!   the default (0 = auto) is max(4, ⌈0.2 × median neighbour count⌉), so a point with a fifth
+//!   of a typical neighbourhood (a scan border, an isolated blob) is an edge point at any
+//!   density. Edge points get β = 0 and `clusters` = 0 and join neither set;
+//! - β_i ≥ T puts p_i in the candidate set PE. T is fixed, a quantile, or (default) automatic:
+//!   20 × the median β, floored at 0.01 rad² (see the `auto_threshold` parameter for why not
+//!   Otsu, and [`super::threshold`]);
+//! - eq. (4): the normals of p_i's neighbourhood are clustered ([`super::cluster`]); W(p_i) = 1
+//!   iff at least two clusters hold `min_cluster_fraction` of the neighbourhood or more.
+//!   PW = {p ∈ PE : W(p) = 1} is the seam feature band.
+//!
+//! Speed: one kd-tree (the cloud's own), one radius query per point that accumulates β and
+//! gathers the neighbour normals in a per-task buffer (rayon `map_init`), so a point costs one
+//! tree walk, one `acos` per neighbour and a few dot products per neighbour for clustering.
+
+use std::sync::Arc;
+
+use nalgebra::Vector3;
+use rayon::prelude::*;
+use seamflow_core::PointCloud;
+use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
+use seamflow_core::stage_params;
+use seamflow_core::value::{Metrics, PortType, Value};
+
+use super::cluster::{ClusterScratch, count_clusters};
+use super::threshold::{otsu_log, quantile};
+
+/// The distance weight of eq. (3).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Kernel {
+    /// w = exp(−d²/(2σ²)), σ = R_s/2.
+    Gaussian,
+    /// w = 1 − d/R_s.
+    Linear,
+}
+
+/// How T is chosen.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Threshold {
+    /// T as given (rad²).
+    Fixed(f64),
+    /// T = this quantile of β over the non-edge points (e.g. 0.9: the top 10 % are candidates).
+    Quantile(f64),
+    /// T = Otsu's split of log₁₀ β, but at least `floor` (rad²).
+    Otsu { floor: f64 },
+    /// T = [`MEDIAN_FACTOR`] × the median β of the non-edge points, but at least `floor`.
+    Median { floor: f64 },
+}
+
+/// The automatic rule's multiple of the median β: a smooth surface's β is the weighted
+/// variance of its normals' noise and curvature, which the median measures (the seam band is a
+/// few percent of the points); the band's β is one to two orders of magnitude above it.
+pub const MEDIAN_FACTOR: f64 = 20.0;
+
+/// Everything [`detect`] needs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BetaSettings {
+    /// R_s (mm).
+    pub radius: f64,
+    pub kernel: Kernel,
+    /// Edge-point rule; `None` = max(4, ⌈0.2 × median neighbour count⌉).
+    pub min_neighbors: Option<usize>,
+    pub threshold: Threshold,
+    /// Largest angle between a normal and its cluster's mean (radians).
+    pub cluster_angle: f64,
+    /// Clusters smaller than this share of the neighbourhood are ignored.
+    pub min_cluster_fraction: f64,
+}
+
+impl Default for BetaSettings {
+    fn default() -> Self {
+        let d = BetaDetector::default();
+        d.settings()
+    }
+}
+
+/// Per-point results of [`detect`] and the two point sets.
+#[derive(Debug, Clone, Default)]
+pub struct BetaResult {
+    /// β_i (rad²); 0 for edge points.
+    pub beta: Vec<f32>,
+    /// Normal clusters in the neighbourhood; 0 for edge points.
+    pub clusters: Vec<u32>,
+    /// Neighbours within R_s, the point itself excluded.
+    pub neighbors: Vec<u32>,
+    /// The edge-point limit used.
+    pub min_neighbors: usize,
+    /// Median of `neighbors`.
+    pub median_neighbors: u32,
+    /// T used (rad²).
+    pub threshold: f64,
+    pub edge_points: usize,
+    /// PE: indices with β ≥ T (edge points excluded), ascending.
+    pub candidates: Vec<u32>,
+    /// PW: the candidates with at least two normal clusters, ascending.
+    pub band: Vec<u32>,
+}
+
+/// Why the detector cannot run.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BetaError {
+    #[error("the cloud has no normals: run PcaNormals (or another normal estimator) first")]
+    NoNormals,
+    #[error(
+        "`radius` = {radius} mm is too small: every point is an edge point (the most neighbours \
+         any point has is {max}, fewer than {need}); increase `radius` or lower `min_neighbors`"
+    )]
+    AllEdge { radius: f64, max: u32, need: usize },
+}
+
+/// Run eqs. (1)–(4) on `cloud` (which must have normals; non-finite normals make their point
+/// an edge point).
+pub fn detect(cloud: &PointCloud, s: &BetaSettings) -> Result<BetaResult, BetaError> {
+    let normals = cloud.normals().ok_or(BetaError::NoNormals)?;
+    let points = cloud.points();
+    let index = cloud.kdtree();
+    let r = s.radius as f32;
+    let inv_two_sigma2 = {
+        let sigma = 0.5 * r;
+        1.0 / (2.0 * sigma * sigma)
+    };
+    let kernel = s.kernel;
+    let cos_tol = s.cluster_angle.cos() as f32;
+    let frac = s.min_cluster_fraction;
+
+    struct Scratch {
+        normals: Vec<Vector3<f32>>,
+        clusters: ClusterScratch,
+    }
+    let rows: Vec<(f32, u32, u32)> = (0..points.len())
+        .into_par_iter()
+        .map_init(
+            || Scratch {
+                normals: Vec::with_capacity(64),
+                clusters: ClusterScratch::default(),
+            },
+            |sc, i| {
+                let ni = normals[i];
+                if !ni.iter().all(|v| v.is_finite()) {
+                    return (0.0, 0, 0);
+                }
+                sc.normals.clear();
+                let mut sum = 0.0f32;
+                let mut n = 0u32;
+                index.visit_within(&points[i], r, |j, _, d2| {
+                    let j = j as usize;
+                    let nj = normals[j];
+                    if !nj.iter().all(|v| v.is_finite()) {
+                        return;
+                    }
+                    sc.normals.push(nj);
+                    if j == i {
+                        return;
+                    }
+                    let c = ni.dot(&nj).abs().min(1.0);
+                    let theta = c.acos();
+                    let w = match kernel {
+                        Kernel::Gaussian => (-d2 * inv_two_sigma2).exp(),
+                        Kernel::Linear => (1.0 - d2.sqrt() / r).max(0.0),
+                    };
+                    sum += w * theta * theta;
+                    n += 1;
+                });
+                let beta = if n > 0 { sum / n as f32 } else { 0.0 };
+                let min_size = (frac * sc.normals.len() as f64).ceil() as u32;
+                let k = count_clusters(&sc.normals, &ni, cos_tol, min_size, &mut sc.clusters);
+                (beta, k, n)
+            },
+        )
+        .collect();
+
+    let mut beta: Vec<f32> = rows.iter().map(|r| r.0).collect();
+    let mut clusters: Vec<u32> = rows.iter().map(|r| r.1).collect();
+    let neighbors: Vec<u32> = rows.iter().map(|r| r.2).collect();
+    let median_neighbors = median_u32(&neighbors);
+    let min_neighbors = s
+        .min_neighbors
+        .unwrap_or_else(|| 4usize.max((0.2 * median_neighbors as f64).ceil() as usize));
+    let finite_normal = |i: usize| normals[i].iter().all(|v| v.is_finite());
+    let edge: Vec<bool> = (0..points.len())
+        .map(|i| (neighbors[i] as usize) < min_neighbors || !finite_normal(i))
+        .collect();
+    let edge_points = edge.iter().filter(|&&e| e).count();
+    if edge_points == points.len() {
+        return Err(BetaError::AllEdge {
+            radius: s.radius,
+            max: neighbors.iter().copied().max().unwrap_or(0),
+            need: min_neighbors,
+        });
+    }
+    for (i, &e) in edge.iter().enumerate() {
+        if e {
+            beta[i] = 0.0;
+            clusters[i] = 0;
+        }
+    }
+    let inner: Vec<f32> = (0..points.len())
+        .filter(|&i| !edge[i])
+        .map(|i| beta[i])
+        .collect();
+    let threshold = match s.threshold {
+        Threshold::Fixed(t) => t,
+        Threshold::Quantile(q) => quantile(&inner, q).map(f64::from).unwrap_or(f64::INFINITY),
+        Threshold::Otsu { floor } => otsu_log(&inner).map(f64::from).unwrap_or(floor).max(floor),
+        Threshold::Median { floor } => quantile(&inner, 0.5)
+            .map(|m| MEDIAN_FACTOR * f64::from(m))
+            .unwrap_or(floor)
+            .max(floor),
+    };
+    let t = threshold as f32;
+    let candidates: Vec<u32> = (0..points.len() as u32)
+        .filter(|&i| !edge[i as usize] && beta[i as usize] >= t)
+        .collect();
+    let band: Vec<u32> = candidates
+        .iter()
+        .copied()
+        .filter(|&i| clusters[i as usize] >= 2)
+        .collect();
+    Ok(BetaResult {
+        beta,
+        clusters,
+        neighbors,
+        min_neighbors,
+        median_neighbors,
+        threshold,
+        edge_points,
+        candidates,
+        band,
+    })
+}
+
+fn median_u32(v: &[u32]) -> u32 {
+    if v.is_empty() {
+        return 0;
+    }
+    let mut c = v.to_vec();
+    let mid = c.len() / 2;
+    let (_, m, _) = c.select_nth_unstable(mid);
+    *m
+}
+
+const KERNELS: [&str; 2] = ["gaussian", "linear"];
+
+stage_params! {
+    /// The paper's seam detector (Fang et al. 2024 §3.2, eqs. 1–4): β_i = Σ w(d_ij) θ_ij² / n
+    /// over the neighbours within `radius` (θ from unoriented normals), candidates PE = {β ≥ T},
+    /// feature band PW = candidates whose neighbourhood normals form ≥ 2 clusters. Writes the
+    /// scalars `beta` (rad²) and `clusters` (0 = edge point).
+    pub struct BetaDetector {
+        /// Neighbourhood radius R_s of eqs. (1)–(4). About 2–3 voxel leaves; larger widens the
+        /// band and lets it see shallower seams, smaller keeps it off curved surfaces.
+        radius: f64 = 2.5, unit "mm",
+        /// Distance weight of eq. (3): "gaussian" (σ = R_s/2) or "linear" (1 − d/R_s).
+        kernel: String = "gaussian", unit "",
+        /// Edge points have fewer neighbours than this (the point itself excluded) and are
+        /// excluded; 0 = auto, max(4, ⌈0.2 × median neighbour count⌉) (the paper's 4, scaled
+        /// with density).
+        min_neighbors: usize = 0, unit "",
+        /// A fixed T on β (overrides the automatic rule).
+        threshold: Option<f64> = None, unit "rad²",
+        /// T as a quantile of β over the non-edge points, in (0, 1) (e.g. 0.97; overrides the
+        /// automatic rule).
+        threshold_quantile: Option<f64> = None, unit "",
+        /// The rule when neither `threshold` nor `threshold_quantile` is set: "median"
+        /// (T = 20 × median β, which follows the scan's noise level) or "otsu" (Otsu's split of
+        /// log β; the seam band is only a few percent of a scan, and Otsu then tends to split
+        /// the smooth surfaces' own distribution, so this is not the default). Both are
+        /// floored at `min_threshold`.
+        auto_threshold: String = "median", unit "",
+        /// Lower bound on an automatic T. 0.01 rad² is a weighted RMS normal deviation of
+        /// 5.7°: well above a smooth scanned surface, well below a seam (dihedral ≥ 20°).
+        min_threshold: f64 = 0.01, unit "rad²",
+        /// Normals within this angle of a cluster's mean belong to it (eq. 4). Must exceed the
+        /// normals' spread on one smooth surface (≈ R_s / pipe radius + noise) and stay below
+        /// the shallowest seam dihedral to be detected.
+        cluster_angle: f64 = 15.0, unit "deg",
+        /// Clusters smaller than this share of the neighbourhood are ignored (eq. 4).
+        min_cluster_fraction: f64 = 0.1, unit "",
+    }
+}
+
+impl BetaDetector {
+    /// The library settings these parameters describe (call after `validate`).
+    pub fn settings(&self) -> BetaSettings {
+        BetaSettings {
+            radius: self.radius,
+            kernel: if self.kernel == "linear" {
+                Kernel::Linear
+            } else {
+                Kernel::Gaussian
+            },
+            min_neighbors: (self.min_neighbors > 0).then_some(self.min_neighbors),
+            threshold: match (self.threshold, self.threshold_quantile) {
+                (Some(t), _) => Threshold::Fixed(t),
+                (None, Some(q)) => Threshold::Quantile(q),
+                (None, None) if self.auto_threshold == "otsu" => Threshold::Otsu {
+                    floor: self.min_threshold,
+                },
+                (None, None) => Threshold::Median {
+                    floor: self.min_threshold,
+                },
+            },
+            cluster_angle: self.cluster_angle.to_radians(),
+            min_cluster_fraction: self.min_cluster_fraction,
+        }
+    }
+}
+
+#[typetag::deserialize]
+impl Stage for BetaDetector {
+    fn inputs(&self) -> Vec<PortSpec> {
+        vec![PortSpec::cloud(
+            "cloud",
+            "points with normals (unoriented is fine), e.g. from PcaNormals",
+        )]
+    }
+    fn outputs(&self) -> Vec<PortSpec> {
+        vec![
+            PortSpec::cloud("cloud", "all points, with scalars `beta` and `clusters`"),
+            PortSpec::cloud("candidates", "PE: points with β ≥ T"),
+            PortSpec::cloud(
+                "band",
+                "PW: candidates with ≥ 2 normal clusters, the seam feature band",
+            ),
+            PortSpec::new(
+                "metrics",
+                PortType::Metrics,
+                "threshold, edge-point limit and the sizes of PE and PW",
+            ),
+        ]
+    }
+    fn validate(&self) -> Result<(), String> {
+        if !(self.radius.is_finite() && self.radius > 0.0) {
+            return Err(format!("`radius` must be > 0 mm, got {}", self.radius));
+        }
+        if !KERNELS.contains(&self.kernel.as_str()) {
+            return Err(format!(
+                "`kernel` must be \"gaussian\" or \"linear\", got \"{}\"",
+                self.kernel
+            ));
+        }
+        if self.threshold.is_some() && self.threshold_quantile.is_some() {
+            return Err("set at most one of `threshold` and `threshold_quantile`".into());
+        }
+        if let Some(t) = self.threshold
+            && !(t.is_finite() && t >= 0.0)
+        {
+            return Err(format!("`threshold` must be ≥ 0 rad², got {t}"));
+        }
+        if let Some(q) = self.threshold_quantile
+            && !(q > 0.0 && q < 1.0)
+        {
+            return Err(format!("`threshold_quantile` must be in (0, 1), got {q}"));
+        }
+        if !["median", "otsu"].contains(&self.auto_threshold.as_str()) {
+            return Err(format!(
+                "`auto_threshold` must be \"median\" or \"otsu\", got \"{}\"",
+                self.auto_threshold
+            ));
+        }
+        if !(self.min_threshold.is_finite() && self.min_threshold >= 0.0) {
+            return Err(format!(
+                "`min_threshold` must be ≥ 0 rad², got {}",
+                self.min_threshold
+            ));
+        }
+        if !(self.cluster_angle > 0.0 && self.cluster_angle < 90.0) {
+            return Err(format!(
+                "`cluster_angle` must be in (0, 90) deg, got {}",
+                self.cluster_angle
+            ));
+        }
+        if !(self.min_cluster_fraction > 0.0 && self.min_cluster_fraction < 0.5) {
+            return Err(format!(
+                "`min_cluster_fraction` must be in (0, 0.5) (two clusters must fit), got {}",
+                self.min_cluster_fraction
+            ));
+        }
+        Ok(())
+    }
+    fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
+        let input = inputs.nonempty_cloud("cloud")?;
+        let (cloud, dropped) = input.drop_non_finite();
+        if dropped > 0 {
+            ctx.count("non_finite_dropped", dropped as u64);
+            ctx.warn(format!(
+                "dropped {dropped} points with a NaN or infinite coordinate"
+            ));
+        }
+        if cloud.is_empty() {
+            return Err(StageError::Input {
+                port: "cloud".into(),
+                msg: "every point has a non-finite coordinate".into(),
+            });
+        }
+        let r = detect(&cloud, &self.settings()).map_err(|e| match e {
+            BetaError::NoNormals => StageError::Input {
+                port: "cloud".into(),
+                msg: e.to_string(),
+            },
+            other => StageError::failed(other.to_string()),
+        })?;
+        let mut m = Metrics::default();
+        m.insert("threshold", r.threshold, "rad²");
+        m.insert("min_neighbors", r.min_neighbors as f64, "");
+        m.insert("median_neighbors", f64::from(r.median_neighbors), "");
+        m.insert("edge_points", r.edge_points as f64, "points");
+        m.insert("candidates", r.candidates.len() as f64, "points");
+        m.insert("band", r.band.len() as f64, "points");
+        for (k, v) in &m.values {
+            ctx.metric(k, v.value, &v.unit);
+        }
+        if r.band.is_empty() {
+            return Err(StageError::failed(format!(
+                "no seam feature band: {} of {} points have β ≥ T = {:.4} rad², and none of \
+                 them has two or more normal clusters within {} mm (a lone pipe, a plane or \
+                 noise? otherwise lower `cluster_angle` or `threshold`)",
+                r.candidates.len(),
+                cloud.len(),
+                r.threshold,
+                self.radius
+            )));
+        }
+        let all = cloud
+            .with_scalar("beta", r.beta.clone())?
+            .with_scalar("clusters", r.clusters.iter().map(|&c| c as f32).collect())?;
+        let pe = all.select(&r.candidates);
+        let pw = all.select(&r.band);
+        Ok(Outputs::new()
+            .with("cloud", Value::Cloud(Arc::new(all)))
+            .with("candidates", Value::Cloud(Arc::new(pe)))
+            .with("band", Value::Cloud(Arc::new(pw)))
+            .with("metrics", Value::Metrics(Arc::new(m))))
+    }
+}

@@ -1,0 +1,851 @@
+//! `SliceKeypoints`: key points of the seam from the feature band (paper §3.3; METHOD.md §5).
+//!
+//! 0. **Samples.** The band itself, or — better, when connected — the points of a denser cloud
+//!    (`points`: the scan before voxelisation, or the voxelised cloud) within `band_radius` of a
+//!    band point. 1-mm voxels leave a 5° sector of a DN50 branch with ~7 band points on the
+//!    branch wall, too few for a line; raw points also avoid the voxel centroids' corner bias
+//!    (METHOD.md §11).
+//! 1. **Region of interest.** Only band points within `gate` of both cylinders' surfaces and on
+//!    the branch's side of the main axis are used: the band also lights up where the main pipe
+//!    lies on the table, at scan borders and on stray blobs, none of which is this seam. The
+//!    cylinders only select *where* to look; the key points come from the data.
+//! 2. **Sectors.** Around the branch axis the points are split into `sectors` regions of equal
+//!    angle (default 72, i.e. 5°), or of equal point count (`by_density`), each rotated about the
+//!    axis into its mid half-plane (see [`super::lines`]).
+//! 3. **Two lines.** RANSAC fits the line with most support, its inliers are removed, RANSAC
+//!    fits the second; both are refitted by least squares with an in-sector angle term, then
+//!    refined jointly (each point to the nearer line, `refine_rounds` times). A pair meeting at
+//!    under `min_line_angle` is rejected (a nearly parallel pair meets anywhere).
+//! 4. **Key point** Q = the lines' intersection: the midpoint of the shortest segment between
+//!    them (both lie in the sector's mid-plane, so the segment has zero length up to rounding).
+//! 5. **D_T loop** (§3.3): D = distance from Q to the nearest band point. While D > D_T the
+//!    sector is refitted without the worst fifth of each line's inliers, up to `max_refits`
+//!    times; a key point still beyond D_T is removed.
+//! 6. **Leave-one-out** along the loop ([`super::consistency`]): drops key points that lie off
+//!    the curve through their neighbours (tack welds, METHOD.md §11).
+//!
+//! Each key point carries the outward normals of the two cylinders at it (`normals_main`,
+//! `normals_branch`) for the torch frame (paper eqs. 9–10). Fewer than four surviving key
+//! points is an error that says what removed them.
+
+use std::f64::consts::TAU;
+use std::sync::Arc;
+
+use nalgebra::{Point3, Vector2, Vector3};
+use rayon::prelude::*;
+use seamflow_core::PointCloud;
+use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
+use seamflow_core::stage_params;
+use seamflow_core::value::{Metrics, PipeModel, Polyline, PortType, Value};
+
+use super::consistency::{LooSettings, leave_one_out};
+use super::lines::{Line2, RansacLine, SectorPoint, closest_midpoint, ransac_line};
+use crate::filters::SplitMix64;
+
+/// Everything [`slice_keypoints`] needs; lengths in mm, angles in radians.
+#[derive(Debug, Clone, PartialEq)]
+pub struct KeypointSettings {
+    pub sectors: usize,
+    pub by_density: bool,
+    pub gate: f64,
+    pub ransac: RansacLine,
+    pub seed: u64,
+    pub min_line_angle: f64,
+    /// Rounds of joint refinement of the two lines (0 = the greedy RANSAC pair as is).
+    pub refine_rounds: usize,
+    /// D_T; `None` = 2 × the band's median nearest-neighbour spacing.
+    pub d_t: Option<f64>,
+    pub max_refits: usize,
+    /// Key points with a larger standard error are dropped (mm); `None` keeps all.
+    pub max_sigma: Option<f64>,
+    /// With a dense cloud: its points within this distance of a band point are fitted (mm).
+    pub band_radius: f64,
+    /// `None` disables the leave-one-out check.
+    pub loo: Option<LooSettings>,
+}
+
+impl Default for KeypointSettings {
+    fn default() -> Self {
+        SliceKeypoints::default().settings()
+    }
+}
+
+/// Why sectors gave no key point, and what survived.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct KeypointStats {
+    pub sectors: usize,
+    /// Band points inside the region of interest.
+    pub band_used: usize,
+    /// Points the lines were fitted to (band points, or dense points near them).
+    pub points_used: usize,
+    /// Sectors with too few points for two lines.
+    pub sparse: usize,
+    /// Sectors where the second line could not be found.
+    pub one_line: usize,
+    /// Sectors whose lines met at under `min_line_angle`.
+    pub parallel: usize,
+    /// Key points removed by the D_T test.
+    pub beyond_d_t: usize,
+    /// Key points removed for a standard error above `max_sigma`.
+    pub uncertain: usize,
+    /// Key points removed by the leave-one-out check.
+    pub inconsistent: usize,
+    /// Refits made by the D_T loop.
+    pub refits: usize,
+    pub kept: usize,
+    /// D_T used (mm).
+    pub d_t: f64,
+}
+
+impl KeypointStats {
+    pub fn to_metrics(&self) -> Metrics {
+        let mut m = Metrics::default();
+        m.insert("sectors", self.sectors as f64, "");
+        m.insert("band_points_used", self.band_used as f64, "points");
+        m.insert("points_fitted", self.points_used as f64, "points");
+        m.insert("rejected_sparse", self.sparse as f64, "sectors");
+        m.insert("rejected_one_line", self.one_line as f64, "sectors");
+        m.insert("rejected_parallel", self.parallel as f64, "sectors");
+        m.insert("rejected_d_t", self.beyond_d_t as f64, "key points");
+        m.insert("rejected_uncertain", self.uncertain as f64, "key points");
+        m.insert(
+            "rejected_inconsistent",
+            self.inconsistent as f64,
+            "key points",
+        );
+        m.insert("refits", self.refits as f64, "");
+        m.insert("keypoints", self.kept as f64, "key points");
+        m.insert("d_t", self.d_t, "mm");
+        m
+    }
+}
+
+/// The key points and how they came about.
+#[derive(Debug, Clone)]
+pub struct Keypoints {
+    /// Closed polyline in order of angle around the branch axis, with cylinder normals.
+    pub polyline: Polyline,
+    /// Angle of each key point around the branch axis (radians, in [0, 2π)).
+    pub phis: Vec<f64>,
+    /// Distance from each key point to the nearest band point (mm).
+    pub band_distance: Vec<f64>,
+    /// Each key point's standard error from its two line fits (mm): residual scatter,
+    /// extrapolation to the corner, and 1/sin of the lines' angle.
+    pub sigma: Vec<f64>,
+    pub stats: KeypointStats,
+}
+
+/// Why no usable key points came out.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum KeypointError {
+    #[error("{0}")]
+    NoData(String),
+    #[error(
+        "only {kept} key point(s) survived of {sectors} sectors, but a cubic spline needs at \
+         least 4 ({sparse} sectors had too few band points, {one_line} gave only one line, \
+         {parallel} gave nearly parallel lines, {beyond_d_t} key points lay beyond D_T = \
+         {d_t:.2} mm of the band, {uncertain} were too uncertain, {inconsistent} disagreed with \
+         their neighbours): the feature \
+         band is missing most of the seam, or the branch axis is wrong"
+    )]
+    TooFew {
+        kept: usize,
+        sectors: usize,
+        sparse: usize,
+        one_line: usize,
+        parallel: usize,
+        beyond_d_t: usize,
+        uncertain: usize,
+        inconsistent: usize,
+        d_t: f64,
+    },
+}
+
+/// A frame on the branch axis: point `c`, axis `d` pointing from the main axis to the branch's
+/// free end, and `u`, `v` spanning the cross-section (u along the main axis where possible).
+#[derive(Debug, Clone, Copy)]
+struct AxisFrame {
+    c: Point3<f64>,
+    d: Vector3<f64>,
+    u: Vector3<f64>,
+    v: Vector3<f64>,
+}
+
+impl AxisFrame {
+    /// (ρ, t, φ) of `p`; φ in [0, 2π).
+    fn coords(&self, p: &Point3<f64>) -> (f64, f64, f64) {
+        let w = p - self.c;
+        let t = w.dot(&self.d);
+        let (x, y) = (w.dot(&self.u), w.dot(&self.v));
+        (x.hypot(y), t, y.atan2(x).rem_euclid(TAU))
+    }
+
+    fn point(&self, rho: f64, t: f64, phi: f64) -> Point3<f64> {
+        self.c + self.d * t + (self.u * phi.cos() + self.v * phi.sin()) * rho
+    }
+}
+
+/// The frame for `pipes`, with `c` the branch-axis point nearest the main axis.
+fn axis_frame(pipes: &PipeModel) -> Result<AxisFrame, KeypointError> {
+    let d = pipes.branch.axis.into_inner();
+    let a = pipes.main.axis.into_inner();
+    let finite = |v: &Vector3<f64>| v.iter().all(|x| x.is_finite());
+    if !finite(&d) || !finite(&a) || !finite(&pipes.branch.point.coords) {
+        return Err(KeypointError::NoData(
+            "the pipe model has a non-finite axis".into(),
+        ));
+    }
+    let along = a - d * a.dot(&d);
+    if along.norm() < 1e-6 {
+        return Err(KeypointError::NoData(
+            "the branch axis is parallel to the main axis: there is no saddle seam".into(),
+        ));
+    }
+    let u = along.normalize();
+    // nearest point of the branch axis to the main axis
+    let w0 = pipes.branch.point - pipes.main.point;
+    let (b, dd, e) = (d.dot(&a), d.dot(&w0), a.dot(&w0));
+    let s = (b * e - dd) / (1.0 - b * b);
+    let c = pipes.branch.point + d * s;
+    Ok(AxisFrame {
+        c,
+        d,
+        u,
+        v: d.cross(&u),
+    })
+}
+
+/// One sector's data and result.
+#[derive(Debug, Clone, Default)]
+struct Sector {
+    phi_mid: f64,
+    pts: Vec<SectorPoint>,
+}
+
+enum SectorOutcome {
+    Sparse,
+    OneLine,
+    Parallel,
+    Point {
+        q: Point3<f64>,
+        lines: [Vec<usize>; 2],
+        fit: [Line2; 2],
+        /// Standard error of q from the two fits (mm).
+        sigma: f64,
+    },
+}
+
+/// Key points of the seam from the feature band `band` around the branch of `pipes`. With
+/// `dense`, the lines are fitted to the points of `dense` within `band_radius` of a band point
+/// (the band says where the seam is, the denser cloud supplies the samples); otherwise to the
+/// band points themselves.
+pub fn slice_keypoints(
+    band: &PointCloud,
+    dense: Option<&PointCloud>,
+    pipes: &PipeModel,
+    s: &KeypointSettings,
+) -> Result<Keypoints, KeypointError> {
+    let frame0 = axis_frame(pipes)?;
+    let inside = |p: &Point3<f64>| {
+        p.iter().all(|v| v.is_finite())
+            && pipes.main.signed_distance(p).abs() <= s.gate
+            && pipes.branch.signed_distance(p).abs() <= s.gate
+    };
+    let band_roi: Vec<(f64, f64, f64)> = band
+        .points()
+        .par_iter()
+        .filter_map(|p| {
+            let p = p.cast::<f64>();
+            inside(&p).then(|| frame0.coords(&p))
+        })
+        .collect();
+    // orient d towards the branch: the seam ring is on the side where most gated points lie
+    let mut ts: Vec<f64> = band_roi.iter().map(|r| r.1).collect();
+    let flip = median(&mut ts).is_some_and(|m| m < 0.0);
+    let frame = if flip {
+        AxisFrame {
+            d: -frame0.d,
+            v: -frame0.v,
+            ..frame0
+        }
+    } else {
+        frame0
+    };
+    let band_used = band_roi
+        .iter()
+        .filter(|r| (if flip { -r.1 } else { r.1 }) > 0.0)
+        .count();
+    if band_used < 4 {
+        return Err(KeypointError::NoData(format!(
+            "only {band_used} of {} band points lie within {} mm of both cylinders on the branch \
+             side (is the band from this part, and the pipe model right?)",
+            band.len(),
+            s.gate
+        )));
+    }
+    let tree = band.kdtree();
+    let source = dense.unwrap_or(band);
+    let near_band = |p: &Point3<f64>| dense.is_none() || band_distance(&tree, p) <= s.band_radius;
+    let roi: Vec<(f64, f64, f64)> = source
+        .points()
+        .par_iter()
+        .filter_map(|p| {
+            let p = p.cast::<f64>();
+            if !inside(&p) {
+                return None;
+            }
+            let c = frame.coords(&p);
+            (c.1 > 0.0 && near_band(&p)).then_some(c)
+        })
+        .collect();
+    if roi.len() < 4 {
+        return Err(KeypointError::NoData(format!(
+            "only {} points lie within {} mm of the band near the joint",
+            roi.len(),
+            s.band_radius
+        )));
+    }
+    let sectors = split_sectors(&roi, s.sectors, s.by_density);
+    let d_t = s.d_t.unwrap_or_else(|| 2.0 * median_spacing(band));
+    let mut stats = KeypointStats {
+        sectors: sectors.len(),
+        band_used,
+        points_used: roi.len(),
+        d_t,
+        ..Default::default()
+    };
+
+    let outcomes: Vec<(f64, SectorOutcome, usize, Option<f64>)> = sectors
+        .par_iter()
+        .enumerate()
+        .map(|(k, sec)| {
+            let mut rng = SplitMix64(sector_seed(s.seed, k));
+            let mut out = fit_sector(&sec.pts, s, &mut rng, &frame, sec.phi_mid);
+            let mut refits = 0;
+            let mut dist = None;
+            while let SectorOutcome::Point { q, lines, fit, .. } = &out {
+                let dq = band_distance(&tree, q);
+                dist = Some(dq);
+                if dq <= d_t || refits >= s.max_refits {
+                    break;
+                }
+                refits += 1;
+                out = refit_trimmed(&sec.pts, lines, fit, s, &frame, sec.phi_mid);
+            }
+            (sec.phi_mid, out, refits, dist)
+        })
+        .collect();
+
+    let mut phis = Vec::new();
+    let mut points = Vec::new();
+    let mut dists = Vec::new();
+    let mut sigmas = Vec::new();
+    for (phi, out, refits, dist) in outcomes {
+        stats.refits += refits;
+        match out {
+            SectorOutcome::Sparse => stats.sparse += 1,
+            SectorOutcome::OneLine => stats.one_line += 1,
+            SectorOutcome::Parallel => stats.parallel += 1,
+            SectorOutcome::Point { q, sigma, .. } => match dist {
+                Some(d) if d > d_t => stats.beyond_d_t += 1,
+                Some(_) if s.max_sigma.is_some_and(|m| sigma > m) => stats.uncertain += 1,
+                Some(d) => {
+                    phis.push(phi);
+                    points.push(q);
+                    dists.push(d);
+                    sigmas.push(sigma);
+                }
+                None => stats.beyond_d_t += 1,
+            },
+        }
+    }
+    if let Some(loo) = &s.loo {
+        let r = leave_one_out(&phis, &points, loo);
+        let keep = |v: Vec<f64>| -> Vec<f64> {
+            v.into_iter()
+                .zip(&r.kept)
+                .filter_map(|(x, &k)| k.then_some(x))
+                .collect()
+        };
+        stats.inconsistent = r.kept.iter().filter(|&&k| !k).count();
+        points = points
+            .into_iter()
+            .zip(&r.kept)
+            .filter_map(|(x, &k)| k.then_some(x))
+            .collect();
+        phis = keep(phis);
+        dists = keep(dists);
+        sigmas = keep(sigmas);
+    }
+    stats.kept = points.len();
+    if points.len() < 4 {
+        return Err(KeypointError::TooFew {
+            kept: stats.kept,
+            sectors: stats.sectors,
+            sparse: stats.sparse,
+            one_line: stats.one_line,
+            parallel: stats.parallel,
+            beyond_d_t: stats.beyond_d_t,
+            uncertain: stats.uncertain,
+            inconsistent: stats.inconsistent,
+            d_t,
+        });
+    }
+    let normals_main = points.iter().map(|q| pipes.main.normal_at(q)).collect();
+    let normals_branch = points.iter().map(|q| pipes.branch.normal_at(q)).collect();
+    Ok(Keypoints {
+        polyline: Polyline {
+            points,
+            closed: true,
+            normals_main: Some(normals_main),
+            normals_branch: Some(normals_branch),
+        },
+        phis,
+        band_distance: dists,
+        sigma: sigmas,
+        stats,
+    })
+}
+
+/// Split (ρ, t, φ) points into sectors (sorted by angle), each with its mid angle and its
+/// points in mid-plane coordinates.
+fn split_sectors(roi: &[(f64, f64, f64)], n: usize, by_density: bool) -> Vec<Sector> {
+    let n = n.max(1);
+    let mut out: Vec<Sector> = Vec::with_capacity(n);
+    if !by_density {
+        let width = TAU / n as f64;
+        out = (0..n)
+            .map(|k| Sector {
+                phi_mid: (k as f64 + 0.5) * width,
+                pts: Vec::new(),
+            })
+            .collect();
+        for &(rho, t, phi) in roi {
+            let k = ((phi / width) as usize).min(n - 1);
+            let psi = phi - out[k].phi_mid;
+            out[k].pts.push(SectorPoint {
+                x: Vector2::new(rho, t),
+                psi,
+            });
+        }
+        return out;
+    }
+    // equal counts: sort by angle, start after the widest angular gap so no sector wraps
+    let mut sorted: Vec<(f64, f64, f64)> = roi.to_vec();
+    sorted.sort_by(|a, b| a.2.total_cmp(&b.2));
+    let m = sorted.len();
+    let start = (0..m)
+        .max_by(|&i, &j| {
+            let gap = |k: usize| (sorted[(k + 1) % m].2 - sorted[k].2).rem_euclid(TAU);
+            gap(i).total_cmp(&gap(j))
+        })
+        .map_or(0, |i| (i + 1) % m);
+    let base = sorted[start].2;
+    let unwrapped: Vec<(f64, f64, f64)> = (0..m)
+        .map(|k| {
+            let (rho, t, phi) = sorted[(start + k) % m];
+            (rho, t, base + (phi - base).rem_euclid(TAU))
+        })
+        .collect();
+    let n = n.min(m);
+    for k in 0..n {
+        let chunk = &unwrapped[k * m / n..(k + 1) * m / n];
+        let (Some(first), Some(last)) = (chunk.first(), chunk.last()) else {
+            continue;
+        };
+        let mid = 0.5 * (first.2 + last.2);
+        out.push(Sector {
+            phi_mid: mid.rem_euclid(TAU),
+            pts: chunk
+                .iter()
+                .map(|&(rho, t, phi)| SectorPoint {
+                    x: Vector2::new(rho, t),
+                    psi: phi - mid,
+                })
+                .collect(),
+        });
+    }
+    out.sort_by(|a, b| a.phi_mid.total_cmp(&b.phi_mid));
+    out
+}
+
+/// Two RANSAC lines in one sector, jointly refined, and their intersection.
+fn fit_sector(
+    pts: &[SectorPoint],
+    s: &KeypointSettings,
+    rng: &mut SplitMix64,
+    frame: &AxisFrame,
+    phi_mid: f64,
+) -> SectorOutcome {
+    if pts.len() < 2 * s.ransac.min_inliers.max(2) {
+        return SectorOutcome::Sparse;
+    }
+    let Some(a) = ransac_line(pts, &s.ransac, rng) else {
+        return SectorOutcome::OneLine;
+    };
+    let mut taken = vec![false; pts.len()];
+    for &i in &a.inliers {
+        taken[i] = true;
+    }
+    let rest_idx: Vec<usize> = (0..pts.len()).filter(|&i| !taken[i]).collect();
+    let rest: Vec<SectorPoint> = rest_idx.iter().map(|&i| pts[i]).collect();
+    let Some(b) = ransac_line(&rest, &s.ransac, rng) else {
+        return SectorOutcome::OneLine;
+    };
+    let b_inliers: Vec<usize> = b.inliers.iter().map(|&i| rest_idx[i]).collect();
+    let (la, lb, lines) = match refine_pair(pts, a.line, b.line, s) {
+        Some(r) => r,
+        None => (a.line, b.line, [a.inliers, b_inliers]),
+    };
+    finish(pts, la, lb, lines, s, frame, phi_mid)
+}
+
+/// Joint refinement of the two lines: every point goes to the line it is nearer to (if
+/// within the inlier distance), both lines are refitted, `refine_rounds` times. The greedy
+/// "fit one, remove its inliers, fit the second" lets the first line keep the other
+/// surface's points near the corner, which tilts it; at a shallow dihedral (r → R flanks)
+/// that moved key points by up to 1 mm before this step. `None` if a line loses its support.
+fn refine_pair(
+    pts: &[SectorPoint],
+    mut la: Line2,
+    mut lb: Line2,
+    s: &KeypointSettings,
+) -> Option<(Line2, Line2, [Vec<usize>; 2])> {
+    let thr = s.ransac.threshold;
+    let need = s.ransac.min_inliers.max(2);
+    let mut sets: [Vec<usize>; 2] = [Vec::new(), Vec::new()];
+    for _ in 0..s.refine_rounds {
+        sets = [Vec::new(), Vec::new()];
+        for (i, p) in pts.iter().enumerate() {
+            let (ra, rb) = (la.residual(p).abs(), lb.residual(p).abs());
+            if ra <= thr && ra <= rb {
+                sets[0].push(i);
+            } else if rb <= thr && rb < ra {
+                sets[1].push(i);
+            }
+        }
+        if sets[0].len() < need || sets[1].len() < need {
+            return None;
+        }
+        let fit = |set: &[usize], l: &Line2| {
+            let sel: Vec<SectorPoint> = set.iter().map(|&i| pts[i]).collect();
+            Line2::fit(&sel, true, &l.d)
+        };
+        la = fit(&sets[0], &la)?;
+        lb = fit(&sets[1], &lb)?;
+    }
+    if s.refine_rounds == 0 {
+        return None;
+    }
+    Some((la, lb, sets))
+}
+
+/// The key point of two fitted lines (angle check, intersection in 3-D).
+fn finish(
+    pts: &[SectorPoint],
+    la: Line2,
+    lb: Line2,
+    lines: [Vec<usize>; 2],
+    s: &KeypointSettings,
+    frame: &AxisFrame,
+    phi_mid: f64,
+) -> SectorOutcome {
+    if la.angle_to(&lb) < s.min_line_angle {
+        return SectorOutcome::Parallel;
+    }
+    let Some(q2) = la.intersect(&lb) else {
+        return SectorOutcome::Parallel;
+    };
+    let sel = |set: &[usize]| -> Vec<SectorPoint> { set.iter().map(|&i| pts[i]).collect() };
+    let sin = la.angle_to(&lb).sin();
+    let sigma = la
+        .offset_sigma(&sel(&lines[0]), &q2)
+        .hypot(lb.offset_sigma(&sel(&lines[1]), &q2))
+        / sin;
+    let to3 = |c: &Vector2<f64>| frame.point(c.x, c.y, phi_mid);
+    let radial = frame.u * phi_mid.cos() + frame.v * phi_mid.sin();
+    let dir3 = |d: &Vector2<f64>| radial * d.x + frame.d * d.y;
+    match closest_midpoint(&to3(&la.c), &dir3(&la.d), &to3(&lb.c), &dir3(&lb.d)) {
+        Some((q, _gap)) if q.iter().all(|v| v.is_finite()) => SectorOutcome::Point {
+            q,
+            lines,
+            fit: [la, lb],
+            sigma,
+        },
+        _ => SectorOutcome::Parallel,
+    }
+}
+
+/// The D_T loop's refit: drop the worst fifth of each line's inliers and refit by least squares.
+fn refit_trimmed(
+    pts: &[SectorPoint],
+    lines: &[Vec<usize>; 2],
+    fit: &[Line2; 2],
+    s: &KeypointSettings,
+    frame: &AxisFrame,
+    phi_mid: f64,
+) -> SectorOutcome {
+    let mut kept: [Vec<usize>; 2] = [Vec::new(), Vec::new()];
+    let mut refit = [fit[0], fit[1]];
+    for side in 0..2 {
+        let mut idx = lines[side].clone();
+        idx.sort_by(|&i, &j| {
+            fit[side]
+                .residual(&pts[i])
+                .abs()
+                .total_cmp(&fit[side].residual(&pts[j]).abs())
+        });
+        let keep = idx.len() - idx.len() / 5;
+        idx.truncate(keep);
+        if idx.len() < s.ransac.min_inliers.max(2) {
+            return SectorOutcome::OneLine;
+        }
+        let sel: Vec<SectorPoint> = idx.iter().map(|&i| pts[i]).collect();
+        let Some(l) = Line2::fit(&sel, true, &fit[side].d) else {
+            return SectorOutcome::OneLine;
+        };
+        refit[side] = l;
+        kept[side] = idx;
+    }
+    finish(pts, refit[0], refit[1], kept, s, frame, phi_mid)
+}
+
+fn band_distance(tree: &seamflow_core::spatial::KdIndex, q: &Point3<f64>) -> f64 {
+    tree.nearest(&q.cast::<f32>())
+        .map_or(f64::INFINITY, |(_, d)| f64::from(d))
+}
+
+/// Median distance from a point of `cloud` to its nearest other point (sampled, ≤ 2000).
+pub fn median_spacing(cloud: &PointCloud) -> f64 {
+    let tree = cloud.kdtree();
+    let step = cloud.len().div_ceil(2000).max(1);
+    let mut buf = Vec::with_capacity(2);
+    let mut d: Vec<f64> = cloud
+        .points()
+        .iter()
+        .step_by(step)
+        .filter_map(|p| {
+            tree.knn(p, 2, &mut buf);
+            buf.get(1).map(|&(_, d2)| f64::from(d2).sqrt())
+        })
+        .collect();
+    median(&mut d).unwrap_or(0.0)
+}
+
+fn median(v: &mut [f64]) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    let mid = v.len() / 2;
+    let (_, m, _) = v.select_nth_unstable_by(mid, f64::total_cmp);
+    Some(*m)
+}
+
+fn sector_seed(seed: u64, k: usize) -> u64 {
+    let mut g = SplitMix64(seed ^ (k as u64).wrapping_mul(0xA076_1D64_78BD_642F));
+    g.next_u64()
+}
+
+stage_params! {
+    /// Seam key points from the feature band (Fang et al. 2024 §3.3): sectors around the
+    /// branch axis, two RANSAC lines per sector, their intersection, the D_T outlier loop, and
+    /// a leave-one-out check along the loop against tack welds. Outputs a closed polyline with
+    /// the cylinders' outward normals (main n1, branch n2) at each key point.
+    pub struct SliceKeypoints {
+        /// Number of sectors around the branch axis (72 = 5° each).
+        sectors: usize = 72, unit "",
+        /// Sectors of equal point count instead of equal angle.
+        by_density: bool = false, unit "",
+        /// Only band points within this distance of both cylinder surfaces are used.
+        gate: f64 = 6.0, unit "mm",
+        /// RANSAC inlier distance of a line (in the sector's mid-plane).
+        line_threshold: f64 = 0.35, unit "mm",
+        /// RANSAC hypotheses per line.
+        ransac_iterations: usize = 200, unit "",
+        /// Fewest inliers a line needs.
+        min_inliers: usize = 6, unit "",
+        /// Seed of the RANSAC samples (each sector draws from its own stream).
+        seed: u64 = 0, unit "",
+        /// Line pairs meeting at a smaller angle are rejected (ill-defined intersection).
+        min_line_angle: f64 = 15.0, unit "deg",
+        /// Rounds of joint refinement after the greedy pair: each point goes to the nearer
+        /// line, both are refitted (0 = off).
+        refine_rounds: usize = 3, unit "",
+        /// D_T of §3.3: a key point farther than this from every band point is refitted, then
+        /// dropped; 0 = auto, twice the band's median point spacing.
+        d_t: f64 = 0.0, unit "mm",
+        /// Refits (each without the worst fifth of the inliers) before a key point beyond D_T
+        /// is dropped.
+        max_refits: usize = 2, unit "",
+        /// Key points whose standard error (from the two line fits) exceeds this are dropped;
+        /// 0 keeps all. Shallow dihedrals (r → R flanks) amplify the fits' noise by 1/sin.
+        max_sigma: f64 = 0.0, unit "mm",
+        /// With `points` connected: its points within this distance of a band point are the
+        /// ones fitted.
+        band_radius: f64 = 3.0, unit "mm",
+        /// Leave-one-out check: largest distance of a key point from the curve through its
+        /// neighbours; 0 disables the check.
+        loo_tolerance: f64 = 0.3, unit "mm",
+        /// Leave-one-out check: neighbours used on each side.
+        loo_neighbors: usize = 3, unit "",
+        /// Leave-one-out check: neighbours farther than this around the axis are not used.
+        loo_span: f64 = 30.0, unit "deg",
+    }
+}
+
+impl SliceKeypoints {
+    /// The library settings these parameters describe (call after `validate`).
+    pub fn settings(&self) -> KeypointSettings {
+        KeypointSettings {
+            sectors: self.sectors,
+            by_density: self.by_density,
+            gate: self.gate,
+            ransac: RansacLine {
+                threshold: self.line_threshold,
+                iterations: self.ransac_iterations,
+                min_inliers: self.min_inliers,
+            },
+            seed: self.seed,
+            min_line_angle: self.min_line_angle.to_radians(),
+            refine_rounds: self.refine_rounds,
+            d_t: (self.d_t > 0.0).then_some(self.d_t),
+            max_refits: self.max_refits,
+            max_sigma: (self.max_sigma > 0.0).then_some(self.max_sigma),
+            band_radius: self.band_radius,
+            loo: (self.loo_tolerance > 0.0).then_some(LooSettings {
+                neighbors: self.loo_neighbors,
+                tolerance: self.loo_tolerance,
+                span: self.loo_span.to_radians(),
+            }),
+        }
+    }
+}
+
+fn positive(name: &str, v: f64, unit: &str) -> Result<(), String> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(format!("`{name}` must be > 0 {unit}, got {v}"))
+    }
+}
+
+#[typetag::deserialize]
+impl Stage for SliceKeypoints {
+    fn inputs(&self) -> Vec<PortSpec> {
+        vec![
+            PortSpec::cloud("band", "the seam feature band PW (e.g. BetaDetector.band)"),
+            PortSpec::new(
+                "pipes",
+                PortType::Cylinders,
+                "main and branch cylinders: the branch axis and the normals n1, n2",
+            ),
+            PortSpec::cloud(
+                "points",
+                "optional denser cloud (e.g. before voxelisation) whose points near the band \
+                 are fitted instead of the band's own (METHOD.md §11: raw points, no corner bias)",
+            )
+            .optional(),
+        ]
+    }
+    fn outputs(&self) -> Vec<PortSpec> {
+        vec![
+            PortSpec::new(
+                "keypoints",
+                PortType::Polyline,
+                "closed loop of key points with normals_main / normals_branch",
+            ),
+            PortSpec::new(
+                "metrics",
+                PortType::Metrics,
+                "sectors, key points kept, rejections by rule, D_T",
+            ),
+        ]
+    }
+    fn validate(&self) -> Result<(), String> {
+        if !(4..=3600).contains(&self.sectors) {
+            return Err(format!(
+                "`sectors` must be in 4..=3600, got {}",
+                self.sectors
+            ));
+        }
+        positive("gate", self.gate, "mm")?;
+        positive("line_threshold", self.line_threshold, "mm")?;
+        positive("band_radius", self.band_radius, "mm")?;
+        if self.ransac_iterations == 0 {
+            return Err("`ransac_iterations` must be at least 1".into());
+        }
+        if self.min_inliers < 2 {
+            return Err(format!(
+                "`min_inliers` must be at least 2 (a line needs two points), got {}",
+                self.min_inliers
+            ));
+        }
+        if !(self.min_line_angle >= 0.0 && self.min_line_angle < 90.0) {
+            return Err(format!(
+                "`min_line_angle` must be in [0, 90) deg, got {}",
+                self.min_line_angle
+            ));
+        }
+        if !(self.max_sigma.is_finite() && self.max_sigma >= 0.0) {
+            return Err(format!(
+                "`max_sigma` must be ≥ 0 mm (0 = off), got {}",
+                self.max_sigma
+            ));
+        }
+        if !(self.d_t.is_finite() && self.d_t >= 0.0) {
+            return Err(format!("`d_t` must be ≥ 0 mm (0 = auto), got {}", self.d_t));
+        }
+        if !(self.loo_tolerance.is_finite() && self.loo_tolerance >= 0.0) {
+            return Err(format!(
+                "`loo_tolerance` must be ≥ 0 mm (0 = off), got {}",
+                self.loo_tolerance
+            ));
+        }
+        if self.loo_tolerance > 0.0 {
+            if self.loo_neighbors == 0 {
+                return Err("`loo_neighbors` must be at least 1".into());
+            }
+            if !(self.loo_span > 0.0 && self.loo_span <= 180.0) {
+                return Err(format!(
+                    "`loo_span` must be in (0, 180] deg, got {}",
+                    self.loo_span
+                ));
+            }
+        }
+        Ok(())
+    }
+    fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
+        let band = inputs.nonempty_cloud("band")?;
+        let pipes = inputs.cylinders("pipes")?;
+        let (band, dropped) = band.drop_non_finite();
+        if dropped > 0 {
+            ctx.count("non_finite_dropped", dropped as u64);
+            ctx.warn(format!("band: dropped {dropped} non-finite points"));
+        }
+        let dense = match inputs.cloud_opt("points")? {
+            Some(c) => Some(c.drop_non_finite().0),
+            None => None,
+        };
+        let kp = slice_keypoints(&band, dense.as_ref(), pipes, &self.settings())
+            .map_err(|e| StageError::failed(e.to_string()))?;
+        let mut m = kp.stats.to_metrics();
+        let mut sig = kp.sigma.clone();
+        if let Some(med) = median(&mut sig) {
+            m.insert("sigma_median", med, "mm");
+            m.insert("sigma_max", sig.iter().copied().fold(0.0, f64::max), "mm");
+        }
+        for (k, v) in &m.values {
+            ctx.metric(k, v.value, &v.unit);
+        }
+        let lost = kp.stats.sectors - kp.stats.kept;
+        if lost * 4 > kp.stats.sectors {
+            ctx.warn(format!(
+                "{lost} of {} sectors gave no key point; the spline bridges the gaps",
+                kp.stats.sectors
+            ));
+        }
+        Ok(Outputs::new()
+            .with("keypoints", Value::Polyline(Arc::new(kp.polyline)))
+            .with("metrics", Value::Metrics(Arc::new(m))))
+    }
+}
