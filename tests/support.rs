@@ -21,3 +21,52 @@ pub fn plan_file(path: &Path, vars: &[(&str, &str)]) -> Result<Plan, GraphError>
     g.apply(&o)?;
     Plan::build(&g, &Registry::builtin())
 }
+
+/// One synthetic case on disk: `scan.ply`, `truth.csv`, `meta.json`.
+pub struct DiskCase {
+    pub name: String,
+    pub dir: PathBuf,
+    pub files: seamflow_plugins::synth::write::CaseFiles,
+}
+
+/// Generate `cfg` and write it under `root/name`.
+pub fn write_synth_case(
+    root: &Path,
+    name: &str,
+    cfg: &seamflow_plugins::synth::SynthConfig,
+) -> DiskCase {
+    use seamflow_core::io::{WriteFormat, encode};
+    let case = seamflow_plugins::synth::generate(cfg).unwrap_or_else(|e| panic!("{name}: {e}"));
+    let dir = root.join(name);
+    let files = seamflow_plugins::synth::write_case(&dir, &case, |p, c| {
+        std::fs::write(p, encode(c, WriteFormat::Ply)).map_err(|e| e.to_string())
+    })
+    .unwrap_or_else(|e| panic!("{name}: {e}"));
+    DiskCase {
+        name: name.to_string(),
+        dir,
+        files,
+    }
+}
+
+/// Plan `graph` (a file in `graphs/`) with `$input = scan` and run it into `out`.
+pub fn run_graph_file(
+    graph: &str,
+    scan: &Path,
+    out: &Path,
+) -> Result<seamflow_core::run::RunResult, String> {
+    let plan = plan_file(
+        &graphs_dir().join(graph),
+        &[("input", scan.to_str().expect("utf-8 path"))],
+    )
+    .map_err(|e| e.to_string())?;
+    seamflow_core::run::execute(
+        &plan,
+        &seamflow_core::run::RunOptions {
+            out_dir: Some(out.to_path_buf()),
+            keep_outputs: false,
+            graph_file: Some(graphs_dir().join(graph)),
+        },
+    )
+    .map_err(|e| e.to_string())
+}

@@ -1,11 +1,12 @@
-//! `seamflow demo`: synthesise a tee, run the embedded default graph on it, print the
-//! per-stage times (and, once the pipeline produces a seam, the Table-1 metrics).
+//! `seamflow demo`: synthesise a tee, run the embedded default graph (`graphs/saddle.ron` plus
+//! an evaluation node) on it, print the per-stage times and the Table-1 metrics.
 
 use std::path::{Path, PathBuf};
 
 use seamflow_core::graph::{LoadedGraph, Overrides, Plan};
 use seamflow_core::registry::Registry;
 use seamflow_core::run::{RunOptions, execute};
+use seamflow_plugins::eval::{self, EvalOptions};
 use seamflow_plugins::synth::{self, SynthConfig};
 
 use crate::{Failure, render};
@@ -13,10 +14,7 @@ use crate::{Failure, render};
 /// The graphs compiled into the binary, so the demo needs no files.
 const EMBEDDED: &[(&str, &str)] = &[
     ("demo.ron", include_str!("../../graphs/demo.ron")),
-    (
-        "preprocess.ron",
-        include_str!("../../graphs/preprocess.ron"),
-    ),
+    ("saddle.ron", include_str!("../../graphs/saddle.ron")),
 ];
 
 fn embedded(path: &Path) -> std::io::Result<String> {
@@ -77,6 +75,12 @@ pub fn demo(out: Option<PathBuf>, seed: u64) -> Result<(), Failure> {
     )
     .map_err(Failure::run)?;
     print!("{}", render::run_summary(&r.report));
+    // the seam as written to seam.csv, read back: what a user would evaluate
+    let seam = run_dir.join("seam.csv");
+    let table =
+        eval::eval_files(&files.truth, &seam, &EvalOptions::default()).map_err(Failure::run)?;
+    println!();
+    print!("{}", table.table1());
     println!("outputs and report.json written to {}", run_dir.display());
     Ok(())
 }

@@ -17,10 +17,12 @@ pub fn registry_with(plugins: &[PathBuf]) -> Result<Registry, Failure> {
     Ok(reg)
 }
 
-fn load_plugin(_path: &Path, _reg: &mut Registry) -> Result<(), Failure> {
-    Err(Failure::usage(
-        "plugins are not supported by this build yet",
-    ))
+/// Load one shared library's stages (a usage error naming the library when it is missing,
+/// not a plugin, or built for another ABI / core version).
+fn load_plugin(path: &Path, reg: &mut Registry) -> Result<(), Failure> {
+    let info = seamflow_core::plugin::load_plugin(path, reg).map_err(Failure::usage)?;
+    tracing::debug!(plugin = %path.display(), ?info, "plugin loaded");
+    Ok(())
 }
 
 /// Load a graph with its overrides and plugins, and plan it.

@@ -56,6 +56,11 @@ stage_params! {
         normal_hint: Vec<f64> = Vec::new(), unit "",
         /// Largest angle between a hypothesis' normal and `normal_hint` (either sign).
         max_angle_deg: f64 = 10.0, unit "deg",
+        /// Flatness test (0: off): if the refitted plane's inlier RMSE exceeds this, the best
+        /// "plane" is a curved strip (of a pipe, when there is no table) — "remove" then removes
+        /// nothing, with a warning; "keep" fails. Points scattered uniformly through the
+        /// ±`distance` band have RMSE = distance/√3; a real plane's is about its noise.
+        max_rmse: f64 = 0.0, unit "mm",
     }
 }
 
@@ -178,12 +183,32 @@ impl Stage for RansacPlane {
         ]
     }
     fn validate(&self) -> Result<(), String> {
+        if !(self.max_rmse.is_finite() && self.max_rmse >= 0.0) {
+            return Err(format!(
+                "`max_rmse` must be ≥ 0 mm (0: no flatness test), got {}",
+                self.max_rmse
+            ));
+        }
         self.params().map(|_| ()).map_err(|e| e.to_string())
     }
     fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
         let params = self.params()?;
         let cloud = finite_input(inputs, "cloud", ctx)?;
-        let fit = ransac_plane(&cloud, &params)?;
+        let mut fit = ransac_plane(&cloud, &params)?;
+        if self.max_rmse > 0.0 && fit.rmse > self.max_rmse {
+            let msg = format!(
+                "the best plane ({} inliers) has an RMSE of {:.3} mm > max_rmse {} mm: not flat, \
+                 so not a plane (a strip of a curved surface?)",
+                fit.inliers.len(),
+                fit.rmse,
+                self.max_rmse
+            );
+            if self.mode == "keep" {
+                return Err(StageError::failed(msg));
+            }
+            ctx.warn(format!("{msg}; nothing removed"));
+            fit.inliers.clear();
+        }
         let mut on = vec![false; cloud.len()];
         for &i in &fit.inliers {
             on[i as usize] = true;
@@ -648,6 +673,64 @@ mod tests {
         )
         .unwrap();
         assert_eq!(out_cloud(&out, "cloud").len(), table.len());
+    }
+
+    #[test]
+    fn flatness_test_keeps_a_lone_cylinder_and_passes_a_real_table() {
+        // No table: the best "plane" through a bare cylinder (r = 30) is a strip of it, with
+        // inliers spread through the band (RMSE near distance/√3 = 0.58 mm).
+        let c = table_and_cylinder();
+        let label = c.scalar("label").unwrap().to_vec();
+        let pipe: Vec<u32> = (0..c.len() as u32)
+            .filter(|&i| label[i as usize] == 1.0)
+            .collect();
+        let pipe = c.select(&pipe);
+        let (out, ctx) = run_stage(
+            "RansacPlane",
+            json!({"distance": 1.0, "seed": 3, "max_rmse": 0.3}),
+            pipe.clone(),
+        )
+        .unwrap();
+        assert_eq!(out_cloud(&out, "cloud").len(), pipe.len());
+        assert!(out_cloud(&out, "removed").is_empty());
+        assert!(ctx.log().metrics.get("plane_rmse").unwrap() > 0.3);
+        assert!(
+            ctx.log().warnings.iter().any(|w| w.contains("not flat")),
+            "{:?}",
+            ctx.log().warnings
+        );
+        // without the test the strip goes
+        let (out, _) = run_stage(
+            "RansacPlane",
+            json!({"distance": 1.0, "seed": 3}),
+            pipe.clone(),
+        )
+        .unwrap();
+        assert!(!out_cloud(&out, "removed").is_empty());
+        // "keep" refuses to call the strip a plane
+        let e = run_stage(
+            "RansacPlane",
+            json!({"distance": 1.0, "seed": 3, "max_rmse": 0.3, "mode": "keep"}),
+            pipe,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("not flat"), "{e}");
+        // the real table (σ = 0.05 mm) passes the same test and is removed
+        let (out, _) = run_stage(
+            "RansacPlane",
+            json!({"distance": 1.0, "seed": 3, "max_rmse": 0.3}),
+            c.clone(),
+        )
+        .unwrap();
+        assert!(
+            out_cloud(&out, "cloud")
+                .scalar("label")
+                .unwrap()
+                .iter()
+                .all(|&l| l == 1.0)
+        );
+        assert!(run_stage("RansacPlane", json!({"max_rmse": -1.0}), c).is_err());
     }
 
     #[test]

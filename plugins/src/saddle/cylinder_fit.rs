@@ -645,11 +645,7 @@ pub fn fit_pipes(cloud: &PointCloud, opts: &FitOptions) -> Result<PipeFit, FitEr
         windows: second_windows,
         avoid_axis: Some(f1.cyl.a),
     };
-    let main_count = || {
-        final_inliers(&data, &valid, &f1.cyl, f1.gate, &f1.cyl)
-            .0
-            .len()
-    };
+    let main_count = || count_inliers(&data, &valid, &f1.cyl, f1.gate);
     let only_one = |remaining: usize| FitError::OnlyOnePipe {
         radius: f1.cyl.r,
         inliers: main_count(),
@@ -1005,7 +1001,10 @@ mod tests {
             p.y.hypot(p.z) < 30.5
         });
         let e = fit_pipes(&lone, &FitOptions::default()).unwrap_err();
-        assert!(matches!(e, FitError::OnlyOnePipe { .. }), "{e}");
+        assert!(
+            matches!(e, FitError::OnlyOnePipe { inliers, .. } if inliers > 1000),
+            "{e}"
+        );
         assert!(e.to_string().contains("is the branch visible?"), "{e}");
         // a noisy plane
         let mut rng = SplitMix64::new(5);

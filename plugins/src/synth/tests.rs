@@ -922,6 +922,8 @@ fn case_files_are_written_and_read_back() {
     assert_eq!(scan.lines().count(), case.scan.len());
     let truth = std::fs::read_to_string(&files.truth).unwrap();
     let mut lines = truth.lines();
+    assert!(case.truth.closed);
+    assert_eq!(lines.next(), Some("# closed: true"));
     assert_eq!(lines.next(), Some("x,y,z,n1x,n1y,n1z,n2x,n2y,n2z"));
     let rows: Vec<Vec<f64>> = lines
         .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())

@@ -56,7 +56,8 @@ fn atomic(
 
 /// The truth curve as CSV (mm): header `x,y,z`, plus `n1x,n1y,n1z,n2x,n2y,n2z` (main and
 /// branch outward normals) when the polyline has both. Values are written with round-trip
-/// precision. A closed curve is written without repeating its first point.
+/// precision. A closed curve is written without repeating its first point, after a
+/// `# closed: true` line so that readers (`seamflow eval`) take it as a loop.
 pub fn write_truth_csv(path: &Path, line: &Polyline) -> Result<(), SynthError> {
     let normals = match (&line.normals_main, &line.normals_branch) {
         (Some(a), Some(b)) if a.len() == line.points.len() && b.len() == line.points.len() => {
@@ -65,6 +66,9 @@ pub fn write_truth_csv(path: &Path, line: &Polyline) -> Result<(), SynthError> {
         _ => None,
     };
     atomic(path, |w| {
+        if line.closed {
+            writeln!(w, "# closed: true")?;
+        }
         if normals.is_some() {
             writeln!(w, "x,y,z,n1x,n1y,n1z,n2x,n2y,n2z")?;
         } else {

@@ -1,0 +1,122 @@
+//! A graph that uses a stage from a shared library, run by the real binary: the example
+//! plugin crate is built here, then loaded through a graph's `plugins: [...]` list and through
+//! `--plugin`; a missing library is a usage error naming its path.
+
+use std::env::consts::{DLL_PREFIX, DLL_SUFFIX};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// Builds the example plugin into the folder `core/tests/plugin_load.rs` uses, so the build
+/// is shared between the two test binaries.
+fn example_plugin() -> PathBuf {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let target = Path::new(env!("CARGO_TARGET_TMPDIR")).join("plugin-build");
+    let o = Command::new(env!("CARGO"))
+        .args(["build", "-p", "seamflow-example-plugin", "--lib"])
+        .args(["--example", "panicking_plugin", "--manifest-path"])
+        .arg(root.join("Cargo.toml"))
+        .env("CARGO_TARGET_DIR", &target)
+        .output()
+        .expect("run cargo");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    target
+        .join("debug")
+        .join(format!("{DLL_PREFIX}seamflow_example_plugin{DLL_SUFFIX}"))
+}
+
+fn seamflow(dir: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_seamflow"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("run seamflow")
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+fn graph(plugins: &str) -> String {
+    format!(
+        r#"Graph(
+    name: "with_plugin",
+    plugins: [{plugins}],
+    nodes: [
+        Node(id: "scan", stage: SynthScan(target_points: 20000, seed: 2, table: false)),
+        Node(id: "density", stage: KnnDensity(k: 8), inputs: {{"cloud": "scan.cloud"}}),
+        Node(id: "write", stage: WriteCloud(path: "dense.ply", format: "ply_ascii"), inputs: {{"cloud": "density.cloud"}}),
+    ],
+)"#
+    )
+}
+
+/// The written cloud has a `density` property with positive, finite values.
+fn check_density_ply(path: &Path) {
+    let ply = std::fs::read_to_string(path).expect("dense.ply written");
+    let (header, body) = ply.split_once("end_header\n").expect("a PLY header");
+    let props: Vec<&str> = header
+        .lines()
+        .filter_map(|l| l.strip_prefix("property "))
+        .map(|l| l.rsplit(' ').next().unwrap_or(""))
+        .collect();
+    let col = props
+        .iter()
+        .position(|p| *p == "density")
+        .unwrap_or_else(|| panic!("no density property in {header}"));
+    let mut rows = 0;
+    for line in body.lines() {
+        let v: f64 = line.split_whitespace().nth(col).unwrap().parse().unwrap();
+        assert!(v.is_finite() && v > 0.0, "density {v}");
+        rows += 1;
+    }
+    assert!(rows > 10_000, "{rows} rows");
+}
+
+#[test]
+fn a_graph_runs_a_plugin_stage_loaded_from_its_plugins_list_and_from_the_flag() {
+    let lib = example_plugin();
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+
+    // 1. from the graph's own `plugins: [...]`
+    std::fs::write(
+        dir.join("g.ron"),
+        graph(&format!("{:?}", lib.display().to_string())),
+    )
+    .unwrap();
+    let o = seamflow(dir, &["run", "g.ron", "--out", "o1"]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("KnnDensity"), "{}", text(&o));
+    check_density_ply(&dir.join("o1/dense.ply"));
+    let report = std::fs::read_to_string(dir.join("o1/report.json")).unwrap();
+    assert!(report.contains("KnnDensity"), "{report}");
+
+    // 2. the same graph without the list fails planning (unknown stage) ...
+    std::fs::write(dir.join("bare.ron"), graph("")).unwrap();
+    let o = seamflow(dir, &["check", "bare.ron"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("KnnDensity"), "{}", text(&o));
+    // ... and runs with --plugin
+    let lib_arg = lib.to_str().unwrap();
+    let o = seamflow(
+        dir,
+        &["run", "bare.ron", "--plugin", lib_arg, "--out", "o2"],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    check_density_ply(&dir.join("o2/dense.ply"));
+
+    // `stages` shows where a plugin stage comes from
+    let o = seamflow(dir, &["stages", "KnnDensity", "--plugin", lib_arg]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains(lib_arg), "origin shown: {}", text(&o));
+
+    // 3. a graph naming a missing library is a usage error naming the path
+    std::fs::write(dir.join("bad.ron"), graph("\"/no/such/libplugin.so\"")).unwrap();
+    let o = seamflow(dir, &["check", "bad.ron"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("/no/such/libplugin.so"), "{}", text(&o));
+}
