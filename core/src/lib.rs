@@ -2,6 +2,7 @@
 //!
 //! - [`cloud`]: the point cloud (f32 storage, shared arrays, cached kd-tree).
 //! - [`spatial`]: kd-tree neighbour queries (kiddo).
+//! - [`knn`]: exact k nearest neighbours of every point at once (cell grid, SIMD scans).
 //! - [`value`]: the typed values on graph edges and their [`value::PortType`]s.
 //! - [`curve`]: B-spline curves.
 //! - [`geom`]: covariance and PCA (f64).
@@ -12,6 +13,7 @@
 //! - [`graph`]: RON graph files, variants, validation, the typed DAG ([`graph::Plan`]).
 //! - [`run`]: execution, per-stage timing, all-or-nothing outputs, `report.json`.
 //! - [`fsutil`]: atomic file writes.
+//! - [`sort`]: radix sort of (key, index) pairs for the grid builders.
 //! - [`plugin`]: stages from shared libraries across a C ABI (loader, Rust SDK, C header).
 
 pub mod cloud;
@@ -20,10 +22,12 @@ pub mod fsutil;
 pub mod geom;
 pub mod graph;
 pub mod io;
+pub mod knn;
 pub mod params;
 pub mod plugin;
 pub mod registry;
 pub mod run;
+pub mod sort;
 pub mod spatial;
 pub mod stage;
 pub mod value;

@@ -18,11 +18,12 @@
 
 use std::sync::Arc;
 
-use rayon::prelude::*;
 use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
 use seamflow_core::{PointCloud, Value, stage_params};
 
-use super::{FilterError, finite_input, scatter, spatial_order};
+use seamflow_core::knn::KnnGrid;
+
+use super::{FilterError, finite_input};
 
 stage_params! {
     /// Statistical outlier removal as PCL's `StatisticalOutlierRemoval`: mean distance to the
@@ -113,26 +114,15 @@ pub fn mean_knn_distances(cloud: &PointCloud, k: usize) -> Result<Vec<f64>, Filt
             cloud.len()
         )));
     }
-    let tree = cloud.kdtree();
-    let pts = cloud.points();
-    let order = spatial_order(cloud);
-    let d: Vec<f64> = order
-        .par_iter()
-        .map_init(
-            || Vec::with_capacity(k + 1),
-            |buf, &i| {
-                tree.knn(&pts[i as usize], k + 1, buf);
-                // The first result is the point itself (or a duplicate at distance 0).
-                let sum: f64 = buf
-                    .iter()
-                    .skip(1)
-                    .map(|&(_, d2)| f64::from(d2).sqrt())
-                    .sum();
-                sum / k as f64
-            },
-        )
-        .collect();
-    Ok(scatter(&order, d))
+    let grid = KnnGrid::new(cloud.points(), k + 1);
+    Ok(grid.map(
+        || (),
+        |_, _, nb| {
+            // The first neighbour is the point itself (or a duplicate at distance 0).
+            let sum: f64 = nb.iter().skip(1).map(|n| f64::from(n.d2).sqrt()).sum();
+            sum / k as f64
+        },
+    ))
 }
 
 /// Split `cloud` into inliers and outliers by PCL's statistical rule (see the module doc).
@@ -279,6 +269,58 @@ mod tests {
             let mut both = [got.inliers.clone(), got.outliers.clone()].concat();
             both.sort();
             assert_eq!(both, all);
+        }
+    }
+
+    /// The previous implementation: one kiddo `nearest_n` query per point.
+    fn kdtree_mean_dists(c: &PointCloud, k: usize) -> Vec<f64> {
+        let tree = c.kdtree();
+        let mut buf = Vec::new();
+        c.points()
+            .iter()
+            .map(|p| {
+                tree.knn(p, k + 1, &mut buf);
+                buf.iter()
+                    .skip(1)
+                    .map(|&(_, d2)| f64::from(d2).sqrt())
+                    .sum::<f64>()
+                    / k as f64
+            })
+            .collect()
+    }
+
+    #[test]
+    fn equals_the_kdtree_reference_bit_for_bit() {
+        // A scan-sized patch far from the origin with planted outliers, a collinear run and a
+        // stack of duplicates: every per-point mean, and so the split, is identical.
+        let (mut pts, _) = plane_with_outliers(30_000, 60, 12);
+        for p in &mut pts {
+            *p = Point3::new(p.x + 812.5, p.y - 431.25, p.z + 97.0);
+        }
+        pts.extend((0..200).map(|i| Point3::new(900.0 + 0.37 * i as f32, -500.0, 50.0)));
+        pts.extend(std::iter::repeat_n(Point3::new(830.0f32, -420.0, 97.0), 40));
+        let c = cloud(pts);
+        for k in [1, 20, 50] {
+            let want = kdtree_mean_dists(&c, k);
+            assert_eq!(mean_knn_distances(&c, k).unwrap(), want, "k {k}");
+        }
+        let r = statistical_outliers(&c, 20, 2.0).unwrap();
+        let d = kdtree_mean_dists(&c, 20);
+        let (m, s) = mean_and_sample_std(&d);
+        let want: Vec<u32> = (0..d.len() as u32)
+            .filter(|&i| d[i as usize] <= m + 2.0 * s)
+            .collect();
+        assert_eq!(r.inliers, want);
+    }
+
+    #[test]
+    fn collinear_points_and_exactly_k_plus_one_points() {
+        // k + 1 points on a line: each point's neighbours are all the others.
+        let pts: Vec<Point3<f32>> = (0..6).map(|i| Point3::new(i as f32, 0.0, 0.0)).collect();
+        let d = mean_knn_distances(&cloud(pts), 5).unwrap();
+        let want = [15.0, 11.0, 9.0, 9.0, 11.0, 15.0].map(|v: f64| v / 5.0);
+        for (a, b) in d.iter().zip(want) {
+            assert!((a - b).abs() < 1e-12, "{d:?}");
         }
     }
 

@@ -13,7 +13,7 @@
 //! (products in f32 lanes, sums in f64 per block: no `E[xx'] − mm'` cancellation), then a
 //! closed-form smallest eigenpair. On 1M points with ~710 neighbours each this takes about
 //! 2 CPU-seconds (`examples/bench_normals.rs`); PCL takes 33.6 s and Open3D 22.3 s wall.
-//! With `k` the cloud's kd-tree answers, queried in Morton order.
+//! With `k`, the neighbourhoods of all points come at once from a [`KnnGrid`].
 
 pub mod grid;
 pub mod orient;
@@ -26,6 +26,7 @@ use nalgebra::{Point3, Vector3};
 use rayon::prelude::*;
 use seamflow_core::PointCloud;
 use seamflow_core::geom::{Covariance, Pca};
+use seamflow_core::knn::KnnGrid;
 use seamflow_core::spatial::KdIndex;
 use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
 use seamflow_core::stage_params;
@@ -57,27 +58,40 @@ pub struct PcaEstimate {
 ///
 /// Radius neighbourhoods of the whole cloud are computed on a [`grid::RadiusGrid`] (all points
 /// are queries with one radius: a batch problem, several times faster than per-point kd-tree
-/// queries, and no kd-tree is built); k-NN neighbourhoods use the cloud's kd-tree.
+/// queries, and no kd-tree is built); k-NN neighbourhoods come from a [`KnnGrid`] likewise.
 pub fn estimate(cloud: &PointCloud, hood: Neighborhood) -> PcaEstimate {
     match hood {
         Neighborhood::Radius(r) => estimate_radius_grid(cloud.points(), r as f32),
-        Neighborhood::Knn(_) => {
-            // Query in Morton order (warm caches), then put the results back in input order.
-            let order = grid::morton_order(cloud.points());
-            let est = estimate_subset(cloud.points(), &cloud.kdtree(), hood, Some(&order));
-            let n = cloud.len();
-            let mut out = PcaEstimate {
-                normals: vec![Vector3::zeros(); n],
-                surface_variation: vec![0.0; n],
-                neighbors: vec![0; n],
-            };
-            for (t, &i) in order.iter().enumerate() {
-                out.normals[i as usize] = est.normals[t];
-                out.surface_variation[i as usize] = est.surface_variation[t];
-                out.neighbors[i as usize] = est.neighbors[t];
-            }
-            out
-        }
+        Neighborhood::Knn(k) => estimate_knn_grid(cloud.points(), k),
+    }
+}
+
+/// k-NN neighbourhoods of every point at once on a [`KnnGrid`] (about 10× faster than one
+/// kd-tree query per point); the covariance is accumulated in f64 relative to the query.
+fn estimate_knn_grid(points: &[Point3<f32>], k: usize) -> PcaEstimate {
+    let grid = KnnGrid::new(points, k);
+    let (normals, (surface_variation, neighbors)) = grid
+        .map(
+            || (),
+            |_, i, nb| {
+                let q = points[i].cast::<f64>();
+                let mut c = Covariance::default();
+                for n in nb {
+                    c.add_f64(&Point3::from(points[n.index as usize].cast::<f64>() - q));
+                }
+                let pca = Pca::from_covariance(q + c.mean().coords, &c.matrix());
+                (
+                    pca.normal().into_inner().cast::<f32>(),
+                    (pca.surface_variation() as f32, c.len() as u32),
+                )
+            },
+        )
+        .into_iter()
+        .unzip();
+    PcaEstimate {
+        normals,
+        surface_variation,
+        neighbors,
     }
 }
 

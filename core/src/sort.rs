@@ -1,0 +1,94 @@
+//! Sorting of (key, index) pairs by small integer keys: an LSD radix sort, for the grid
+//! builders (k-NN cells, voxels), where a comparison sort of a million pairs costs more than
+//! every other step of the build together.
+
+use rayon::prelude::*;
+
+/// Sort `v` by key, and by index among equal keys, given that every key is below `2^key_bits`.
+///
+/// When the keys fit in 32 bits (and the indices always do), each pair is packed into one
+/// `u64` (key high, index low) and sorted by a stable LSD radix sort over the key's bits only
+/// (passes of at most 11 bits, so the counts stay in L1); the pairs come in index order from
+/// the callers, so the result is the (key, index) order of a comparison sort. Wider keys fall
+/// back to rayon's parallel unstable sort, which gives the same order since the pairs are
+/// distinct.
+pub fn sort_keyed(v: &mut Vec<(u64, u32)>, key_bits: u32) {
+    let sorted_by_index = v.windows(2).all(|w| w[0].1 < w[1].1);
+    if key_bits > 32 || !sorted_by_index || v.len() < 2 {
+        v.par_sort_unstable();
+        return;
+    }
+    let mut packed: Vec<u64> = v
+        .par_iter()
+        .map(|&(k, i)| (k << 32) | u64::from(i))
+        .collect();
+    radix_sort_by_high_bits(&mut packed, 32, key_bits);
+    v.par_iter_mut()
+        .zip(packed.par_iter())
+        .for_each(|(out, &p)| *out = (p >> 32, p as u32));
+}
+
+/// Stable LSD radix sort of `v` by the bits `shift .. shift + bits` (the other bits must
+/// already be in the wanted order among equal keys). Digits of at most 11 bits.
+pub fn radix_sort_by_high_bits(v: &mut Vec<u64>, shift: u32, bits: u32) {
+    if bits == 0 || v.len() < 2 {
+        return;
+    }
+    let passes = bits.div_ceil(11);
+    let width = bits.div_ceil(passes);
+    let mask = (1u64 << width) - 1;
+    let mut tmp = vec![0u64; v.len()];
+    let mut count = vec![0usize; 1 << width];
+    for pass in 0..passes {
+        let s = shift + pass * width;
+        count.iter_mut().for_each(|c| *c = 0);
+        for &x in v.iter() {
+            count[((x >> s) & mask) as usize] += 1;
+        }
+        let mut sum = 0;
+        for c in count.iter_mut() {
+            let n = *c;
+            *c = sum;
+            sum += n;
+        }
+        for &x in v.iter() {
+            let d = ((x >> s) & mask) as usize;
+            tmp[count[d]] = x;
+            count[d] += 1;
+        }
+        std::mem::swap(v, &mut tmp);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn radix_and_comparison_sorts_agree() {
+        let mut s = 7u64;
+        let mut next = move || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            s >> 33
+        };
+        for bits in [1u32, 5, 11, 12, 23, 32] {
+            let v: Vec<(u64, u32)> = (0..5000u32)
+                .map(|i| (next() & ((1 << bits) - 1), i))
+                .collect();
+            let mut a = v.clone();
+            sort_keyed(&mut a, bits);
+            let mut b = v.clone();
+            b.sort_unstable();
+            assert_eq!(a, b, "{bits} bits");
+        }
+        // Wide keys take the comparison sort.
+        let mut w = vec![(u64::MAX - 1, 0u32), (3, 1), (u64::MAX - 1, 2), (0, 3)];
+        sort_keyed(&mut w, 64);
+        assert_eq!(
+            w,
+            vec![(0, 3), (3, 1), (u64::MAX - 1, 0), (u64::MAX - 1, 2)]
+        );
+    }
+}
