@@ -5,6 +5,8 @@
 //!   (`SliceKeypoints`, §3.3).
 //! - [`calib`]: hand-eye calibration (Tsai–Lenz, Park–Martin) and pose files.
 //! - [`curves`]: B-spline interpolation / approximation and arc-length resampling.
+//! - [`detectors`]: alternate seam detectors (`EntropyDetector`, `FpfhDetector` with an
+//!   Open3D-exact `fpfh()`, `SurfaceVariationDetector`), drop-in for `BetaDetector`.
 //! - [`eval`]: evaluation against ground truth (Table 1, coverage, Hausdorff), curve CSV.
 //! - [`filters`]: voxel grid, crop box, statistical / radius outlier removal, RANSAC plane.
 //! - [`io`]: reading and writing point-cloud files.
@@ -20,6 +22,7 @@
 pub mod beta;
 pub mod calib;
 pub mod curves;
+pub mod detectors;
 pub mod eval;
 pub mod filters;
 pub mod io;

@@ -1,0 +1,230 @@
+//! `FpfhDetector`: seam points are those whose FPFH (Rusu et al. 2009, computed as Open3D's,
+//! [`super::fpfh`]) is unlike the surface's.
+//!
+//! The rule:
+//!
+//! 1. Normals are oriented consistently first (`orient = "mst"`: Hoppe et al.'s minimum
+//!    spanning tree, [`crate::normals::orient::minimum_spanning_tree`]). FPFH is not invariant
+//!    to flipping one normal of a pair (f₀ and f₂ change sign or move by π), so with the ±
+//!    signs PCA leaves, two points of one smooth surface would get different histograms.
+//! 2. FPFH of every point over `radius` (and `max_nn` if set).
+//! 3. The surface's histogram m is the per-bin median over all points: the seam band is a few
+//!    percent of a scan, so each bin's median is the smooth surfaces' value.
+//! 4. The score of p is the total-variation distance between its histogram and m, block by
+//!    block: D = (1/3) Σ_blocks ½ Σ_{b ∈ block} |ĥ_b − m̂_b|, where ĥ and m̂ are the 11-bin
+//!    blocks (f₀, f₁, f₂) each scaled to sum 1. D ∈ [0, 1]: 0 = the surface's histogram,
+//!    1 = no bin in common.
+//! 5. Candidates D ≥ T (default T = max(0.25, median D + 5 × 1.4826 × MAD D); 0.25 = a quarter
+//!    of each block's mass moved to bins the surface does not use), then the ≥ 2-normal-cluster
+//!    test of BetaDetector (eq. 4) over `radius`.
+//!
+//! FPFH's reach is two radii (the neighbours' SPFHs see their own neighbourhoods), so its band
+//! is wider than β's at equal radius; the cluster test trims it back to within about one
+//! radius of the seam.
+
+use rayon::prelude::*;
+use seamflow_core::PointCloud;
+use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
+use seamflow_core::stage_params;
+
+use super::common::{
+    BandSettings, ClusterTest, DetectError, Detection, Threshold, finish, finite_input,
+    output_ports, outputs, stage_error, validate_common,
+};
+use super::fpfh::{FPFH_BINS, FPFH_LEN, FpfhError, FpfhSearch, Histogram, fpfh_counts};
+use crate::beta::threshold::quantile;
+use crate::normals::orient::minimum_spanning_tree;
+
+/// Neighbours per point in the orientation graph of `orient = "mst"`.
+pub const ORIENT_K: usize = 10;
+
+/// Everything [`detect_fpfh`] needs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FpfhSettings {
+    /// `band.radius` is the FPFH radius too.
+    pub band: BandSettings,
+    pub max_nn: Option<usize>,
+    /// Orient the normals by a minimum spanning tree before computing FPFH.
+    pub orient: bool,
+}
+
+impl Default for FpfhSettings {
+    fn default() -> Self {
+        FpfhDetector::default().settings()
+    }
+}
+
+/// The per-bin median histogram of `h` (points with an all-zero histogram skipped).
+pub fn median_histogram(h: &[Histogram]) -> Histogram {
+    let live: Vec<&Histogram> = h.iter().filter(|x| x.iter().any(|&v| v != 0.0)).collect();
+    let mut m = [0.0; FPFH_LEN];
+    let mut col = Vec::with_capacity(live.len());
+    for (b, mb) in m.iter_mut().enumerate() {
+        col.clear();
+        col.extend(live.iter().map(|x| x[b] as f32));
+        *mb = quantile(&col, 0.5).map(f64::from).unwrap_or(0.0);
+    }
+    m
+}
+
+/// Block-wise total-variation distance (1/3) Σ ½ Σ |ĥ − m̂| ∈ [0, 1]; an empty block of one side
+/// counts as distance 1 for that block (unless both are empty: 0).
+pub fn histogram_distance(h: &Histogram, m: &Histogram) -> f64 {
+    let mut total = 0.0;
+    for blk in 0..3 {
+        let r = blk * FPFH_BINS..(blk + 1) * FPFH_BINS;
+        let (sh, sm): (f64, f64) = (h[r.clone()].iter().sum(), m[r.clone()].iter().sum());
+        total += match (sh > 0.0, sm > 0.0) {
+            (true, true) => 0.5 * r.map(|b| (h[b] / sh - m[b] / sm).abs()).sum::<f64>(),
+            (false, false) => 0.0,
+            _ => 1.0,
+        };
+    }
+    total / 3.0
+}
+
+/// Why [`detect_fpfh`] cannot run.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FpfhDetectError {
+    #[error(transparent)]
+    Fpfh(#[from] FpfhError),
+    #[error(transparent)]
+    Detect(#[from] DetectError),
+}
+
+/// FPFH distance to the surface's histogram per point, then the sets (see the module doc).
+/// Also returns the surface histogram m.
+pub fn detect_fpfh(
+    cloud: &PointCloud,
+    s: &FpfhSettings,
+) -> Result<(Detection, Histogram), FpfhDetectError> {
+    let mut normals = cloud.normals().ok_or(DetectError::NoNormals)?.to_vec();
+    let index = cloud.kdtree();
+    if s.orient {
+        minimum_spanning_tree(cloud.points(), &mut normals, &index, ORIENT_K);
+    }
+    let (h, neighbors) = fpfh_counts(
+        cloud.points(),
+        &normals,
+        &index,
+        &FpfhSearch {
+            radius: s.band.radius,
+            max_nn: s.max_nn,
+        },
+    )?;
+    let m = median_histogram(&h);
+    let score: Vec<f32> = h
+        .par_iter()
+        .map(|x| histogram_distance(x, &m) as f32)
+        .collect();
+    Ok((finish(cloud, score, neighbors, &s.band)?, m))
+}
+
+stage_params! {
+    /// Seam points from FPFH (Rusu et al. 2009; exactly Open3D's `compute_fpfh_feature`):
+    /// score = block-wise total-variation distance of a point's 33-bin histogram from the
+    /// cloud's per-bin median histogram (the smooth surface's); candidates ≥ T, band =
+    /// candidates with ≥ 2 normal clusters (eq. 4). Writes the scalars `fpfh_distance` and
+    /// `clusters`.
+    pub struct FpfhDetector {
+        /// FPFH radius, also of the edge rule and the cluster test. Should exceed the normals'
+        /// radius (the normals must be settled over it).
+        radius: f64 = 2.5, unit "mm",
+        /// At most this many points per neighbourhood, the query included (Open3D's
+        /// `KDTreeSearchParamHybrid`); 0 = no limit (`KDTreeSearchParamRadius`).
+        max_nn: usize = 0, unit "",
+        /// "mst": orient the normals consistently first (FPFH depends on their signs); "none":
+        /// use them as given (already oriented, e.g. PcaNormals(orient: "mst")).
+        orient: String = "mst", unit "",
+        /// Edge points have fewer neighbours than this (self excluded); 0 = auto,
+        /// max(4, ⌈0.2 × median neighbour count⌉).
+        min_neighbors: usize = 0, unit "",
+        /// A fixed T on the distance, in [0, 1] (overrides the automatic rule).
+        threshold: Option<f64> = None, unit "",
+        /// T as a quantile of the distances over the non-edge points, in (0, 1).
+        threshold_quantile: Option<f64> = None, unit "",
+        /// The automatic rule: T = max(`min_threshold`, median + robust_k × 1.4826 × MAD).
+        robust_k: f64 = 5.0, unit "",
+        /// Floor of the automatic T (a quarter of each block's mass away from the surface's bins).
+        min_threshold: f64 = 0.25, unit "",
+        /// The ≥ 2-normal-cluster test on the candidates (BetaDetector's eq. 4).
+        cluster_test: bool = true, unit "",
+        /// Normals within this angle of a cluster's mean belong to it (eq. 4).
+        cluster_angle: f64 = 15.0, unit "deg",
+        /// Clusters smaller than this share of the neighbourhood are ignored (eq. 4).
+        min_cluster_fraction: f64 = 0.1, unit "",
+    }
+}
+
+impl FpfhDetector {
+    /// The library settings these parameters describe (call after `validate`).
+    pub fn settings(&self) -> FpfhSettings {
+        FpfhSettings {
+            band: BandSettings {
+                radius: self.radius,
+                min_neighbors: (self.min_neighbors > 0).then_some(self.min_neighbors),
+                threshold: Threshold::from_params(
+                    self.threshold,
+                    self.threshold_quantile,
+                    self.robust_k,
+                    self.min_threshold,
+                ),
+                clusters: self.cluster_test.then_some(ClusterTest {
+                    angle: self.cluster_angle.to_radians(),
+                    min_fraction: self.min_cluster_fraction,
+                }),
+            },
+            max_nn: (self.max_nn > 0).then_some(self.max_nn),
+            orient: self.orient == "mst",
+        }
+    }
+}
+
+#[typetag::deserialize]
+impl Stage for FpfhDetector {
+    fn inputs(&self) -> Vec<PortSpec> {
+        vec![PortSpec::cloud(
+            "cloud",
+            "points with normals, e.g. from PcaNormals (oriented here unless orient = \"none\")",
+        )]
+    }
+    fn outputs(&self) -> Vec<PortSpec> {
+        output_ports("fpfh_distance", "0–1")
+    }
+    fn validate(&self) -> Result<(), String> {
+        validate_common(
+            self.radius,
+            self.threshold,
+            self.threshold_quantile,
+            self.robust_k,
+            self.min_threshold,
+            self.cluster_angle,
+            self.min_cluster_fraction,
+        )?;
+        if self.max_nn == 1 {
+            return Err("`max_nn` must be 0 (no limit) or at least 2, got 1".into());
+        }
+        if !["mst", "none"].contains(&self.orient.as_str()) {
+            return Err(format!(
+                "`orient` must be \"mst\" or \"none\", got \"{}\"",
+                self.orient
+            ));
+        }
+        if let Some(t) = self.threshold
+            && t > 1.0
+        {
+            return Err(format!(
+                "`threshold` must be in [0, 1] (a histogram distance), got {t}"
+            ));
+        }
+        Ok(())
+    }
+    fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
+        let cloud = finite_input(inputs.nonempty_cloud("cloud")?, ctx)?;
+        let (d, _) = detect_fpfh(&cloud, &self.settings()).map_err(|e| match e {
+            FpfhDetectError::Detect(d) => stage_error(d),
+            other => StageError::failed(other.to_string()),
+        })?;
+        outputs(cloud, d, "fpfh_distance", "", self.radius, &[], ctx)
+    }
+}
