@@ -80,16 +80,25 @@ pub fn fpfh_with(
     index: &KdIndex,
     search: &FpfhSearch,
 ) -> Result<Vec<Histogram>, FpfhError> {
-    fpfh_counts(points, normals, index, search).map(|(h, _)| h)
+    fpfh_counts(points, normals, index, search, false).map(|(h, _)| h)
 }
 
 /// As [`fpfh_with`], also returning each point's neighbour count (the query excluded), which
 /// the detector's edge rule needs: one tree walk fewer.
+///
+/// `local_signs` makes the result independent of the normals' signs up to a mirror: in the
+/// SPFH of p every neighbour's normal is first flipped to p's side (n_j · n_p ≥ 0), and in the
+/// FPFH of p a neighbour k whose normal faces away from p's (n_k · n_p < 0) contributes its
+/// SPFH mirrored (f₀ → −f₀, f₂ → −f₂: bins b → 10 − b of those two blocks, which is what
+/// flipping every normal does). On a smooth surface that is Open3D's FPFH of a consistently
+/// oriented cloud (up to the mirror, if p's own normal is the flipped one) without orienting
+/// it; `false` is Open3D's FPFH of the normals as given.
 pub fn fpfh_counts(
     points: &[Point3<f32>],
     normals: &[Vector3<f32>],
     index: &KdIndex,
     search: &FpfhSearch,
+    local_signs: bool,
 ) -> Result<(Vec<Histogram>, Vec<u32>), FpfhError> {
     if !(search.radius.is_finite() && search.radius > 0.0) {
         return Err(FpfhError::Radius(search.radius));
@@ -113,6 +122,7 @@ pub fn fpfh_counts(
         normals,
         index,
         search: *search,
+        local: local_signs,
     };
     let spfh: Vec<Histogram> = (0..points.len())
         .into_par_iter()
@@ -175,8 +185,8 @@ fn bin_unit(f: f64) -> usize {
 struct Scratch {
     idx: Vec<u32>,
     knn: Vec<(u32, f32)>,
-    /// (neighbour, d² in f64), the query excluded.
-    hood: Vec<(u32, f64)>,
+    /// (neighbour, d² in f64, position), the query excluded.
+    hood: Vec<(u32, f64, Vector3<f64>)>,
 }
 
 struct Hood<'a> {
@@ -184,6 +194,7 @@ struct Hood<'a> {
     normals: &'a [Vector3<f32>],
     index: &'a KdIndex,
     search: FpfhSearch,
+    local: bool,
 }
 
 impl Hood<'_> {
@@ -207,28 +218,30 @@ impl Hood<'_> {
         // kiddo compares f32 distances inclusively: widen a little, then decide in f64
         let wide = (self.search.radius * (1.0 + 1e-5)) as f32;
         let q = self.p(i);
-        let keep = |j: u32, hood: &mut Vec<(u32, f64)>| {
+        let keep = |j: u32, pj: Vector3<f64>, hood: &mut Vec<(u32, f64, Vector3<f64>)>| {
             let j_us = j as usize;
             if j_us == i || !self.ok(j_us) {
                 return;
             }
-            let d = self.p(j_us) - q;
+            let d = pj - q;
             let d2 = d.x * d.x + d.y * d.y + d.z * d.z;
             if d2 < r2 {
-                hood.push((j, d2));
+                hood.push((j, d2, pj));
             }
         };
         match self.search.max_nn {
             None => {
-                self.index.within(&self.points[i], wide, &mut sc.idx);
-                for &j in &sc.idx {
-                    keep(j, &mut sc.hood);
-                }
+                // positions from the tree's leaves (the same f32 values, contiguous)
+                let hood = &mut sc.hood;
+                self.index.visit_within(&self.points[i], wide, |j, p, _| {
+                    let pj = Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
+                    keep(j, pj, hood);
+                });
             }
             Some(k) => {
                 self.index.knn_within(&self.points[i], k, wide, &mut sc.knn);
                 for &(j, _) in &sc.knn {
-                    keep(j, &mut sc.hood);
+                    keep(j, self.p(j as usize), &mut sc.hood);
                 }
             }
         }
@@ -242,9 +255,12 @@ impl Hood<'_> {
         }
         let incr = 100.0 / sc.hood.len() as f64;
         let (p, n) = (self.p(i), self.normals[i].cast::<f64>());
-        for &(j, _) in &sc.hood {
-            let j = j as usize;
-            let f = pair_features(&p, &n, &self.p(j), &self.normals[j].cast::<f64>());
+        for &(j, _, pj) in &sc.hood {
+            let mut nj = self.normals[j as usize].cast::<f64>();
+            if self.local && nj.dot(&n) < 0.0 {
+                nj = -nj;
+            }
+            let f = pair_features(&p, &n, &pj, &nj);
             h[bin_angle(f[0])] += incr;
             h[FPFH_BINS + bin_unit(f[1])] += incr;
             h[2 * FPFH_BINS + bin_unit(f[2])] += incr;
@@ -258,14 +274,16 @@ impl Hood<'_> {
         if sc.hood.is_empty() {
             return h;
         }
+        let ni = self.normals[i];
         let mut sum = [0.0f64; 3];
-        for &(k, d2) in &sc.hood {
+        for &(k, d2, _) in &sc.hood {
             if d2 == 0.0 {
                 continue;
             }
             let s = &spfh[k as usize];
+            let mirror = self.local && self.normals[k as usize].dot(&ni) < 0.0;
             for j in 0..FPFH_LEN {
-                let v = s[j] / d2;
+                let v = s[if mirror { mirrored(j) } else { j }] / d2;
                 sum[j / FPFH_BINS] += v;
                 h[j] += v;
             }
@@ -280,6 +298,16 @@ impl Hood<'_> {
             h[j] = h[j] * sum[j / FPFH_BINS] + own[j];
         }
         h
+    }
+}
+
+/// The bin that bin `j` becomes when every normal is flipped: f₀ → −f₀ and f₂ → −f₂ reverse
+/// their blocks (the bins are symmetric about 0), f₁ is unchanged.
+#[inline]
+pub fn mirrored(j: usize) -> usize {
+    match j / FPFH_BINS {
+        1 => j,
+        b => b * FPFH_BINS + (FPFH_BINS - 1 - j % FPFH_BINS),
     }
 }
 
@@ -338,6 +366,55 @@ mod tests {
         assert!(f[2].abs() < 1e-12);
         assert!((f[0] - 0.0f64.atan2(0.0)).abs() < 1e-12); // atan2(y·x, z·x)
         assert!((f[3] - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn local_signs_give_the_oriented_fpfh_up_to_a_mirror() {
+        // a cylinder (ρ = 10) with exact outward normals: Open3D's FPFH of the oriented cloud;
+        // then every third normal flipped: with `local_signs` each point gets that same FPFH,
+        // mirrored where its own normal is the flipped one
+        let (rho, h) = (10.0f64, 0.3);
+        let mut pts = Vec::new();
+        let mut nrm = Vec::new();
+        for i in 0..209 {
+            let a = std::f64::consts::TAU * i as f64 / 209.0;
+            for k in 0..20 {
+                pts.push(Point3::new(rho * a.cos(), rho * a.sin(), k as f64 * h).cast::<f32>());
+                nrm.push(Vector3::new(a.cos(), a.sin(), 0.0).cast::<f32>());
+            }
+        }
+        let cloud = PointCloud::from_points(pts.clone());
+        let search = FpfhSearch {
+            radius: 1.0,
+            max_nn: None,
+        };
+        let idx = cloud.kdtree();
+        let oriented = fpfh_with(&pts, &nrm, &idx, &search).unwrap();
+        let flipped: Vec<Vector3<f32>> = nrm
+            .iter()
+            .enumerate()
+            .map(|(i, n)| if i % 3 == 0 { -n } else { *n })
+            .collect();
+        let (local, counts) = fpfh_counts(&pts, &flipped, &idx, &search, true).unwrap();
+        let (plain, _) = fpfh_counts(&pts, &flipped, &idx, &search, false).unwrap();
+        let mut differs = 0;
+        for i in 0..pts.len() {
+            for j in 0..FPFH_LEN {
+                let want = if i % 3 == 0 {
+                    oriented[i][mirrored(j)]
+                } else {
+                    oriented[i][j]
+                };
+                assert!((local[i][j] - want).abs() < 1e-9, "point {i} bin {j}");
+            }
+            differs += usize::from((0..FPFH_LEN).any(|j| (plain[i][j] - oriented[i][j]).abs() > 1.0));
+            assert!(counts[i] >= 8);
+        }
+        // without it the flipped signs change almost every histogram
+        assert!(differs > pts.len() * 9 / 10, "{differs}");
+        // the mirror is an involution that keeps f₁'s block
+        assert!((0..FPFH_LEN).all(|j| mirrored(mirrored(j)) == j));
+        assert_eq!((mirrored(0), mirrored(16), mirrored(22)), (10, 16, 32));
     }
 
     #[test]

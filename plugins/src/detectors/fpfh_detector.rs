@@ -3,11 +3,15 @@
 //!
 //! The rule:
 //!
-//! 1. Normals are oriented consistently first (`orient = "mst"`: Hoppe et al.'s minimum
-//!    spanning tree, [`crate::normals::orient::minimum_spanning_tree`]). FPFH is not invariant
-//!    to flipping one normal of a pair (f₀ and f₂ change sign or move by π), so with the ±
-//!    signs PCA leaves, two points of one smooth surface would get different histograms.
-//! 2. FPFH of every point over `radius` (and `max_nn` if set).
+//! 1. FPFH of every point over `radius` (and `max_nn` if set). FPFH depends on the normals'
+//!    signs (flipping one normal of a pair moves f₀ by π and f₁'s sign), and PCA leaves them
+//!    ±. `orient` chooses the remedy: "local" (default) computes FPFH with each neighbour's
+//!    normal flipped to the query's side ([`super::fpfh::fpfh_counts`] with `local_signs`),
+//!    the FPFH of a consistently oriented cloud without orienting it; "mst" orients the cloud
+//!    first (Hoppe et al.'s minimum spanning tree) and computes Open3D's FPFH exactly; "none"
+//!    takes the normals as given (already oriented upstream).
+//! 2. Each histogram is made sign-free: its f₀ and f₂ blocks are averaged with their mirror
+//!    images (b ↔ 10 − b, what flipping every normal does), so p's own sign does not matter.
 //! 3. The surface's histogram m is the per-bin median over all points: the seam band is a few
 //!    percent of a scan, so each bin's median is the smooth surfaces' value.
 //! 4. The score of p is the total-variation distance between its histogram and m, block by
@@ -31,7 +35,9 @@ use super::common::{
     BandSettings, ClusterTest, DetectError, Detection, Threshold, finish, finite_input,
     output_ports, outputs, stage_error, validate_common,
 };
-use super::fpfh::{FPFH_BINS, FPFH_LEN, FpfhError, FpfhSearch, Histogram, fpfh_counts};
+use super::fpfh::{
+    FPFH_BINS, FPFH_LEN, FpfhError, FpfhSearch, Histogram, fpfh_counts, mirrored,
+};
 use crate::beta::threshold::quantile;
 use crate::normals::orient::minimum_spanning_tree;
 
@@ -44,14 +50,34 @@ pub struct FpfhSettings {
     /// `band.radius` is the FPFH radius too.
     pub band: BandSettings,
     pub max_nn: Option<usize>,
-    /// Orient the normals by a minimum spanning tree before computing FPFH.
-    pub orient: bool,
+    pub orient: Orient,
+}
+
+/// How [`detect_fpfh`] deals with the normals' signs (see the module doc).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Orient {
+    /// Neighbours' normals flipped to the query's side inside FPFH.
+    Local,
+    /// Minimum-spanning-tree orientation, then Open3D's FPFH.
+    Mst,
+    /// The normals as given, Open3D's FPFH.
+    AsGiven,
 }
 
 impl Default for FpfhSettings {
     fn default() -> Self {
         FpfhDetector::default().settings()
     }
+}
+
+/// `h` with its f₀ and f₂ blocks averaged with their mirror images: the same for a point and
+/// for the point with every normal flipped.
+pub fn sign_free(h: &Histogram) -> Histogram {
+    let mut out = [0.0; FPFH_LEN];
+    for (j, o) in out.iter_mut().enumerate() {
+        *o = 0.5 * (h[j] + h[mirrored(j)]);
+    }
+    out
 }
 
 /// The per-bin median histogram of `h` (points with an all-zero histogram skipped).
@@ -98,20 +124,28 @@ pub fn detect_fpfh(
     cloud: &PointCloud,
     s: &FpfhSettings,
 ) -> Result<(Detection, Histogram), FpfhDetectError> {
-    let mut normals = cloud.normals().ok_or(DetectError::NoNormals)?.to_vec();
+    let given = cloud.normals().ok_or(DetectError::NoNormals)?;
     let index = cloud.kdtree();
-    if s.orient {
-        minimum_spanning_tree(cloud.points(), &mut normals, &index, ORIENT_K);
-    }
+    let oriented;
+    let normals = if s.orient == Orient::Mst {
+        let mut n = given.to_vec();
+        minimum_spanning_tree(cloud.points(), &mut n, &index, ORIENT_K);
+        oriented = n;
+        &oriented[..]
+    } else {
+        given
+    };
     let (h, neighbors) = fpfh_counts(
         cloud.points(),
-        &normals,
+        normals,
         &index,
         &FpfhSearch {
             radius: s.band.radius,
             max_nn: s.max_nn,
         },
+        s.orient == Orient::Local,
     )?;
+    let h: Vec<Histogram> = h.par_iter().map(sign_free).collect();
     let m = median_histogram(&h);
     let score: Vec<f32> = h
         .par_iter()
@@ -133,9 +167,11 @@ stage_params! {
         /// At most this many points per neighbourhood, the query included (Open3D's
         /// `KDTreeSearchParamHybrid`); 0 = no limit (`KDTreeSearchParamRadius`).
         max_nn: usize = 0, unit "",
-        /// "mst": orient the normals consistently first (FPFH depends on their signs); "none":
-        /// use them as given (already oriented, e.g. PcaNormals(orient: "mst")).
-        orient: String = "mst", unit "",
+        /// FPFH depends on the normals' signs: "local" flips each neighbour's normal to the
+        /// query's side inside FPFH (no orientation pass); "mst" orients the cloud by a minimum
+        /// spanning tree first, then Open3D's FPFH exactly; "none" uses the normals as given
+        /// (already oriented, e.g. PcaNormals(orient: "mst")).
+        orient: String = "local", unit "",
         /// Edge points have fewer neighbours than this (self excluded); 0 = auto,
         /// max(4, ⌈0.2 × median neighbour count⌉).
         min_neighbors: usize = 0, unit "",
@@ -175,7 +211,11 @@ impl FpfhDetector {
                 }),
             },
             max_nn: (self.max_nn > 0).then_some(self.max_nn),
-            orient: self.orient == "mst",
+            orient: match self.orient.as_str() {
+                "mst" => Orient::Mst,
+                "none" => Orient::AsGiven,
+                _ => Orient::Local,
+            },
         }
     }
 }
@@ -185,7 +225,7 @@ impl Stage for FpfhDetector {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::cloud(
             "cloud",
-            "points with normals, e.g. from PcaNormals (oriented here unless orient = \"none\")",
+            "points with normals (unoriented is fine), e.g. from PcaNormals",
         )]
     }
     fn outputs(&self) -> Vec<PortSpec> {
@@ -204,9 +244,9 @@ impl Stage for FpfhDetector {
         if self.max_nn == 1 {
             return Err("`max_nn` must be 0 (no limit) or at least 2, got 1".into());
         }
-        if !["mst", "none"].contains(&self.orient.as_str()) {
+        if !["local", "mst", "none"].contains(&self.orient.as_str()) {
             return Err(format!(
-                "`orient` must be \"mst\" or \"none\", got \"{}\"",
+                "`orient` must be \"local\", \"mst\" or \"none\", got \"{}\"",
                 self.orient
             ));
         }

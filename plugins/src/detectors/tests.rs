@@ -651,3 +651,30 @@ fn empty_nan_and_normal_less_input_are_errors_not_panics() {
         assert!(e.to_string().contains("too small"), "{name}: {e}");
     }
 }
+
+#[test]
+#[ignore]
+fn profile_fpfh() {
+    use crate::normals::orient::minimum_spanning_tree;
+    let p = tee();
+    let cloud = &p.cloud;
+    for _ in 0..2 {
+        let t = Instant::now();
+        let mut n = cloud.normals().unwrap().to_vec();
+        let idx = cloud.kdtree();
+        let t_tree = t.elapsed();
+        minimum_spanning_tree(cloud.points(), &mut n, &idx, 10);
+        let t_mst = t.elapsed();
+        let (h, _) = super::fpfh::fpfh_counts(cloud.points(), &n, &idx, &FpfhSearch { radius: 2.5, max_nn: None }, false).unwrap();
+        let t_f = t.elapsed();
+        let m = super::fpfh_detector::median_histogram(&h);
+        let t_m = t.elapsed();
+        let t0 = Instant::now();
+        let _ = entropy(cloud, &EntropySettings::default()).unwrap();
+        let t_e = t0.elapsed();
+        let t0 = Instant::now();
+        let _ = crate::beta::detect(cloud, &crate::beta::BetaSettings::default()).unwrap();
+        let t_b = t0.elapsed();
+        println!("{} pts: tree {t_tree:?} mst {:?} fpfh {:?} median {:?}; entropy {t_e:?} beta {t_b:?} {}", cloud.len(), t_mst - t_tree, t_f - t_mst, t_m - t_f, m[5]);
+    }
+}
