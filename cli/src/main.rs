@@ -2,6 +2,7 @@
 //!
 //! Exit codes: 0 success, 1 a run failed, 2 bad usage or an invalid graph.
 
+mod ab_cmds;
 mod data_cmds;
 mod demo;
 mod graph_cmds;
@@ -129,6 +130,42 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
+    /// Run two graphs over a case set and compare their seams case by case (common nodes run once).
+    Ab {
+        /// Graph A (the baseline).
+        graph_a: PathBuf,
+        /// Graph B (compared against A: differences are B − A).
+        graph_b: PathBuf,
+        #[command(flatten)]
+        batch: ab_cmds::BatchArgs,
+        /// Override a parameter in graph A only: NODE.PARAM=VALUE.
+        #[arg(long = "set-a", value_name = "NODE.PARAM=VALUE")]
+        set_a: Vec<String>,
+        /// Override a parameter in graph B only: NODE.PARAM=VALUE.
+        #[arg(long = "set-b", value_name = "NODE.PARAM=VALUE")]
+        set_b: Vec<String>,
+    },
+    /// Run a graph over a case set for every combination of a parameter grid; name the best.
+    Sweep {
+        /// The graph.
+        graph: PathBuf,
+        /// A parameter and its values: NODE.PARAM=v1,v2,... (repeat for a grid).
+        #[arg(long = "grid", value_name = "NODE.PARAM=V1,V2,...", required = true)]
+        grid: Vec<String>,
+        #[command(flatten)]
+        batch: ab_cmds::BatchArgs,
+    },
+    /// Accuracy and timing of one or more graphs over a case set, against issue 4's targets.
+    Bench {
+        /// The graphs.
+        #[arg(required = true)]
+        graphs: Vec<PathBuf>,
+        #[command(flatten)]
+        batch: ab_cmds::BatchArgs,
+        /// Exit 1 also when a case misses the targets (for CI).
+        #[arg(long)]
+        require_targets: bool,
+    },
     /// Calibration tools.
     Calib {
         #[command(subcommand)]
@@ -176,7 +213,16 @@ enum CalibCommand {
 fn main() -> ExitCode {
     seamflow_plugins::link();
     let cli = Cli::parse();
-    logging::init(cli.log_format, cli.verbose, cli.quiet);
+    // batch commands keep stage warnings in each run's report.json unless -v asks for them
+    let batch = matches!(
+        cli.command,
+        Command::Ab { .. } | Command::Sweep { .. } | Command::Bench { .. }
+    );
+    logging::init(
+        cli.log_format,
+        cli.verbose,
+        cli.quiet || (batch && cli.verbose == 0),
+    );
     let result = match cli.command {
         Command::Demo { out, seed } => demo::demo(out, seed),
         Command::Run { graph, out } => graph_cmds::run(&graph, out),
@@ -202,6 +248,19 @@ fn main() -> ExitCode {
             config,
             set,
         } => data_cmds::synth(&out, cases, seed, config.as_deref(), &set),
+        Command::Ab {
+            graph_a,
+            graph_b,
+            batch,
+            set_a,
+            set_b,
+        } => ab_cmds::ab(&graph_a, &graph_b, &set_a, &set_b, &batch, cli.quiet),
+        Command::Sweep { graph, grid, batch } => ab_cmds::sweep(&graph, &grid, &batch, cli.quiet),
+        Command::Bench {
+            graphs,
+            batch,
+            require_targets,
+        } => ab_cmds::bench(&graphs, require_targets, &batch, cli.quiet),
         Command::Calib {
             what:
                 CalibCommand::HandEye {

@@ -11,9 +11,11 @@
 //! - [`registry`]: stage lookup, built-in and loaded alike.
 //! - [`graph`]: RON graph files, variants, validation, the typed DAG ([`graph::Plan`]).
 //! - [`run`]: execution, per-stage timing, all-or-nothing outputs, `report.json`.
+//! - [`batch`]: several graphs over many cases, common nodes run once (A/B runs, sweeps).
 //! - [`fsutil`]: atomic file writes.
 //! - [`plugin`]: stages from shared libraries across a C ABI (loader, Rust SDK, C header).
 
+pub mod batch;
 pub mod cloud;
 pub mod curve;
 pub mod fsutil;

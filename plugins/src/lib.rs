@@ -4,6 +4,7 @@
 //! - [`beta`]: the paper's seam detector (`BetaDetector`, eqs. 1–4) and sector key points
 //!   (`SliceKeypoints`, §3.3).
 //! - [`calib`]: hand-eye calibration (Tsai–Lenz, Park–Martin) and pose files.
+//! - [`compare`]: A/B runs, parameter sweeps and the benchmark suite over a case set.
 //! - [`curves`]: B-spline interpolation / approximation and arc-length resampling.
 //! - [`eval`]: evaluation against ground truth (Table 1, coverage, Hausdorff), curve CSV.
 //! - [`filters`]: voxel grid, crop box, statistical / radius outlier removal, RANSAC plane.
@@ -19,6 +20,7 @@
 
 pub mod beta;
 pub mod calib;
+pub mod compare;
 pub mod curves;
 pub mod eval;
 pub mod filters;

@@ -1,0 +1,271 @@
+//! Comparing pipelines over a case set (METHOD.md §9, issues 4 and 5): the library half of
+//! `seamflow ab`, `seamflow sweep` and `seamflow bench`.
+//!
+//! Every case folder (`scan.*`, optional `truth.csv`) runs through every variant; nodes that
+//! the variants have in common (same stage, same parameters, same upstream) run once per case
+//! ([`seamflow_core::batch`]). The seam of each variant — by default the polyline wired into
+//! its `WriteSeamCsv` node, or `--seam NODE.PORT` — is evaluated in-process against
+//! `truth.csv` ([`crate::eval::evaluate`]: Table 1, 3-D errors, coverage, Hausdorff), checked
+//! against issue 4's targets, and summarised: means, worst cases, and for an A/B run wins,
+//! losses and the paired mean difference B − A with a 95 % Student-t interval; for a sweep the
+//! best setting by [`report::BEST_CRITERION`].
+//!
+//! - [`metrics`]: the compared figures and the targets.
+//! - [`report`]: the report and its summaries. [`render`]: Markdown, text, CSV, files.
+//! - [`grid`]: `--grid` axes and their product.
+
+pub mod grid;
+pub mod metrics;
+pub mod render;
+pub mod report;
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use seamflow_core::batch::{self, Case, Probe, SuiteOptions, Variant};
+use seamflow_core::graph::{LoadedGraph, Overrides};
+use seamflow_core::registry::Registry;
+use seamflow_core::{PortType, Value};
+
+pub use metrics::{METRICS, Targets};
+pub use report::{Eval, SuiteReport, VariantInfo};
+
+use crate::eval::{EvalOptions, evaluate, read_curve_csv};
+
+/// How to run a comparison.
+#[derive(Debug, Clone)]
+pub struct CompareOptions {
+    /// Cases in flight at once.
+    pub jobs: usize,
+    /// Where `<command>.json/.csv/.md` go (and `runs/` with `files`).
+    pub out: PathBuf,
+    /// Write each run's files and `report.json` to `<out>/runs/<case>/<label>/`; without it
+    /// the writer nodes (nodes with no outputs) do not run at all.
+    pub files: bool,
+    /// The seam to evaluate, `NODE.PORT`; default: what feeds `WriteSeamCsv.points`.
+    pub seam: Option<String>,
+    pub eval: EvalOptions,
+    pub targets: Targets,
+}
+
+/// Cases in flight by default: two where there are at least two cores (every stage is
+/// itself parallel; a second case fills the serial parts), else one. Each case in flight
+/// holds its own clouds, so this also bounds memory.
+pub fn default_jobs() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get().clamp(1, 2))
+}
+
+/// Why a comparison could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum CompareError {
+    /// Bad graphs, overrides or case folder: nothing ran.
+    #[error("{0}")]
+    Usage(String),
+    /// The report could not be written.
+    #[error("{0}")]
+    Output(String),
+}
+
+/// A finished case, for progress bars.
+#[derive(Debug, Clone, Copy)]
+pub struct Progress<'a> {
+    pub done: usize,
+    pub total: usize,
+    pub case: &'a str,
+    pub failed: bool,
+}
+
+/// A variant to compare: what to report about it, and what to run.
+#[derive(Debug, Clone)]
+pub struct Candidate {
+    pub info: VariantInfo,
+    pub variant: Variant,
+}
+
+impl Candidate {
+    /// Load `path` with `set` (`NODE.PARAM=VALUE`) and `vars` (`NAME=VALUE`) overrides.
+    pub fn load(
+        label: &str,
+        path: &Path,
+        set: &[String],
+        vars: &[String],
+    ) -> Result<Self, CompareError> {
+        let graph = LoadedGraph::load(path).map_err(|e| CompareError::Usage(e.to_string()))?;
+        let mut overrides = Overrides::default();
+        for s in set {
+            overrides.set.push(
+                Overrides::parse_set(s).map_err(|e| CompareError::Usage(format!("--set {e}")))?,
+            );
+        }
+        for v in vars {
+            let (k, val) = v
+                .split_once('=')
+                .ok_or_else(|| CompareError::Usage(format!("--var `{v}`: expected NAME=VALUE")))?;
+            overrides.vars.insert(k.to_string(), val.to_string());
+        }
+        Ok(Self {
+            info: VariantInfo {
+                label: label.to_string(),
+                graph: graph.def.name.clone(),
+                file: path.display().to_string(),
+                set: set.to_vec(),
+            },
+            variant: Variant {
+                label: label.to_string(),
+                graph,
+                overrides,
+            },
+        })
+    }
+
+    /// This candidate with more overrides (`NODE.PARAM`, value as typed, value), relabelled.
+    pub fn with_settings(
+        &self,
+        label: &str,
+        settings: &[(String, String, serde_json::Value)],
+    ) -> Self {
+        let mut c = self.clone();
+        c.info.label = label.to_string();
+        c.variant.label = label.to_string();
+        for (k, raw, v) in settings {
+            c.variant.overrides.set.push((k.clone(), v.clone()));
+            c.info.set.push(format!("{k}={raw}"));
+        }
+        c
+    }
+}
+
+/// Labels for graph files: their stems, made unique with `-2`, `-3`, ...
+pub fn labels_for(paths: &[PathBuf]) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    for p in paths {
+        let stem = p
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "graph".into());
+        let mut label = stem.clone();
+        let mut k = 2;
+        while out.contains(&label) {
+            label = format!("{stem}-{k}");
+            k += 1;
+        }
+        out.push(label);
+    }
+    out
+}
+
+/// The settings of a sweep: `base` with every combination of `axes`, labelled `s01`, `s02`, ...
+pub fn sweep_candidates(
+    base: &Candidate,
+    axes: &[grid::GridAxis],
+) -> Result<Vec<Candidate>, CompareError> {
+    let settings = grid::product(axes);
+    const MAX: usize = 1000;
+    if settings.len() > MAX {
+        return Err(CompareError::Usage(format!(
+            "the grid has {} settings; at most {MAX} (run a coarser grid first)",
+            settings.len()
+        )));
+    }
+    let width = settings.len().to_string().len().max(2);
+    Ok(settings
+        .iter()
+        .enumerate()
+        .map(|(i, s)| base.with_settings(&format!("s{:0width$}", i + 1), s))
+        .collect())
+}
+
+/// Run `candidates` over the cases in `cases_dir` and write `<command>.*` into `opts.out`
+/// (`command`: `ab` adds the paired comparison of the two candidates, `sweep` names the best).
+pub fn run(
+    command: &str,
+    candidates: &[Candidate],
+    cases_dir: &Path,
+    registry: &Registry,
+    opts: &CompareOptions,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<SuiteReport, CompareError> {
+    let t0 = Instant::now();
+    if candidates.is_empty() {
+        return Err(CompareError::Usage("no graphs to run".into()));
+    }
+    let found = batch::discover(cases_dir).map_err(CompareError::Usage)?;
+    opts.eval
+        .check()
+        .map_err(|e| CompareError::Usage(e.to_string()))?;
+    let (probe, seam) = match &opts.seam {
+        Some(s) => (
+            Probe::parse_output(s).map_err(|e| CompareError::Usage(format!("--seam {e}")))?,
+            format!("`{s}` (--seam)"),
+        ),
+        None => (
+            Probe::FeedOf {
+                stage: "WriteSeamCsv".into(),
+                port: "points".into(),
+            },
+            "the polyline feeding each graph's `WriteSeamCsv.points`".to_string(),
+        ),
+    };
+    let suite_opts = SuiteOptions {
+        jobs: opts.jobs.max(1),
+        runs_dir: opts.files.then(|| opts.out.join("runs")),
+        merge: batch::MergeOptions {
+            prune_sinks: !opts.files,
+        },
+        probe: Some(probe),
+        probe_type: Some(PortType::Polyline),
+    };
+    let variants: Vec<Variant> = candidates.iter().map(|c| c.variant.clone()).collect();
+    batch::suite::check_variants(&variants, &found.cases[0], registry, &suite_opts)
+        .map_err(CompareError::Usage)?;
+
+    let eval_opts = opts.eval.clone();
+    let eval = move |case: &Case, v: &Value| -> Eval {
+        let Some(truth) = &case.truth else {
+            return Ok(None);
+        };
+        let Value::Polyline(seam) = v else {
+            return Err(format!("the seam is a {}, not a Polyline", v.port_type()));
+        };
+        let t = read_curve_csv(truth).map_err(|e| e.to_string())?;
+        evaluate(&t, seam, &eval_opts)
+            .map(Some)
+            .map_err(|e| format!("evaluation: {e}"))
+    };
+    let on_case = |r: &batch::CaseRun<Eval>, done: usize, total: usize| {
+        let failed = r.failed() || r.variants.iter().any(|v| matches!(v.eval, Some(Err(_))));
+        progress(Progress {
+            done,
+            total,
+            case: &r.case.name,
+            failed,
+        });
+    };
+    let runs = batch::run_suite(
+        &variants,
+        &found.cases,
+        registry,
+        &suite_opts,
+        &eval,
+        &on_case,
+    );
+    let header = report::ReportHeader {
+        command: command.to_string(),
+        cases_dir: cases_dir.display().to_string(),
+        jobs: suite_opts.jobs,
+        wall_s: t0.elapsed().as_secs_f64(),
+        seam,
+        eval: opts.eval.clone(),
+        targets: opts.targets,
+        variants: candidates.iter().map(|c| c.info.clone()).collect(),
+        skipped_folders: found
+            .skipped
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect(),
+    };
+    let report = SuiteReport::build(header, runs, command == "ab", command == "sweep");
+    render::write_files(&report, &opts.out, command)
+        .map_err(|e| CompareError::Output(format!("{}: {e}", opts.out.display())))?;
+    Ok(report)
+}
