@@ -4,6 +4,7 @@
 //! - [`beta`]: the paper's seam detector (`BetaDetector`, eqs. 1–4) and sector key points
 //!   (`SliceKeypoints`, §3.3).
 //! - [`calib`]: hand-eye calibration (Tsai–Lenz, Park–Martin) and pose files.
+//! - [`compare`]: A/B runs, parameter sweeps and the benchmark suite over a case set.
 //! - [`curves`]: B-spline interpolation / approximation and arc-length resampling.
 //! - [`detectors`]: alternate seam detectors (`EntropyDetector`, `FpfhDetector` with an
 //!   Open3D-exact `fpfh()`, `SurfaceVariationDetector`), drop-in for `BetaDetector`.
@@ -21,6 +22,7 @@
 
 pub mod beta;
 pub mod calib;
+pub mod compare;
 pub mod curves;
 pub mod detectors;
 pub mod eval;
