@@ -183,7 +183,6 @@ fn bin_unit(f: f64) -> usize {
 
 #[derive(Default)]
 struct Scratch {
-    idx: Vec<u32>,
     knn: Vec<(u32, f32)>,
     /// (neighbour, d² in f64, position), the query excluded.
     hood: Vec<(u32, f64, Vector3<f64>)>,
@@ -407,7 +406,8 @@ mod tests {
                 };
                 assert!((local[i][j] - want).abs() < 1e-9, "point {i} bin {j}");
             }
-            differs += usize::from((0..FPFH_LEN).any(|j| (plain[i][j] - oriented[i][j]).abs() > 1.0));
+            differs +=
+                usize::from((0..FPFH_LEN).any(|j| (plain[i][j] - oriented[i][j]).abs() > 1.0));
             assert!(counts[i] >= 8);
         }
         // without it the flipped signs change almost every histogram

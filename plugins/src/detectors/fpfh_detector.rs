@@ -35,9 +35,7 @@ use super::common::{
     BandSettings, ClusterTest, DetectError, Detection, Threshold, finish, finite_input,
     output_ports, outputs, stage_error, validate_common,
 };
-use super::fpfh::{
-    FPFH_BINS, FPFH_LEN, FpfhError, FpfhSearch, Histogram, fpfh_counts, mirrored,
-};
+use super::fpfh::{FPFH_BINS, FPFH_LEN, FpfhError, FpfhSearch, Histogram, fpfh_counts, mirrored};
 use crate::beta::threshold::quantile;
 use crate::normals::orient::minimum_spanning_tree;
 

@@ -6,12 +6,16 @@
 //! σ comes from the cloud's `surface_variation` scalar (written by PcaNormals) when that was
 //! computed over the same neighbourhood: `reuse = "auto"` recomputes σ over `radius` at up to
 //! [`CHECK_POINTS`] points spread over the cloud and reuses the scalar only if at least 90 % of
-//! them agree (|Δσ| ≤ 10⁻⁴ + 1 % of σ; PcaNormals' k-NN fallback for sparse points may differ).
+//! them agree (|Δσ| ≤ 10⁻⁶ + 2 % of σ: relative, because σ on a smoothed surface is 10⁻⁵–10⁻³
+//! and changes with the radius as radius²; PcaNormals' k-NN fallback for sparse points may
+//! differ).
 //! Otherwise σ is computed over `radius` (PcaNormals' batch radius grid).
 //!
-//! Threshold: T = max(0.02, median σ + 5 × 1.4826 × MAD σ) by default (0.02: well above a
-//! smooth scanned surface at a 2–3 mm radius, well below a seam), then the ≥ 2-normal-cluster
-//! test of BetaDetector (eq. 4).
+//! Threshold: T = max(0.005, median σ + 5 × 1.4826 × MAD σ) by default, then the
+//! ≥ 2-normal-cluster test of BetaDetector (eq. 4). On the edge line of a dihedral whose normals
+//! differ by γ, σ ≈ 0.14 sin²(γ/2) (two half-discs: λ0 = (1/4 − 16/(9π²)) R² sin²(γ/2), λ1 + λ2
+//! ≈ R²/2), so 0.005 admits γ ≳ 22°: σ is quadratic in the dihedral and the shallow flanks of
+//! r → R joints (γ ≈ 20–35°) are where this baseline loses the seam first.
 
 use seamflow_core::PointCloud;
 use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
@@ -59,7 +63,7 @@ pub fn scalar_matches(cloud: &PointCloud, sv: &[f32], radius: f64) -> bool {
         .zip(&est.surface_variation)
         .filter(|&(&i, &b)| {
             let a = sv[i as usize];
-            a.is_finite() && (a - b).abs() <= 1e-4 + 0.01 * a.abs().max(b.abs())
+            a.is_finite() && (a - b).abs() <= 1e-6 + 0.02 * a.abs().max(b.abs())
         })
         .count();
     agree * 10 >= sample.len() * 9
@@ -107,8 +111,9 @@ stage_params! {
         threshold_quantile: Option<f64> = None, unit "",
         /// The automatic rule: T = max(`min_threshold`, median + robust_k × 1.4826 × MAD).
         robust_k: f64 = 5.0, unit "",
-        /// Floor of the automatic T.
-        min_threshold: f64 = 0.02, unit "",
+        /// Floor of the automatic T; σ ≈ 0.14 sin²(γ/2) on a dihedral edge of angle γ, so 0.005
+        /// admits γ ≳ 22°.
+        min_threshold: f64 = 0.005, unit "",
         /// The ≥ 2-normal-cluster test on the candidates (BetaDetector's eq. 4).
         cluster_test: bool = true, unit "",
         /// Normals within this angle of a cluster's mean belong to it (eq. 4).

@@ -518,6 +518,12 @@ fn fpfh_detector_finds_the_seam_of_a_tee() {
 
 #[test]
 fn surface_variation_detector_finds_the_seam_of_a_tee() {
+    // the prepared cloud's `surface_variation` is PcaNormals' over 2 mm: reused at 2 mm only
+    // (on MLS-smoothed pipes σ is 10⁻⁵–10⁻³, so only a relative comparison can tell)
+    let c = &tee().cloud;
+    let sv = c.scalar("surface_variation").unwrap();
+    assert!(super::surface_variation::scalar_matches(c, sv, 2.0));
+    assert!(!super::surface_variation::scalar_matches(c, sv, 2.5));
     check(
         "SurfaceVariationDetector",
         serde_json::json!({}),
@@ -525,6 +531,48 @@ fn surface_variation_detector_finds_the_seam_of_a_tee() {
         0.99,
         0.2,
         0.06,
+    );
+}
+
+/// r/R = 0.95 (DN100 × 0.95, six views at 45°): at the flanks the two walls meet at ~18°, the
+/// hardest part of any seam (METHOD.md §11). The entropy of the angles sees more of the band
+/// there than σ, which is quadratic in the dihedral.
+#[test]
+fn near_equal_tee_entropy_sees_more_of_the_flanks_than_surface_variation() {
+    let p = prepare(|c| {
+        c.branch_radius = 0.95 * c.main_radius;
+        c.views = 6;
+        c.view_elevation_deg = 45.0;
+        c.target_points = 200_000;
+    });
+    let (qe, re, _) = chain(&p, "EntropyDetector", serde_json::json!({}));
+    let sv = run(
+        "SurfaceVariationDetector",
+        serde_json::json!({}),
+        cloud_in(p.cloud.clone()),
+    )
+    .unwrap()
+    .0;
+    let qs = band_quality(&cloud_out(&sv, "band"), &p.case.truth, &p.case.pipes, 2.5);
+    let worst = re.me_mm.x.max(re.me_mm.y).max(re.me_mm.z);
+    println!(
+        "== r/R = 0.95: entropy band recall {:.3}, seam ME max {worst:.3} mm, coverage {:.3}; \
+         surface-variation band recall {:.3}\n{}",
+        qe.recall,
+        re.coverage,
+        qs.recall,
+        re.table1()
+    );
+    // measured: entropy recall 0.925, ME max 0.64 mm, coverage 1.000; σ recall 0.876. The
+    // band misses part of each flank (the 18° there is below one 10° bin's worth of blending
+    // on some stations), the key points' line fits bridge the rest.
+    assert!(qe.recall >= 0.9, "entropy recall {:.3}", qe.recall);
+    assert!(re.coverage >= 0.97 && worst <= 1.0, "{}", re.table1());
+    assert!(
+        qs.recall + 0.03 < qe.recall,
+        "σ recall {:.3} vs entropy {:.3}",
+        qs.recall,
+        qe.recall
     );
 }
 
@@ -649,32 +697,5 @@ fn empty_nan_and_normal_less_input_are_errors_not_panics() {
         )
         .unwrap_err();
         assert!(e.to_string().contains("too small"), "{name}: {e}");
-    }
-}
-
-#[test]
-#[ignore]
-fn profile_fpfh() {
-    use crate::normals::orient::minimum_spanning_tree;
-    let p = tee();
-    let cloud = &p.cloud;
-    for _ in 0..2 {
-        let t = Instant::now();
-        let mut n = cloud.normals().unwrap().to_vec();
-        let idx = cloud.kdtree();
-        let t_tree = t.elapsed();
-        minimum_spanning_tree(cloud.points(), &mut n, &idx, 10);
-        let t_mst = t.elapsed();
-        let (h, _) = super::fpfh::fpfh_counts(cloud.points(), &n, &idx, &FpfhSearch { radius: 2.5, max_nn: None }, false).unwrap();
-        let t_f = t.elapsed();
-        let m = super::fpfh_detector::median_histogram(&h);
-        let t_m = t.elapsed();
-        let t0 = Instant::now();
-        let _ = entropy(cloud, &EntropySettings::default()).unwrap();
-        let t_e = t0.elapsed();
-        let t0 = Instant::now();
-        let _ = crate::beta::detect(cloud, &crate::beta::BetaSettings::default()).unwrap();
-        let t_b = t0.elapsed();
-        println!("{} pts: tree {t_tree:?} mst {:?} fpfh {:?} median {:?}; entropy {t_e:?} beta {t_b:?} {}", cloud.len(), t_mst - t_tree, t_f - t_mst, t_m - t_f, m[5]);
     }
 }
