@@ -121,13 +121,21 @@ impl Grid {
     #[inline]
     fn cell(&self, p: &Point3<f32>) -> [u64; 3] {
         let c = |v: f32, a: usize| {
-            let k = (f64::from(v) / self.leaf).floor() as i64 - self.lo[a];
+            let k = floor_i64(f64::from(v) / self.leaf) - self.lo[a];
             // Division by a positive leaf and floor are monotone, so k is in range for points
             // inside the bounds; the clamp only guards against misuse.
             k.clamp(0, self.dims[a] as i64 - 1) as u64
         };
         [c(p.x, 0), c(p.y, 1), c(p.z, 2)]
     }
+}
+
+/// `t.floor() as i64` for |t| < 2⁶², without the libm call `floor` compiles to on baseline
+/// x86-64 (no SSE4.1 `roundsd`): truncate, then step down for negative non-integers.
+#[inline]
+fn floor_i64(t: f64) -> i64 {
+    let k = t as i64;
+    if (k as f64) > t { k - 1 } else { k }
 }
 
 /// Down-sample `cloud` to the centroids of its occupied voxels (see the module doc).
@@ -402,6 +410,26 @@ mod tests {
         assert!(c.points().iter().all(|p| p.x < 0.0));
         let err = voxel_downsample(&cloud(pts), 1.0, 65).unwrap_err();
         assert!(err.to_string().contains("min_points_per_voxel"), "{err}");
+    }
+
+    #[test]
+    fn fast_floor_matches_floor() {
+        for t in [
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            2.999_999,
+            -2.000_001,
+            1e15 + 0.5,
+            -1e15 - 0.5,
+            4.6e18,
+            -4.6e18,
+        ] {
+            assert_eq!(floor_i64(t), t.floor() as i64, "{t}");
+        }
     }
 
     #[test]
