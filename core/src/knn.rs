@@ -101,7 +101,8 @@ impl KnnGrid {
             .filter(|&i| !finite(&points[i as usize]))
             .collect();
         let (lo, hi) = bounds(points);
-        let empty = !(lo[0] <= hi[0]);
+        // Only finite points enter the bounds: no NaN here.
+        let empty = lo[0] > hi[0];
         let (lo, hi) = if empty {
             ([0.0; 3], [0.0; 3])
         } else {
