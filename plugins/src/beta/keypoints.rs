@@ -822,10 +822,7 @@ impl Stage for SliceKeypoints {
             ctx.count("non_finite_dropped", dropped as u64);
             ctx.warn(format!("band: dropped {dropped} non-finite points"));
         }
-        let dense = match inputs.cloud_opt("points")? {
-            Some(c) => Some(c.drop_non_finite().0),
-            None => None,
-        };
+        let dense = inputs.cloud_opt("points")?.map(|c| c.drop_non_finite().0);
         let kp = slice_keypoints(&band, dense.as_ref(), pipes, &self.settings())
             .map_err(|e| StageError::failed(e.to_string()))?;
         let mut m = kp.stats.to_metrics();

@@ -40,7 +40,11 @@ pub fn otsu_log(values: &[f32]) -> Option<f32> {
     }
     let centre = |b: usize| f64::from(lo) + (b as f64 + 0.5) * f64::from(width);
     let total = n as f64;
-    let sum_all: f64 = (0..OTSU_BINS).map(|b| hist[b] as f64 * centre(b)).sum();
+    let sum_all: f64 = hist
+        .iter()
+        .enumerate()
+        .map(|(b, &h)| h as f64 * centre(b))
+        .sum();
     let (mut w0, mut sum0) = (0.0, 0.0);
     // (first bin, last bin, variance) of the best split; empty bins between two modes give
     // equal variances, and the split is put in the middle of such a run
