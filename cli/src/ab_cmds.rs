@@ -161,10 +161,14 @@ fn run(
         )
         .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
+    bar.enable_steady_tick(std::time::Duration::from_millis(250));
     let failures = Mutex::new(0usize);
     let progress = |p: Progress| {
         bar.set_length(p.total as u64);
         bar.set_position(p.done as u64);
+        if p.done == 0 {
+            return;
+        }
         let mut f = failures.lock().unwrap_or_else(|e| e.into_inner());
         if p.failed {
             *f += 1;
@@ -174,7 +178,7 @@ fn run(
         } else {
             String::new()
         };
-        bar.set_message(format!("{}{failed}", p.case));
+        bar.set_message(format!("last: {}{failed}", p.case));
     };
     let result = compare::run(command, candidates, &args.cases, &reg, &opts, &progress);
     bar.finish_and_clear();

@@ -91,7 +91,10 @@ fn ab_shares_every_node_upstream_of_the_change_and_reports_a_paired_interval() {
     let (out, err) = text(&o);
     assert!(o.status.success(), "{out}\n{err}");
     // 14 nodes each; all but `dense` and the three writers are common: 10 shared per case
-    assert!(out.contains("Shared: 20 of 56 node runs"), "{out}");
+    assert!(
+        out.contains("Sharing: 36 node runs instead of 56 (20 shared: `read` (2 cases)"),
+        "{out}"
+    );
     assert!(
         !err.contains("cases"),
         "no progress bar off a terminal: {err}"
@@ -246,6 +249,24 @@ fn a_failing_case_is_reported_with_its_node_and_the_others_still_run() {
     // the paired comparison uses the one case both finished
     assert_eq!(r["comparison"]["metrics"][0]["n"], 1);
     assert!(r["comparison"]["metrics"][0]["diff"]["ci"].is_null());
+    // a graph without a seam is refused before anything runs, and says how to name one
+    let pre = saddle().with_file_name("preprocess.ron");
+    let o = seamflow(
+        &[
+            "ab",
+            pre.to_str().unwrap(),
+            saddle().to_str().unwrap(),
+            "--cases",
+            cs.to_str().unwrap(),
+        ],
+        d.path(),
+    );
+    assert_eq!(o.status.code(), Some(2));
+    let err = text(&o).1;
+    assert!(
+        err.contains("has no WriteSeamCsv node") && err.contains("--seam NODE.PORT"),
+        "{err}"
+    );
 }
 
 #[test]

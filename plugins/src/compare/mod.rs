@@ -19,6 +19,9 @@ pub mod metrics;
 pub mod render;
 pub mod report;
 
+#[cfg(test)]
+mod tests;
+
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -66,7 +69,7 @@ pub enum CompareError {
     Output(String),
 }
 
-/// A finished case, for progress bars.
+/// A finished case, for progress bars (reported once with `done: 0` before the first case).
 #[derive(Debug, Clone, Copy)]
 pub struct Progress<'a> {
     pub done: usize,
@@ -219,6 +222,12 @@ pub fn run(
     batch::suite::check_variants(&variants, &found.cases[0], registry, &suite_opts)
         .map_err(CompareError::Usage)?;
 
+    progress(Progress {
+        done: 0,
+        total: found.cases.len(),
+        case: "",
+        failed: false,
+    });
     let eval_opts = opts.eval.clone();
     let eval = move |case: &Case, v: &Value| -> Eval {
         let Some(truth) = &case.truth else {

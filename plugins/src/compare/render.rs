@@ -162,13 +162,14 @@ fn preamble(r: &SuiteReport) -> Vec<String> {
         0.0
     };
     v.push(format!(
-        "Shared: {} of {} node runs{}; {:.2} s of {:.2} s stage time saved ({pct:.1} %).",
-        s.shared_runs,
+        "Sharing: {} node runs instead of {} ({} shared{}); {:.2} s of {:.2} s stage time saved ({pct:.1} %).",
+        s.node_runs,
         s.separate_runs,
+        s.shared_runs,
         if nodes.is_empty() {
-            " (no node is common to the variants)".to_string()
+            ": no node is common to the variants".to_string()
         } else {
-            format!(" — {}", nodes.join(", "))
+            format!(": {}", nodes.join(", "))
         },
         s.saved_s,
         total

@@ -1,0 +1,282 @@
+//! Summaries, comparisons and rankings on hand-made runs with known figures.
+
+use std::path::PathBuf;
+
+use seamflow_core::batch::{Case, CaseRun, NodeFailure, NodeTiming, VariantRun};
+
+use super::report::{Eval, ReportHeader, SuiteReport, VariantInfo};
+use super::{Targets, render};
+use crate::eval::{Axes, EvalOptions, EvalReport};
+
+/// An evaluation with per-axis ME `me`, per-axis RMSE `rmse`, 3-D RMSE `r3`, the coverage and
+/// the Hausdorff distance.
+fn eval(me: f64, rmse: f64, r3: f64, coverage: f64, h: f64) -> EvalReport {
+    let a = |v| Axes { x: v, y: v, z: v };
+    EvalReport {
+        samples: 300,
+        seed: 1,
+        me_mm: a(me),
+        rmse_mm: a(rmse),
+        mean_3d_mm: r3,
+        rmse_3d_mm: r3,
+        max_3d_mm: me,
+        coverage,
+        coverage_tolerance_mm: 1.0,
+        hausdorff_mm: h,
+        hausdorff_seam_to_truth_mm: h,
+        hausdorff_truth_to_seam_mm: h,
+        hausdorff_resolution_mm: 0.025,
+        truth_length_mm: 200.0,
+        seam_length_mm: 200.0,
+        truth_closed: true,
+        seam_closed: true,
+    }
+}
+
+fn ok(label: &str, e: EvalReport, time: f64) -> VariantRun<Eval> {
+    VariantRun {
+        label: label.into(),
+        error: None,
+        nodes: vec![
+            NodeTiming {
+                id: "read".into(),
+                stage: "ReadCloud".into(),
+                wall_s: 0.1,
+                shared: true,
+            },
+            NodeTiming {
+                id: "detect".into(),
+                stage: "X".into(),
+                wall_s: time - 0.1,
+                shared: false,
+            },
+        ],
+        stage_time_s: time,
+        eval: Some(Ok(Some(e))),
+        out_dir: None,
+    }
+}
+
+fn failed(label: &str, node: &str) -> VariantRun<Eval> {
+    VariantRun {
+        label: label.into(),
+        error: Some(NodeFailure {
+            node: node.into(),
+            stage: "X".into(),
+            message: "no | seam".into(),
+        }),
+        nodes: Vec::new(),
+        stage_time_s: 0.0,
+        eval: None,
+        out_dir: None,
+    }
+}
+
+fn case(name: &str, variants: Vec<VariantRun<Eval>>) -> CaseRun<Eval> {
+    let n = variants.len();
+    CaseRun {
+        case: Case {
+            name: name.into(),
+            dir: PathBuf::from(name),
+            scan: PathBuf::from(name).join("scan.ply"),
+            truth: Some(PathBuf::from(name).join("truth.csv")),
+        },
+        variants,
+        node_runs: 2 * n - 1,
+        separate_runs: 2 * n,
+        saved_s: 0.1 * (n - 1) as f64,
+        stage_time_s: 0.0,
+        wall_s: 0.0,
+    }
+}
+
+fn header(command: &str, labels: &[&str]) -> ReportHeader {
+    ReportHeader {
+        command: command.into(),
+        cases_dir: "cases".into(),
+        jobs: 1,
+        wall_s: 1.0,
+        seam: "test".into(),
+        eval: EvalOptions::default(),
+        targets: Targets::default(),
+        variants: labels
+            .iter()
+            .map(|l| VariantInfo {
+                label: l.to_string(),
+                graph: format!("g{l}"),
+                file: format!("{l}.ron"),
+                set: vec![format!("x.p={l}")],
+            })
+            .collect(),
+        skipped_folders: Vec::new(),
+    }
+}
+
+#[test]
+fn paired_comparison_counts_wins_and_gives_the_t_interval() {
+    // Hausdorff A = 1, 2, 3, 4; B − A = -0.5, -0.2, 0, +0.3 (case 5: B failed)
+    let d = [-0.5, -0.2, 0.0, 0.3];
+    let mut runs: Vec<CaseRun<Eval>> = (0..4)
+        .map(|i| {
+            let ha = 1.0 + i as f64;
+            case(
+                &format!("c{i}"),
+                vec![
+                    ok("A", eval(0.1, 0.05, 0.04, 0.99, ha), 1.0),
+                    ok("B", eval(0.1, 0.05, 0.04, 1.0, ha + d[i]), 2.0),
+                ],
+            )
+        })
+        .collect();
+    runs.push(case(
+        "c4",
+        vec![
+            ok("A", eval(0.1, 0.05, 0.04, 0.99, 9.0), 1.0),
+            failed("B", "detect"),
+        ],
+    ));
+    let r = SuiteReport::build(header("ab", &["A", "B"]), runs, true, false);
+    let c = r.comparison.as_ref().unwrap();
+    let h = c.metrics.iter().find(|m| m.key == "hausdorff_mm").unwrap();
+    assert_eq!((h.n, h.b_better, h.b_worse, h.ties), (4, 2, 1, 1));
+    let diff = h.diff.unwrap();
+    assert!((diff.mean + 0.1).abs() < 1e-12);
+    // sd = √(0.34 / 3); t(0.975, 3) = 3.182446305
+    let half = 3.182_446_305 * (0.34f64 / 3.0).sqrt() / 2.0;
+    let [lo, hi] = diff.ci.unwrap();
+    assert!((lo - (-0.1 - half)).abs() < 1e-8 && (hi - (-0.1 + half)).abs() < 1e-8);
+    // coverage: higher is better, so B wins every finished case
+    let cov = c.metrics.iter().find(|m| m.key == "coverage").unwrap();
+    assert_eq!((cov.b_better, cov.b_worse), (4, 0));
+    // time: B is slower by exactly 1 s in every case — a zero-width interval
+    let t = c.metrics.iter().find(|m| m.key == "time_s").unwrap();
+    assert_eq!(t.b_worse, 4);
+    let [lo, hi] = t.diff.unwrap().ci.unwrap();
+    assert!((lo - 1.0).abs() < 1e-12 && (hi - 1.0).abs() < 1e-12);
+    assert_eq!(c.failed_b_only, ["c4"]);
+    assert!(c.failed_a_only.is_empty() && c.failed_both.is_empty());
+    // summaries: worst values and their cases; B's failure listed
+    let (sa, sb) = (&r.summary[0], &r.summary[1]);
+    let worst = sa.metric("hausdorff_mm").unwrap();
+    assert_eq!(
+        (worst.worst, worst.worst_case.as_deref()),
+        (Some(9.0), Some("c4"))
+    );
+    assert_eq!(sa.metric("hausdorff_mm").unwrap().n, 5);
+    assert_eq!(sb.metric("hausdorff_mm").unwrap().n, 4);
+    let cov_worst = sa.metric("coverage").unwrap();
+    assert_eq!(cov_worst.worst, Some(0.99), "lowest coverage is the worst");
+    assert_eq!((sb.ok, sb.failed, sb.passed), (4, 1, 4));
+    assert_eq!(sb.failures[0].case, "c4");
+    assert!(r.any_failed() && !r.all_pass());
+    // per-stage means and sharing
+    assert_eq!(sa.stages[0].id, "read");
+    assert_eq!(sa.stages[0].shared_runs, 5);
+    assert!((sb.stages[1].mean_s - 1.9).abs() < 1e-12);
+    assert_eq!(r.sharing.shared_nodes[0].id, "read");
+    assert_eq!(r.sharing.shared_nodes[0].cases, 5);
+    assert_eq!(r.sharing.shared_runs, 5);
+    // the Markdown lists the failure with its message, the case table names the node
+    let md = render::markdown(&r);
+    assert!(
+        md.contains("- B failed on `c4`: node `detect` (X): no | seam"),
+        "{md}"
+    );
+    assert!(
+        md.contains("| c4 | B | – |") && md.contains("failed at `detect` (X)"),
+        "{md}"
+    );
+    let text = render::summary_text(&r);
+    assert!(
+        text.contains("B failed on `c4`: node `detect` (X): no | seam"),
+        "{text}"
+    );
+}
+
+#[test]
+fn targets_bound_every_axis_and_coverage() {
+    let t = Targets::default();
+    assert!(t.check(&eval(0.30, 0.10, 0.05, 0.98, 0.3)).pass);
+    let mut e = eval(0.2, 0.05, 0.05, 0.99, 0.3);
+    e.me_mm.y = 0.31;
+    e.rmse_mm.z = f64::NAN;
+    let c = t.check(&e);
+    assert!(!c.pass);
+    assert_eq!(c.misses.len(), 2, "{:?}", c.misses);
+    assert!(
+        c.misses[0].starts_with("ME y 0.310 > 0.30"),
+        "{:?}",
+        c.misses
+    );
+    assert!(c.misses[1].starts_with("RMSE z NaN"), "{:?}", c.misses);
+    let c = t.check(&eval(0.1, 0.05, 0.05, 0.97, 0.3));
+    assert_eq!(c.misses, ["coverage 0.970 < 0.98"]);
+}
+
+#[test]
+fn the_best_setting_meets_the_targets_first_then_has_the_lowest_rmse() {
+    // s1: lowest RMSE but one case misses the ME target; s2 and s3 pass both, s3 is better
+    let runs = vec![
+        case(
+            "c0",
+            vec![
+                ok("s1", eval(0.5, 0.01, 0.01, 1.0, 0.5), 1.0),
+                ok("s2", eval(0.2, 0.05, 0.05, 1.0, 0.2), 1.0),
+                ok("s3", eval(0.2, 0.04, 0.03, 1.0, 0.2), 3.0),
+            ],
+        ),
+        case(
+            "c1",
+            vec![
+                ok("s1", eval(0.1, 0.01, 0.01, 1.0, 0.1), 1.0),
+                ok("s2", eval(0.2, 0.05, 0.05, 1.0, 0.2), 1.0),
+                ok("s3", eval(0.2, 0.04, 0.03, 1.0, 0.2), 3.0),
+            ],
+        ),
+    ];
+    let r = SuiteReport::build(header("sweep", &["s1", "s2", "s3"]), runs, false, true);
+    let b = r.best.as_ref().unwrap();
+    assert_eq!(b.label, "s3");
+    assert_eq!(b.ranking, ["s3", "s2", "s1"]);
+    assert_eq!(b.set, ["x.p=s3"]);
+    assert!(r.comparison.is_none());
+    assert_eq!(r.summary[0].me_axis.worst, Some(0.5));
+    assert_eq!(r.summary[0].passed, 1);
+    // a failure outranks a lower RMSE
+    let runs = vec![case(
+        "c0",
+        vec![
+            failed("s1", "detect"),
+            ok("s2", eval(0.4, 0.2, 0.2, 0.5, 1.0), 1.0),
+        ],
+    )];
+    let r = SuiteReport::build(header("sweep", &["s1", "s2"]), runs, false, true);
+    assert_eq!(r.best.unwrap().label, "s2");
+}
+
+#[test]
+fn tables_align_as_text_and_markdown() {
+    let runs = vec![case(
+        "c0",
+        vec![ok("A", eval(0.1, 0.05, 0.04, 1.0, 0.2), 1.0)],
+    )];
+    let r = SuiteReport::build(header("bench", &["A"]), runs, false, false);
+    let t = render::verdict_table(&r);
+    assert_eq!(t.text(), "case  A\nc0    pass\n");
+    assert_eq!(t.markdown(), "| case | A |\n|---|---|\n| c0 | pass |\n");
+    let mut t = t.clone();
+    t.rows[0][1] = "a|b".into();
+    assert!(
+        t.markdown().ends_with("| c0 | a\\|b |\n"),
+        "{}",
+        t.markdown()
+    );
+    let csv = render::cases_csv(&r);
+    assert!(
+        csv.lines()
+            .nth(1)
+            .unwrap()
+            .starts_with("c0,A,gA,ok,,,,0.1,"),
+        "{csv}"
+    );
+}
