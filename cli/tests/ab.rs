@@ -66,9 +66,9 @@ fn json(p: &Path) -> Value {
 }
 
 /// Nodes of `saddle.ron` that produce values (the three writers excluded).
-const COMPUTE: [&str; 11] = [
-    "read", "outliers", "voxel", "normals", "pipes", "model", "refine", "spline", "path", "dense",
-    "poses",
+const COMPUTE: [&str; 12] = [
+    "read", "outliers", "voxel", "table", "normals", "pipes", "model", "refine", "spline", "path",
+    "dense", "poses",
 ];
 
 #[test]
@@ -90,9 +90,9 @@ fn ab_shares_every_node_upstream_of_the_change_and_reports_a_paired_interval() {
     );
     let (out, err) = text(&o);
     assert!(o.status.success(), "{out}\n{err}");
-    // 14 nodes each; all but `dense` and the three writers are common: 10 shared per case
+    // 15 nodes each; all but `dense` and the three writers are common: 11 shared per case
     assert!(
-        out.contains("Sharing: 36 node runs instead of 56 (20 shared: `read` (2 cases)"),
+        out.contains("Sharing: 38 node runs instead of 60 (22 shared: `read` (2 cases)"),
         "{out}"
     );
     assert!(
@@ -100,15 +100,15 @@ fn ab_shares_every_node_upstream_of_the_change_and_reports_a_paired_interval() {
         "no progress bar off a terminal: {err}"
     );
     let r = json(&d.path().join("ab/ab.json"));
-    assert_eq!(r["sharing"]["shared_runs"], 20);
-    assert_eq!(r["sharing"]["node_runs"], 36);
+    assert_eq!(r["sharing"]["shared_runs"], 22);
+    assert_eq!(r["sharing"]["node_runs"], 38);
     for c in r["cases"].as_array().unwrap() {
-        assert_eq!(c["node_runs"], 18, "{}", c["case"]);
-        assert_eq!(c["separate_runs"], 28);
+        assert_eq!(c["node_runs"], 19, "{}", c["case"]);
+        assert_eq!(c["separate_runs"], 30);
         for run in c["runs"].as_array().unwrap() {
             assert_eq!(run["status"], "ok", "{run}");
             let stages = run["stages"].as_array().unwrap();
-            assert_eq!(stages.len(), 14);
+            assert_eq!(stages.len(), 15);
             for s in stages {
                 let id = s["id"].as_str().unwrap();
                 let want = id != "dense" && !id.starts_with("write_");
@@ -171,7 +171,7 @@ fn ab_shares_every_node_upstream_of_the_change_and_reports_a_paired_interval() {
     assert_eq!(csv.lines().count(), 1 + 2 * 2);
     assert!(csv.lines().next().unwrap().contains("me_x_mm,me_y_mm"));
     let stages = std::fs::read_to_string(d.path().join("ab/ab_stages.csv")).unwrap();
-    assert_eq!(stages.lines().count(), 1 + 2 * 2 * 14);
+    assert_eq!(stages.lines().count(), 1 + 2 * 2 * 15);
     for v in ["A", "B"] {
         let run = d.path().join("ab/runs/case1").join(v);
         assert!(run.join("seam.csv").exists() && run.join("trajectory.csv").exists());
@@ -311,10 +311,10 @@ fn sweep_names_the_best_setting_and_runs_the_early_nodes_once() {
         rmse(1),
         rmse(2)
     );
-    // per case: the 10 nodes upstream of `dense` once, `dense` per setting
+    // per case: the 11 nodes upstream of `dense` once, `dense` per setting
     for c in r["cases"].as_array().unwrap() {
-        assert_eq!(c["node_runs"], 10 + 3);
-        assert_eq!(c["separate_runs"], 3 * 11);
+        assert_eq!(c["node_runs"], 11 + 3);
+        assert_eq!(c["separate_runs"], 3 * 12);
     }
     let md = std::fs::read_to_string(d.path().join("sw/sweep.md")).unwrap();
     assert!(md.contains("**Best setting: s02"), "{md}");
