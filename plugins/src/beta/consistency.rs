@@ -8,8 +8,14 @@
 //! curve at its own φ. The worst point beyond `tolerance` is dropped and the deviations are
 //! recomputed, until none exceeds it, so one bad point cannot condemn its good neighbours
 //! (and two adjacent bad ones are removed one after the other). A point without at least one
-//! neighbour on each side within `span` cannot be judged (interpolation only, never
-//! extrapolation across a gap) and is kept.
+//! neighbour on each side within `span` cannot be judged by the curve (interpolation only,
+//! never extrapolation across a gap) and is kept — unless `one_sided` is set: then it is
+//! judged against the component-wise median of its (at least two) neighbours on the one side.
+//! That is only meaningful when the values vary slowly along the loop, as a key point's offset
+//! from the cylinder model does (`SliceKeypoints` judges those): the points at the edge of a
+//! data gap are the ones most often wrong (the band thins out, one surface is occluded), and
+//! a curve through them has nothing on the far side to hold it. In that mode a point without
+//! a neighbour within `span` is dropped: a lone fit inside a gap.
 
 use std::f64::consts::TAU;
 
@@ -24,6 +30,12 @@ pub struct LooSettings {
     pub tolerance: f64,
     /// Neighbours farther than this in φ are not used (radians).
     pub span: f64,
+    /// Judge points with neighbours on one side only against those neighbours' median.
+    pub one_sided: bool,
+    /// The tolerance used is max(`tolerance`, `median_factor` × the median of all points'
+    /// first deviations): a noisier scan scatters its key points more, and a fixed tolerance
+    /// would then drop good ones. 0 = `tolerance` as is.
+    pub median_factor: f64,
 }
 
 /// The outcome of [`leave_one_out`].
@@ -33,6 +45,8 @@ pub struct LooResult {
     pub kept: Vec<bool>,
     /// Each point's deviation when it was last judged (mm); `None` if it never could be.
     pub deviation: Vec<Option<f64>>,
+    /// The tolerance applied (see [`LooSettings::median_factor`]).
+    pub tolerance: f64,
 }
 
 /// Judge key points `points` at angles `phis` (radians, any order, a closed loop).
@@ -42,6 +56,24 @@ pub fn leave_one_out(phis: &[f64], points: &[Point3<f64>], s: &LooSettings) -> L
     order.sort_by(|&a, &b| phis[a].total_cmp(&phis[b]));
     let mut alive = vec![true; n];
     let mut deviation = vec![None; n];
+    let mut s = *s;
+    if s.median_factor > 0.0 {
+        // the scale from plain fits (no trimming, which itself depends on the tolerance)
+        let plain = LooSettings {
+            tolerance: f64::INFINITY,
+            ..s
+        };
+        let mut first: Vec<f64> = (0..n)
+            .filter_map(|pos| judge(pos, &order, phis, points, &plain))
+            .filter(|d| d.is_finite())
+            .collect();
+        if !first.is_empty() {
+            let mid = first.len() / 2;
+            let (_, m, _) = first.select_nth_unstable_by(mid, f64::total_cmp);
+            s.tolerance = s.tolerance.max(s.median_factor * *m);
+        }
+    }
+    let s = &s;
     loop {
         let live: Vec<usize> = order.iter().copied().filter(|&i| alive[i]).collect();
         let mut worst: Option<(usize, f64)> = None;
@@ -62,6 +94,7 @@ pub fn leave_one_out(phis: &[f64], points: &[Point3<f64>], s: &LooSettings) -> L
     LooResult {
         kept: alive,
         deviation,
+        tolerance: s.tolerance,
     }
 }
 
@@ -75,7 +108,7 @@ fn judge(
 ) -> Option<f64> {
     let m = live.len();
     if m < 3 {
-        return None;
+        return s.one_sided.then_some(f64::INFINITY);
     }
     let i = live[pos];
     let k = s.neighbors.min((m - 1) / 2);
@@ -95,7 +128,7 @@ fn judge(
         }
     }
     if before == 0 || after == 0 {
-        return None;
+        return one_sided(&rows, s);
     }
     // Trim: a neighbour that is itself off the curve through the others (another tack
     // sector, an unjudged end point) is left out and the fit repeated, as long as both sides
@@ -122,11 +155,46 @@ fn judge(
         }
         let side = rows[j].0.signum();
         if rows.iter().filter(|r| r.0.signum() == side).count() == 1 {
-            return None; // the only neighbour on that side is itself suspect
+            // the only neighbour on that side is itself suspect: judge by the other side
+            rows.retain(|r| r.0.signum() != side);
+            return one_sided(&rows, s);
         }
         rows.swap_remove(j);
     }
     predict(&rows).map(|fit| fit.at(0.0).norm())
+}
+
+/// The one-sided judgement: the deviation from the median of the (one side's) rows — from
+/// the one row if there is only one — or, with no row, infinite: an isolated point, without
+/// a neighbour within `span`, is a lone fit inside a gap (of a thin band, an occluded crotch)
+/// and cannot be vouched for. Without `one_sided`, `None` (not judged, kept).
+fn one_sided(rows: &[(f64, Vector3<f64>)], s: &LooSettings) -> Option<f64> {
+    if !s.one_sided {
+        return None;
+    }
+    Some(match rows.len() {
+        0 => f64::INFINITY,
+        1 => rows[0].1.norm(),
+        _ => median_vector(rows).norm(),
+    })
+}
+
+/// Component-wise median of the rows' values.
+fn median_vector(rows: &[(f64, Vector3<f64>)]) -> Vector3<f64> {
+    let mut out = Vector3::zeros();
+    let mut v: Vec<f64> = Vec::with_capacity(rows.len());
+    for c in 0..3 {
+        v.clear();
+        v.extend(rows.iter().map(|r| r.1[c]));
+        v.sort_by(f64::total_cmp);
+        let m = v.len() / 2;
+        out[c] = if v.len() % 2 == 1 {
+            v[m]
+        } else {
+            0.5 * (v[m - 1] + v[m])
+        };
+    }
+    out
 }
 
 /// y(φ) = a + bφ + cφ² by least squares from four or more rows; a + bφ from two or three.
@@ -186,6 +254,8 @@ mod tests {
             neighbors: 3,
             tolerance: 0.3,
             span: 30f64.to_radians(),
+            one_sided: false,
+            median_factor: 0.0,
         };
         let r = leave_one_out(&phis, &pts, &s);
         assert!(r.kept.iter().all(|&k| k));
@@ -210,9 +280,41 @@ mod tests {
             neighbors: 3,
             tolerance: 0.3,
             span: 30f64.to_radians(),
+            one_sided: false,
+            median_factor: 0.0,
         };
         let r = leave_one_out(&phis, &pts, &s);
         assert!(r.kept[0] && r.deviation[0].is_none());
         assert!(r.kept.iter().all(|&k| k));
+    }
+
+    #[test]
+    fn one_sided_judging_drops_bad_points_at_the_edge_of_a_gap() {
+        // offsets from a model (slowly varying) on half the loop; the three key points at one
+        // edge of the gap are 2.5, 1.0 and 0.2 mm off, one at the other edge 0.8 mm
+        let phis: Vec<f64> = (0..36).map(|i| TAU * (i as f64 + 0.5) / 72.0).collect();
+        let mut pts: Vec<Point3<f64>> = phis
+            .iter()
+            .map(|&p| Point3::new(0.05 * p.cos(), 0.03 * p.sin(), 0.0))
+            .collect();
+        pts[0].x += 2.5;
+        pts[1].y -= 1.0;
+        pts[2].x += 0.2;
+        pts[35].y += 0.8;
+        let mut s = LooSettings {
+            neighbors: 3,
+            tolerance: 0.3,
+            span: 30f64.to_radians(),
+            one_sided: true,
+            median_factor: 0.0,
+        };
+        let r = leave_one_out(&phis, &pts, &s);
+        let dropped: Vec<usize> = (0..36).filter(|&i| !r.kept[i]).collect();
+        assert_eq!(dropped, vec![0, 1, 35]);
+        assert!(r.deviation[2].is_some_and(|d| d < 0.3));
+        // without it the gap's edges cannot be judged and the worst survive
+        s.one_sided = false;
+        let r = leave_one_out(&phis, &pts, &s);
+        assert!(r.kept[0] && r.kept[35]);
     }
 }

@@ -1,9 +1,11 @@
 //! End to end through the registry, as `graphs/saddle_beta.ron` wires it: voxel grid →
 //! statistical outlier removal → table removal → PCA normals → `BetaDetector` →
 //! `SliceKeypoints` (fitting the raw scan's points near the band) → closed `BSplineInterpolate`
-//! → `ResampleArcLength` → the Table-1 evaluation against the synthetic truth. The pipe model
-//! is the true one perturbed as a cylinder fit might be (0.3° axis tilts, 0.2 mm shifts,
-//! 0.1 mm radius errors), so the key points must come from the data.
+//! → `ResampleArcLength` → the Table-1 evaluation against the synthetic truth. Where every
+//! sector has data, the pipe model is the true one perturbed as a poor cylinder fit might be
+//! (0.3° axis tilts, 0.2 mm shifts, 0.1 mm radius errors), so the key points must come from
+//! the data. The cases with gaps (occlusion, a hole) fit the pipes with `CylinderFit`, as the
+//! graph does: the bridge across a gap is the model, and only as good as the fit.
 //!
 //! Run with `--nocapture` to see the per-stage times and Table 1 for each case.
 
@@ -14,7 +16,8 @@ use seamflow_core::stage::Inputs;
 use seamflow_core::value::{PipeModel, Polyline};
 use seamflow_core::{PointCloud, Value};
 
-use super::tests::{cloud_in, cloud_out, perturbed, run, synth};
+use super::frame::AxisFrame;
+use super::tests::{cloud_in, cloud_out, perturbed, run, synth, truth_distances};
 use crate::eval::{EvalOptions, EvalReport, evaluate};
 use crate::synth::SynthConfig;
 
@@ -25,6 +28,8 @@ struct ChainResult {
     /// For comparison: the closed least-squares P-spline (`BSplineApproximate`) instead.
     approximated: EvalReport,
     keypoints: usize,
+    /// Of those, bridge points on the model.
+    bridged: usize,
     /// Median and largest standard error of the key points (mm).
     sigma: (f64, f64),
     times: Vec<(&'static str, f64)>,
@@ -37,8 +42,15 @@ fn seam_of(out: &seamflow_core::stage::Outputs) -> Arc<Polyline> {
     }
 }
 
-/// Run the chain on `scan` with the pipe model `pipes`, evaluate against `truth`.
-fn chain(scan: &PointCloud, pipes: &PipeModel, truth: &Polyline) -> ChainResult {
+/// Run the chain on `scan` with the pipe model `pipes` (`None`: fitted by `CylinderFit` on the
+/// cloud with normals, as the graph does) and, after one preprocessing, `SliceKeypoints` with
+/// each of the parameter sets `kps`; evaluate each against `truth`.
+fn chain(
+    scan: &PointCloud,
+    pipes: Option<&PipeModel>,
+    truth: &Polyline,
+    kps: &[serde_json::Value],
+) -> Vec<ChainResult> {
     let mut times = Vec::new();
     let mut timed = |name: &'static str, params: serde_json::Value, inputs: Inputs| {
         let t = Instant::now();
@@ -61,68 +73,86 @@ fn chain(scan: &PointCloud, pipes: &PipeModel, truth: &Polyline) -> ChainResult 
         serde_json::json!({ "distance": 1.0 }),
         Inputs::new().with("cloud", o.get("cloud").unwrap().clone()),
     );
-    let o = timed(
+    let normals = timed(
         "PcaNormals",
         serde_json::json!({ "radius": 2.0, "orient": "none" }),
         Inputs::new().with("cloud", o.get("cloud").unwrap().clone()),
     );
+    let pipes = match pipes {
+        Some(p) => Value::Cylinders(Arc::new(p.clone())),
+        None => timed(
+            "CylinderFit",
+            serde_json::json!({}),
+            Inputs::new().with("cloud", normals.get("cloud").unwrap().clone()),
+        )
+        .get("pipes")
+        .unwrap()
+        .clone(),
+    };
     let o = timed(
         "BetaDetector",
         serde_json::json!({}),
-        Inputs::new().with("cloud", o.get("cloud").unwrap().clone()),
+        Inputs::new().with("cloud", normals.get("cloud").unwrap().clone()),
     );
     let band = cloud_out(&o, "band");
-    let o = timed(
-        "SliceKeypoints",
-        serde_json::json!({}),
-        Inputs::new()
-            .with("band", Value::Cloud(band))
-            .with("pipes", Value::Cylinders(Arc::new(pipes.clone())))
-            .with("points", Value::Cloud(Arc::new(scan.clone()))),
-    );
-    let kp = o.get("keypoints").unwrap().clone();
-    let Some(Value::Metrics(m)) = o.get("metrics") else {
-        panic!("no metrics")
-    };
-    let sigma = (m.get("sigma_median").unwrap(), m.get("sigma_max").unwrap());
-    let n_kp = kp.size();
-    let o = timed(
-        "BSplineInterpolate",
-        serde_json::json!({ "closed": "closed" }),
-        Inputs::new().with("points", kp.clone()),
-    );
-    let o = timed(
-        "ResampleArcLength",
-        serde_json::json!({ "step": 1.0 }),
-        Inputs::new()
-            .with("curve", o.get("curve").unwrap().clone())
-            .with("keypoints", kp.clone()),
-    );
-    let seam = seam_of(&o);
-    assert!(seam.normals_main.is_some() && seam.normals_branch.is_some());
-    let interpolated = evaluate(truth, &seam, &EvalOptions::default()).unwrap();
-    let (o, _) = run(
-        "BSplineApproximate",
-        serde_json::json!({ "closed": "closed" }),
-        Inputs::new().with("points", kp.clone()),
-    )
-    .unwrap();
-    let (o, _) = run(
-        "ResampleArcLength",
-        serde_json::json!({ "step": 1.0 }),
-        Inputs::new()
-            .with("curve", o.get("curve").unwrap().clone())
-            .with("keypoints", kp),
-    )
-    .unwrap();
-    let approximated = evaluate(truth, &seam_of(&o), &EvalOptions::default()).unwrap();
-    ChainResult {
-        interpolated,
-        approximated,
-        keypoints: n_kp,
-        sigma,
-        times,
+    let dense = Value::Cloud(Arc::new(scan.clone()));
+    let mut out = Vec::new();
+    for kp in kps {
+        let t = Instant::now();
+        let (o, _) = run(
+            "SliceKeypoints",
+            kp.clone(),
+            Inputs::new()
+                .with("band", Value::Cloud(band.clone()))
+                .with("pipes", pipes.clone())
+                .with("points", dense.clone()),
+        )
+        .unwrap_or_else(|e| panic!("SliceKeypoints {kp}: {e}"));
+        let mut times = times.clone();
+        times.push(("SliceKeypoints", t.elapsed().as_secs_f64() * 1e3));
+        let kp = o.get("keypoints").unwrap().clone();
+        let Some(Value::Metrics(m)) = o.get("metrics") else {
+            panic!("no metrics")
+        };
+        let sigma = (m.get("sigma_median").unwrap(), m.get("sigma_max").unwrap());
+        let bridged = m.get("bridged").unwrap() as usize;
+        let n_kp = kp.size();
+        let resampled = |spline: &str| {
+            let (o, _) = run(
+                spline,
+                serde_json::json!({ "closed": "closed" }),
+                Inputs::new().with("points", kp.clone()),
+            )
+            .unwrap();
+            let (o, _) = run(
+                "ResampleArcLength",
+                serde_json::json!({ "step": 1.0 }),
+                Inputs::new()
+                    .with("curve", o.get("curve").unwrap().clone())
+                    .with("keypoints", kp.clone()),
+            )
+            .unwrap();
+            seam_of(&o)
+        };
+        let seam = resampled("BSplineInterpolate");
+        assert!(seam.normals_main.is_some() && seam.normals_branch.is_some());
+        let interpolated = evaluate(truth, &seam, &EvalOptions::default()).unwrap();
+        let approximated = evaluate(
+            truth,
+            &resampled("BSplineApproximate"),
+            &EvalOptions::default(),
+        )
+        .unwrap();
+        out.push(ChainResult {
+            interpolated,
+            approximated,
+            keypoints: n_kp,
+            bridged,
+            sigma,
+            times,
+        });
     }
+    out
 }
 
 /// Run `name`, print its figures, check them against the per-axis ME, RMSE and coverage bounds
@@ -136,13 +166,33 @@ fn case(
     me_approx: f64,
 ) {
     let c = synth(f);
-    let r = chain(&c.scan, &perturbed(&c.pipes), &c.truth);
+    let r = chain(
+        &c.scan,
+        Some(&perturbed(&c.pipes)),
+        &c.truth,
+        &[serde_json::json!({})],
+    );
+    check(name, &c, &r[0], me, rmse, coverage, me_approx);
+}
+
+/// Print the figures of `r` and check them against the per-axis ME, RMSE and coverage bounds
+/// (mm), and the P-spline variant's ME against `me_approx`.
+fn check(
+    name: &str,
+    c: &crate::synth::SynthCase,
+    r: &ChainResult,
+    me: f64,
+    rmse: f64,
+    coverage: f64,
+    me_approx: f64,
+) {
     let split: Vec<String> = r.times.iter().map(|(n, t)| format!("{n} {t:.0}")).collect();
     let a = &r.approximated;
     println!(
-        "== {name}: {} scan points, {} key points (σ_q median {:.3}, max {:.3} mm); ms: {}\n{}\n   with BSplineApproximate instead: ME {:.3} {:.3} {:.3}, RMSE {:.3} {:.3} {:.3}, coverage {:.3}",
+        "== {name}: {} scan points, {} key points ({} bridged; σ_q median {:.3}, max {:.3} mm); ms: {}\n{}\n   with BSplineApproximate instead: ME {:.3} {:.3} {:.3}, RMSE {:.3} {:.3} {:.3}, coverage {:.3}",
         c.scan.len(),
         r.keypoints,
+        r.bridged,
         r.sigma.0,
         r.sigma.1,
         split.join(", "),
@@ -213,10 +263,11 @@ fn lateral_60_end_to_end() {
     );
 }
 
-/// Short of the target (ME ≤ 0.30 mm) with the interpolating spline: at one flank the views'
-/// misregistration puts the branch-wall points ~0.05 mm inside the wall over ~20° of loop, and
-/// the 35° dihedral there amplifies that 1/sin(35°)-fold into key points 0.15–0.37 mm off; the
-/// spline passes through them. The P-spline averages them to 0.23 mm.
+/// At one flank the views' misregistration puts the branch-wall points ~0.05 mm inside the
+/// wall over ~20° of loop, and the 35° dihedral there amplifies that 1/sin(35°)-fold into key
+/// points 0.15–0.37 mm off. Before the leave-one-out check judged the key points' offsets from
+/// the model (0.2 mm) and line pairs under 25° were bridged, the spline passed through them:
+/// ME 0.35 mm.
 #[test]
 fn tee_r080_end_to_end() {
     case(
@@ -226,11 +277,84 @@ fn tee_r080_end_to_end() {
             c.branch_radius = 40.0;
             c.noise_sigma = 0.10;
         },
-        // measured: ME 0.091 / 0.350 / 0.129, RMSE 0.037 / 0.070 / 0.040, coverage 1.000;
-        // P-spline ME 0.079 / 0.226 / 0.078
-        0.45,
-        0.10,
-        0.99,
+        // measured: ME 0.091 / 0.182 / 0.129, RMSE 0.037 / 0.061 / 0.038, coverage 1.000;
+        // P-spline ME 0.079 / 0.167 / 0.077
         0.30,
+        0.09,
+        0.99,
+        0.25,
     );
+}
+
+/// The worst per-axis ME of a result (mm).
+fn worst_me(r: &EvalReport) -> f64 {
+    r.me_mm.x.max(r.me_mm.y).max(r.me_mm.z)
+}
+
+/// The paper's curve instead: the spline alone across the gaps, the curve-based check.
+fn paper_keypoints() -> serde_json::Value {
+    serde_json::json!({ "bridge": "none", "loo_reference": "curve" })
+}
+
+/// A 60° lateral from the default four views at 55° elevation: the heel's branch wall (facing
+/// 30° below horizontal) and the acute crotch are hardly scanned, so about a third of the loop
+/// has no key point. Bridged with the fitted cylinders it meets the target; left to the
+/// spline (the paper) it swings by millimetres across the gap. The pipes are fitted here (as
+/// in the graph), not perturbed: the bridge is only as good as the model.
+#[test]
+fn lateral_60_occluded_heel_is_bridged_with_the_model() {
+    let name = "60° lateral, r/R = 0.52, σ = 0.10 mm, default views (heel occluded)";
+    let c = synth(|c| {
+        c.axis_angle_deg = 60.0;
+        c.noise_sigma = 0.10;
+    });
+    let r = chain(
+        &c.scan,
+        None,
+        &c.truth,
+        &[serde_json::json!({}), paper_keypoints()],
+    );
+    // measured: ME 0.105 / 0.137 / 0.206, RMSE 0.032 / 0.046 / 0.044, coverage 1.000, 22 of 72
+    // points bridged; P-spline ME 0.057 / 0.106 / 0.108
+    check(name, &c, &r[0], 0.30, 0.08, 0.99, 0.20);
+    assert!(r[0].bridged >= 12, "{} bridged", r[0].bridged);
+    println!(
+        "   the paper's spline across the gaps instead:\n{}",
+        r[1].interpolated.table1()
+    );
+    // measured: ME 6.70 / 1.57 / 6.08 mm, coverage 0.746
+    assert!(worst_me(&r[1].interpolated) > 1.0);
+}
+
+/// A tee with 70° of the seam's surroundings cut out of the scan (an occlusion hole, a clamp
+/// in the way): no band, no key points there. The bridge on the fitted cylinders keeps the
+/// curve within the target; the spline alone swings across the hole.
+#[test]
+fn tee_with_a_hole_along_the_seam_is_bridged_with_the_model() {
+    let name = "tee DN100 × DN50, σ = 0.05 mm, 70° of the seam cut out";
+    let mut c = synth(|_| {});
+    let frame = AxisFrame::new(&c.pipes).unwrap();
+    let (lo, hi) = (100f64.to_radians(), 170f64.to_radians());
+    let pts: Vec<_> = c.scan.points().iter().map(|p| p.cast::<f64>()).collect();
+    let d = truth_distances(&c.truth, pts.iter().copied());
+    c.scan = c.scan.filter(|i| {
+        let phi = frame.coords(&pts[i]).2;
+        !(d[i] < 20.0 && (lo..hi).contains(&phi))
+    });
+    let r = chain(
+        &c.scan,
+        None,
+        &c.truth,
+        &[serde_json::json!({}), paper_keypoints()],
+    );
+    // measured: ME 0.055 / 0.105 / 0.044, RMSE 0.020 / 0.035 / 0.017, coverage 1.000, 14 of 72
+    // points bridged; P-spline ME 0.047 / 0.083 / 0.034
+    check(name, &c, &r[0], 0.20, 0.06, 0.99, 0.20);
+    assert!(r[0].bridged >= 12, "{} bridged", r[0].bridged);
+    println!(
+        "   the paper's spline across the hole instead:\n{}",
+        r[1].interpolated.table1()
+    );
+    // measured: ME 0.550 / 0.388 / 0.205 mm
+    assert!(worst_me(&r[1].interpolated) > 2.0 * worst_me(&r[0].interpolated));
 }

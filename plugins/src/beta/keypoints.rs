@@ -8,37 +8,53 @@
 //! 1. **Region of interest.** Only band points within `gate` of both cylinders' surfaces and on
 //!    the branch's side of the main axis are used: the band also lights up where the main pipe
 //!    lies on the table, at scan borders and on stray blobs, none of which is this seam. The
-//!    cylinders only select *where* to look; the key points come from the data.
+//!    cylinders select *where* to look, and bridge where there is nothing to see (step 8);
+//!    the key points come from the data.
 //! 2. **Sectors.** Around the branch axis the points are split into `sectors` regions of equal
 //!    angle (default 72, i.e. 5°), or of equal point count (`by_density`), each rotated about the
 //!    axis into its mid half-plane (see [`super::lines`]).
 //! 3. **Two lines.** RANSAC fits the line with most support, its inliers are removed, RANSAC
 //!    fits the second; both are refitted by least squares with an in-sector angle term, then
 //!    refined jointly (each point to the nearer line, `refine_rounds` times). A pair meeting at
-//!    under `min_line_angle` is rejected (a nearly parallel pair meets anywhere).
+//!    under `min_line_angle` (25°) is rejected: a nearly parallel pair meets anywhere, and at
+//!    the r → R flanks the 1/sin amplification makes the key point worse than the model.
 //! 4. **Key point** Q = the lines' intersection: the midpoint of the shortest segment between
 //!    them (both lie in the sector's mid-plane, so the segment has zero length up to rounding).
 //! 5. **D_T loop** (§3.3): D = distance from Q to the nearest band point. While D > D_T the
 //!    sector is refitted without the worst fifth of each line's inliers, up to `max_refits`
 //!    times; a key point still beyond D_T is removed.
-//! 6. **Leave-one-out** along the loop ([`super::consistency`]): drops key points that lie off
-//!    the curve through their neighbours (tack welds, METHOD.md §11).
+//! 6. **Second try** (`gather_radius`): a sector whose band samples gave no key point is fitted
+//!    again (steps 3–5) with the dense points near the cylinder model's seam point added — the
+//!    band is often thin where the surfaces are not. On the synthetic suite this rescues few
+//!    sectors: where the band is missing, one of the two surfaces mostly is too (occlusion).
+//! 7. **Leave-one-out** along the loop ([`super::consistency`]): drops key points that
+//!    disagree with their neighbours (tack welds, METHOD.md §11). By default it judges each key
+//!    point's offset (Δρ, Δt) from the model seam, which varies slowly, so the key points at a
+//!    gap's edge — the least reliable — are judged from their one side, and a lone key point
+//!    inside a gap is dropped. The tolerance rises with the scatter (`loo_median_factor`).
+//! 8. **Bridge** ([`super::bridge`]): the gaps between the surviving key points are filled with
+//!    points on the cylinder intersection, carrying the neighbouring key points' offsets from
+//!    it, instead of leaving the interpolating spline to swing freely (by up to 20 mm on a 45°
+//!    lateral's occluded crotch). The metrics count them (`bridged`, `largest_gap`); a gap
+//!    over `max_gap` is an error.
 //!
-//! Each key point carries the outward normals of the two cylinders at it (`normals_main`,
-//! `normals_branch`) for the torch frame (paper eqs. 9–10). Fewer than four surviving key
-//! points is an error that says what removed them.
+//! Each point carries the outward normals of the two cylinders at it (`normals_main`,
+//! `normals_branch`) for the torch frame (paper eqs. 9–10). Fewer than four key points from
+//! the data is an error that says what removed them: the model alone is not a measurement.
 
 use std::f64::consts::TAU;
 use std::sync::Arc;
 
-use nalgebra::{Point3, Vector2, Vector3};
+use nalgebra::{Point3, Vector2};
 use rayon::prelude::*;
 use seamflow_core::PointCloud;
 use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
 use seamflow_core::stage_params;
 use seamflow_core::value::{Metrics, PipeModel, Polyline, PortType, Value};
 
+use super::bridge::{bridge_gaps, largest_gap};
 use super::consistency::{LooSettings, leave_one_out};
+use super::frame::AxisFrame;
 use super::lines::{Line2, RansacLine, SectorPoint, closest_midpoint, ransac_line};
 use crate::filters::SplitMix64;
 
@@ -62,6 +78,17 @@ pub struct KeypointSettings {
     pub band_radius: f64,
     /// `None` disables the leave-one-out check.
     pub loo: Option<LooSettings>,
+    /// Judge the leave-one-out check on the key points' offsets from the cylinder model
+    /// (slowly varying, so the edges of a gap can be judged one-sided) instead of on the
+    /// points themselves.
+    pub loo_on_model: bool,
+    /// A sector whose band samples give no key point is refitted with the dense points within
+    /// this distance of the model seam (in its mid-plane) added (mm); `None` = never.
+    pub gather_radius: Option<f64>,
+    /// Fill the gaps between key points with the cylinder intersection ([`super::bridge`]).
+    pub bridge: bool,
+    /// Largest gap (radians) that may be bridged; a larger one is an error.
+    pub max_gap: f64,
 }
 
 impl Default for KeypointSettings {
@@ -92,9 +119,24 @@ pub struct KeypointStats {
     pub inconsistent: usize,
     /// Refits made by the D_T loop.
     pub refits: usize,
+    /// Key points from the data (the ones that survived every test).
     pub kept: usize,
     /// D_T used (mm).
     pub d_t: f64,
+    /// Sectors whose key point came from the refit with samples gathered around the model.
+    pub gathered: usize,
+    /// Dense points near the model seam but not near the band (the gathering candidates).
+    pub gathered_points: usize,
+    /// Key points placed on the cylinder model across gaps ([`super::bridge`]).
+    pub bridged: usize,
+    /// Bridge positions where the model has no seam either.
+    pub unbridgeable: usize,
+    /// The largest gap between data key points (degrees) and the φ where it starts (degrees).
+    pub largest_gap_deg: (f64, f64),
+    /// Median and largest distance of a data key point from the model seam (mm).
+    pub model_offset: (f64, f64),
+    /// The leave-one-out tolerance applied (mm).
+    pub loo_tolerance: f64,
 }
 
 impl KeypointStats {
@@ -116,6 +158,15 @@ impl KeypointStats {
         m.insert("refits", self.refits as f64, "");
         m.insert("keypoints", self.kept as f64, "key points");
         m.insert("d_t", self.d_t, "mm");
+        m.insert("gathered_sectors", self.gathered as f64, "sectors");
+        m.insert("gathered_points", self.gathered_points as f64, "points");
+        m.insert("bridged", self.bridged as f64, "key points");
+        m.insert("unbridgeable", self.unbridgeable as f64, "key points");
+        m.insert("largest_gap", self.largest_gap_deg.0, "deg");
+        m.insert("largest_gap_at", self.largest_gap_deg.1, "deg");
+        m.insert("model_offset_median", self.model_offset.0, "mm");
+        m.insert("model_offset_max", self.model_offset.1, "mm");
+        m.insert("loo_tolerance", self.loo_tolerance, "mm");
         m
     }
 }
@@ -123,14 +174,18 @@ impl KeypointStats {
 /// The key points and how they came about.
 #[derive(Debug, Clone)]
 pub struct Keypoints {
-    /// Closed polyline in order of angle around the branch axis, with cylinder normals.
+    /// Closed polyline in order of angle around the branch axis, with cylinder normals: the
+    /// data key points and, across gaps, the bridge points on the model.
     pub polyline: Polyline,
-    /// Angle of each key point around the branch axis (radians, in [0, 2π)).
+    /// Angle of each point around the branch axis (radians, in [0, 2π)).
     pub phis: Vec<f64>,
-    /// Distance from each key point to the nearest band point (mm).
+    /// Whether each point is a bridge point on the model (no data there).
+    pub bridged: Vec<bool>,
+    /// Distance from each key point to the nearest band point, or for a sector refitted with
+    /// samples gathered around the model, to the nearest sample (mm); NaN for bridge points.
     pub band_distance: Vec<f64>,
     /// Each key point's standard error from its two line fits (mm): residual scatter,
-    /// extrapolation to the corner, and 1/sin of the lines' angle.
+    /// extrapolation to the corner, and 1/sin of the lines' angle; NaN for bridge points.
     pub sigma: Vec<f64>,
     pub stats: KeypointStats,
 }
@@ -141,8 +196,18 @@ pub enum KeypointError {
     #[error("{0}")]
     NoData(String),
     #[error(
+        "the key points leave {gap_deg:.0}° of the loop (from φ = {at_deg:.0}°) without data, \
+         more than `max_gap` = {max_deg:.0}° may be bridged with the cylinder model: the feature \
+         band covers too little of the seam (a partial view of the branch?)"
+    )]
+    GapTooLarge {
+        gap_deg: f64,
+        at_deg: f64,
+        max_deg: f64,
+    },
+    #[error(
         "only {kept} key point(s) survived of {sectors} sectors, but a cubic spline needs at \
-         least 4 ({sparse} sectors had too few band points, {one_line} gave only one line, \
+         least 4 from the data ({sparse} sectors had too few band points, {one_line} gave only one line, \
          {parallel} gave nearly parallel lines, {beyond_d_t} key points lay beyond D_T = \
          {d_t:.2} mm of the band, {uncertain} were too uncertain, {inconsistent} disagreed with \
          their neighbours): the feature \
@@ -161,65 +226,14 @@ pub enum KeypointError {
     },
 }
 
-/// A frame on the branch axis: point `c`, axis `d` pointing from the main axis to the branch's
-/// free end, and `u`, `v` spanning the cross-section (u along the main axis where possible).
-#[derive(Debug, Clone, Copy)]
-struct AxisFrame {
-    c: Point3<f64>,
-    d: Vector3<f64>,
-    u: Vector3<f64>,
-    v: Vector3<f64>,
-}
-
-impl AxisFrame {
-    /// (ρ, t, φ) of `p`; φ in [0, 2π).
-    fn coords(&self, p: &Point3<f64>) -> (f64, f64, f64) {
-        let w = p - self.c;
-        let t = w.dot(&self.d);
-        let (x, y) = (w.dot(&self.u), w.dot(&self.v));
-        (x.hypot(y), t, y.atan2(x).rem_euclid(TAU))
-    }
-
-    fn point(&self, rho: f64, t: f64, phi: f64) -> Point3<f64> {
-        self.c + self.d * t + (self.u * phi.cos() + self.v * phi.sin()) * rho
-    }
-}
-
-/// The frame for `pipes`, with `c` the branch-axis point nearest the main axis.
-fn axis_frame(pipes: &PipeModel) -> Result<AxisFrame, KeypointError> {
-    let d = pipes.branch.axis.into_inner();
-    let a = pipes.main.axis.into_inner();
-    let finite = |v: &Vector3<f64>| v.iter().all(|x| x.is_finite());
-    if !finite(&d) || !finite(&a) || !finite(&pipes.branch.point.coords) {
-        return Err(KeypointError::NoData(
-            "the pipe model has a non-finite axis".into(),
-        ));
-    }
-    let along = a - d * a.dot(&d);
-    if along.norm() < 1e-6 {
-        return Err(KeypointError::NoData(
-            "the branch axis is parallel to the main axis: there is no saddle seam".into(),
-        ));
-    }
-    let u = along.normalize();
-    // nearest point of the branch axis to the main axis
-    let w0 = pipes.branch.point - pipes.main.point;
-    let (b, dd, e) = (d.dot(&a), d.dot(&w0), a.dot(&w0));
-    let s = (b * e - dd) / (1.0 - b * b);
-    let c = pipes.branch.point + d * s;
-    Ok(AxisFrame {
-        c,
-        d,
-        u,
-        v: d.cross(&u),
-    })
-}
-
 /// One sector's data and result.
 #[derive(Debug, Clone, Default)]
 struct Sector {
     phi_mid: f64,
+    /// Samples near the band.
     pts: Vec<SectorPoint>,
+    /// Samples near the model seam only, for the second try.
+    extra: Vec<SectorPoint>,
 }
 
 enum SectorOutcome {
@@ -235,17 +249,29 @@ enum SectorOutcome {
     },
 }
 
+/// A sample of the region of interest in the branch-axis frame.
+#[derive(Debug, Clone, Copy)]
+struct Sample {
+    rho: f64,
+    t: f64,
+    phi: f64,
+    /// Gathered around the model seam rather than near the band.
+    gathered: bool,
+}
+
 /// Key points of the seam from the feature band `band` around the branch of `pipes`. With
 /// `dense`, the lines are fitted to the points of `dense` within `band_radius` of a band point
-/// (the band says where the seam is, the denser cloud supplies the samples); otherwise to the
-/// band points themselves.
+/// (the band says where the seam is, the denser cloud supplies the samples) — and, in a
+/// sector where those give no key point, also to those near the model seam (`gather_radius`);
+/// otherwise to the band points themselves. Gaps without key points are bridged with the
+/// model (`bridge`).
 pub fn slice_keypoints(
     band: &PointCloud,
     dense: Option<&PointCloud>,
     pipes: &PipeModel,
     s: &KeypointSettings,
 ) -> Result<Keypoints, KeypointError> {
-    let frame0 = axis_frame(pipes)?;
+    let frame0 = AxisFrame::new(pipes).map_err(KeypointError::NoData)?;
     let inside = |p: &Point3<f64>| {
         p.iter().all(|v| v.is_finite())
             && pipes.main.signed_distance(p).abs() <= s.gate
@@ -262,15 +288,7 @@ pub fn slice_keypoints(
     // orient d towards the branch: the seam ring is on the side where most gated points lie
     let mut ts: Vec<f64> = band_roi.iter().map(|r| r.1).collect();
     let flip = median(&mut ts).is_some_and(|m| m < 0.0);
-    let frame = if flip {
-        AxisFrame {
-            d: -frame0.d,
-            v: -frame0.v,
-            ..frame0
-        }
-    } else {
-        frame0
-    };
+    let frame = if flip { frame0.flipped() } else { frame0 };
     let band_used = band_roi
         .iter()
         .filter(|r| (if flip { -r.1 } else { r.1 }) > 0.0)
@@ -285,8 +303,8 @@ pub fn slice_keypoints(
     }
     let tree = band.kdtree();
     let source = dense.unwrap_or(band);
-    let near_band = |p: &Point3<f64>| dense.is_none() || band_distance(&tree, p) <= s.band_radius;
-    let roi: Vec<(f64, f64, f64)> = source
+    // (ρ, t, φ, near the band) of the source's points near both surfaces on the branch side
+    let cand: Vec<(f64, f64, f64, bool)> = source
         .points()
         .par_iter()
         .filter_map(|p| {
@@ -294,8 +312,29 @@ pub fn slice_keypoints(
             if !inside(&p) {
                 return None;
             }
-            let c = frame.coords(&p);
-            (c.1 > 0.0 && near_band(&p)).then_some(c)
+            let (rho, t, phi) = frame.coords(&p);
+            (t > 0.0).then(|| {
+                let near = dense.is_none() || band_distance(&tree, &p) <= s.band_radius;
+                (rho, t, phi, near)
+            })
+        })
+        .collect();
+    let gather = s.gather_radius.filter(|_| dense.is_some());
+    let roi: Vec<Sample> = cand
+        .par_iter()
+        .filter_map(|&(rho, t, phi, near)| {
+            let sample = |gathered| Sample {
+                rho,
+                t,
+                phi,
+                gathered,
+            };
+            if near {
+                return Some(sample(false));
+            }
+            let r = gather?;
+            let m = frame.model_seam(pipes, phi)?;
+            ((Vector2::new(rho, t) - m).norm() <= r).then(|| sample(true))
         })
         .collect();
     if roi.len() < 4 {
@@ -312,27 +351,57 @@ pub fn slice_keypoints(
         band_used,
         points_used: roi.len(),
         d_t,
+        gathered_points: roi.iter().filter(|r| r.gathered).count(),
         ..Default::default()
     };
+    // D of §3.3: distance to the band, or for a fit with gathered samples to the nearest of
+    // those too
+    let distance = |q: &Point3<f64>, pts: &[SectorPoint], gathered: bool| {
+        let db = band_distance(&tree, q);
+        if !gathered {
+            return db;
+        }
+        let (rho, t, _) = frame.coords(q);
+        let x = Vector2::new(rho, t);
+        pts.iter().map(|p| (p.x - x).norm()).fold(db, f64::min)
+    };
+    // the paper's fit and D_T loop on `pts`: (outcome, refits, D of the last key point)
+    let fit_with = |pts: &[SectorPoint], gathered: bool, rng: &mut SplitMix64, phi_mid: f64| {
+        let mut out = fit_sector(pts, s, rng, &frame, phi_mid);
+        let mut refits = 0;
+        let mut dist = None;
+        while let SectorOutcome::Point { q, lines, fit, .. } = &out {
+            let dq = distance(q, pts, gathered);
+            dist = Some(dq);
+            if dq <= d_t || refits >= s.max_refits {
+                break;
+            }
+            refits += 1;
+            out = refit_trimmed(pts, lines, fit, s, &frame, phi_mid);
+        }
+        (out, refits, dist)
+    };
+    let good = |out: &SectorOutcome, dist: Option<f64>| {
+        matches!(out, SectorOutcome::Point { .. }) && dist.is_some_and(|d| d <= d_t)
+    };
 
-    let outcomes: Vec<(f64, SectorOutcome, usize, Option<f64>)> = sectors
+    let outcomes: Vec<(f64, SectorOutcome, usize, Option<f64>, bool)> = sectors
         .par_iter()
         .enumerate()
         .map(|(k, sec)| {
             let mut rng = SplitMix64(sector_seed(s.seed, k));
-            let mut out = fit_sector(&sec.pts, s, &mut rng, &frame, sec.phi_mid);
-            let mut refits = 0;
-            let mut dist = None;
-            while let SectorOutcome::Point { q, lines, fit, .. } = &out {
-                let dq = band_distance(&tree, q);
-                dist = Some(dq);
-                if dq <= d_t || refits >= s.max_refits {
-                    break;
-                }
-                refits += 1;
-                out = refit_trimmed(&sec.pts, lines, fit, s, &frame, sec.phi_mid);
+            let (out, refits, dist) = fit_with(&sec.pts, false, &mut rng, sec.phi_mid);
+            if good(&out, dist) || sec.extra.is_empty() {
+                return (sec.phi_mid, out, refits, dist, false);
             }
-            (sec.phi_mid, out, refits, dist)
+            // second try, with the samples around the model seam: the band was too thin here
+            let all: Vec<SectorPoint> = sec.pts.iter().chain(&sec.extra).copied().collect();
+            let (out2, refits2, dist2) = fit_with(&all, true, &mut rng, sec.phi_mid);
+            if good(&out2, dist2) {
+                (sec.phi_mid, out2, refits + refits2, dist2, true)
+            } else {
+                (sec.phi_mid, out, refits + refits2, dist, false)
+            }
         })
         .collect();
 
@@ -340,8 +409,9 @@ pub fn slice_keypoints(
     let mut points = Vec::new();
     let mut dists = Vec::new();
     let mut sigmas = Vec::new();
-    for (phi, out, refits, dist) in outcomes {
+    for (phi, out, refits, dist, gathered) in outcomes {
         stats.refits += refits;
+        stats.gathered += usize::from(gathered && matches!(out, SectorOutcome::Point { .. }));
         match out {
             SectorOutcome::Sparse => stats.sparse += 1,
             SectorOutcome::OneLine => stats.one_line += 1,
@@ -359,23 +429,50 @@ pub fn slice_keypoints(
             },
         }
     }
+    // each key point's offset (Δρ, Δt) from the model seam in its sector's mid-plane
+    let offset_of = |q: &Point3<f64>, phi: f64| {
+        let (rho, t, _) = frame.coords(q);
+        frame
+            .model_seam(pipes, phi)
+            .map(|m| Vector2::new(rho, t) - m)
+    };
+    let mut offsets: Option<Vec<Vector2<f64>>> = points
+        .iter()
+        .zip(&phis)
+        .map(|(q, &p)| offset_of(q, p))
+        .collect();
     if let Some(loo) = &s.loo {
-        let r = leave_one_out(&phis, &points, loo);
-        let keep = |v: Vec<f64>| -> Vec<f64> {
+        let r = match (&offsets, s.loo_on_model) {
+            (Some(o), true) => {
+                let as_points: Vec<Point3<f64>> =
+                    o.iter().map(|e| Point3::new(e.x, e.y, 0.0)).collect();
+                let one_sided = LooSettings {
+                    one_sided: true,
+                    ..*loo
+                };
+                leave_one_out(&phis, &as_points, &one_sided)
+            }
+            _ => {
+                let curve = LooSettings {
+                    one_sided: false,
+                    ..*loo
+                };
+                leave_one_out(&phis, &points, &curve)
+            }
+        };
+        fn keep<T>(v: Vec<T>, kept: &[bool]) -> Vec<T> {
             v.into_iter()
-                .zip(&r.kept)
+                .zip(kept)
                 .filter_map(|(x, &k)| k.then_some(x))
                 .collect()
-        };
+        }
         stats.inconsistent = r.kept.iter().filter(|&&k| !k).count();
-        points = points
-            .into_iter()
-            .zip(&r.kept)
-            .filter_map(|(x, &k)| k.then_some(x))
-            .collect();
-        phis = keep(phis);
-        dists = keep(dists);
-        sigmas = keep(sigmas);
+        stats.loo_tolerance = r.tolerance;
+        points = keep(points, &r.kept);
+        phis = keep(phis, &r.kept);
+        dists = keep(dists, &r.kept);
+        sigmas = keep(sigmas, &r.kept);
+        offsets = offsets.map(|o| keep(o, &r.kept));
     }
     stats.kept = points.len();
     if points.len() < 4 {
@@ -391,6 +488,39 @@ pub fn slice_keypoints(
             d_t,
         });
     }
+    let mut gap = largest_gap(&phis);
+    let mut bridges = Vec::new();
+    if let Some(off) = offsets.as_ref() {
+        let mut norms: Vec<f64> = off.iter().map(|e| e.norm()).collect();
+        let max = norms.iter().copied().fold(0.0, f64::max);
+        stats.model_offset = (median(&mut norms).unwrap_or(0.0), max);
+        if s.bridge {
+            if gap.0 > s.max_gap {
+                return Err(KeypointError::GapTooLarge {
+                    gap_deg: gap.0.to_degrees(),
+                    at_deg: gap.1.to_degrees(),
+                    max_deg: s.max_gap.to_degrees(),
+                });
+            }
+            let b = bridge_gaps(&frame, pipes, &phis, off, TAU / stats.sectors as f64, 3);
+            stats.unbridgeable = b.unbridgeable;
+            gap = b.largest_gap;
+            bridges = b.points;
+        }
+    }
+    stats.bridged = bridges.len();
+    stats.largest_gap_deg = (gap.0.to_degrees(), gap.1.to_degrees());
+    // merge the data key points and the bridge points in loop order
+    let mut all: Vec<(f64, Point3<f64>, bool, f64, f64)> = (0..points.len())
+        .map(|i| (phis[i], points[i], false, dists[i], sigmas[i]))
+        .chain(
+            bridges
+                .into_iter()
+                .map(|(phi, q)| (phi, q, true, f64::NAN, f64::NAN)),
+        )
+        .collect();
+    all.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let points: Vec<Point3<f64>> = all.iter().map(|e| e.1).collect();
     let normals_main = points.iter().map(|q| pipes.main.normal_at(q)).collect();
     let normals_branch = points.iter().map(|q| pipes.branch.normal_at(q)).collect();
     Ok(Keypoints {
@@ -400,51 +530,61 @@ pub fn slice_keypoints(
             normals_main: Some(normals_main),
             normals_branch: Some(normals_branch),
         },
-        phis,
-        band_distance: dists,
-        sigma: sigmas,
+        phis: all.iter().map(|e| e.0).collect(),
+        bridged: all.iter().map(|e| e.2).collect(),
+        band_distance: all.iter().map(|e| e.3).collect(),
+        sigma: all.iter().map(|e| e.4).collect(),
         stats,
     })
 }
 
-/// Split (ρ, t, φ) points into sectors (sorted by angle), each with its mid angle and its
-/// points in mid-plane coordinates.
-fn split_sectors(roi: &[(f64, f64, f64)], n: usize, by_density: bool) -> Vec<Sector> {
+/// Split samples into sectors (sorted by angle), each with its mid angle and its points in
+/// mid-plane coordinates.
+fn split_sectors(roi: &[Sample], n: usize, by_density: bool) -> Vec<Sector> {
     let n = n.max(1);
+    let point = |r: &Sample, mid: f64| SectorPoint {
+        x: Vector2::new(r.rho, r.t),
+        psi: r.phi - mid,
+    };
     let mut out: Vec<Sector> = Vec::with_capacity(n);
     if !by_density {
         let width = TAU / n as f64;
         out = (0..n)
             .map(|k| Sector {
                 phi_mid: (k as f64 + 0.5) * width,
-                pts: Vec::new(),
+                ..Default::default()
             })
             .collect();
-        for &(rho, t, phi) in roi {
-            let k = ((phi / width) as usize).min(n - 1);
-            let psi = phi - out[k].phi_mid;
-            out[k].pts.push(SectorPoint {
-                x: Vector2::new(rho, t),
-                psi,
-            });
+        for r in roi {
+            let k = ((r.phi / width) as usize).min(n - 1);
+            let mid = out[k].phi_mid;
+            let p = point(r, mid);
+            if r.gathered {
+                out[k].extra.push(p);
+            } else {
+                out[k].pts.push(p);
+            }
         }
         return out;
     }
     // equal counts: sort by angle, start after the widest angular gap so no sector wraps
-    let mut sorted: Vec<(f64, f64, f64)> = roi.to_vec();
-    sorted.sort_by(|a, b| a.2.total_cmp(&b.2));
+    let mut sorted: Vec<Sample> = roi.to_vec();
+    sorted.sort_by(|a, b| a.phi.total_cmp(&b.phi));
     let m = sorted.len();
     let start = (0..m)
         .max_by(|&i, &j| {
-            let gap = |k: usize| (sorted[(k + 1) % m].2 - sorted[k].2).rem_euclid(TAU);
+            let gap = |k: usize| (sorted[(k + 1) % m].phi - sorted[k].phi).rem_euclid(TAU);
             gap(i).total_cmp(&gap(j))
         })
         .map_or(0, |i| (i + 1) % m);
-    let base = sorted[start].2;
-    let unwrapped: Vec<(f64, f64, f64)> = (0..m)
+    let base = sorted[start].phi;
+    let unwrapped: Vec<Sample> = (0..m)
         .map(|k| {
-            let (rho, t, phi) = sorted[(start + k) % m];
-            (rho, t, base + (phi - base).rem_euclid(TAU))
+            let r = sorted[(start + k) % m];
+            Sample {
+                phi: base + (r.phi - base).rem_euclid(TAU),
+                ..r
+            }
         })
         .collect();
     let n = n.min(m);
@@ -453,16 +593,12 @@ fn split_sectors(roi: &[(f64, f64, f64)], n: usize, by_density: bool) -> Vec<Sec
         let (Some(first), Some(last)) = (chunk.first(), chunk.last()) else {
             continue;
         };
-        let mid = 0.5 * (first.2 + last.2);
+        let mid = 0.5 * (first.phi + last.phi);
+        let pick = |g: bool| chunk.iter().filter(move |r| r.gathered == g);
         out.push(Sector {
             phi_mid: mid.rem_euclid(TAU),
-            pts: chunk
-                .iter()
-                .map(|&(rho, t, phi)| SectorPoint {
-                    x: Vector2::new(rho, t),
-                    psi: phi - mid,
-                })
-                .collect(),
+            pts: pick(false).map(|r| point(r, mid)).collect(),
+            extra: pick(true).map(|r| point(r, mid)).collect(),
         });
     }
     out.sort_by(|a, b| a.phi_mid.total_cmp(&b.phi_mid));
@@ -666,8 +802,11 @@ stage_params! {
         min_inliers: usize = 6, unit "",
         /// Seed of the RANSAC samples (each sector draws from its own stream).
         seed: u64 = 0, unit "",
-        /// Line pairs meeting at a smaller angle are rejected (ill-defined intersection).
-        min_line_angle: f64 = 15.0, unit "deg",
+        /// Line pairs meeting at a smaller angle are rejected (ill-defined intersection). The
+        /// key point's error grows as 1/sin of the angle: a 0.05 mm bias of one surface's
+        /// points (a view's misregistration) moves it by 0.12 mm at 25°, 0.19 mm at 15°, where
+        /// the model is better (r → R flanks; METHOD.md §11) — those sectors are bridged.
+        min_line_angle: f64 = 25.0, unit "deg",
         /// Rounds of joint refinement after the greedy pair: each point goes to the nearer
         /// line, both are refitted (0 = off).
         refine_rounds: usize = 3, unit "",
@@ -683,13 +822,32 @@ stage_params! {
         /// With `points` connected: its points within this distance of a band point are the
         /// ones fitted.
         band_radius: f64 = 3.0, unit "mm",
-        /// Leave-one-out check: largest distance of a key point from the curve through its
-        /// neighbours; 0 disables the check.
-        loo_tolerance: f64 = 0.3, unit "mm",
+        /// Leave-one-out check: largest deviation of a key point from its neighbours (see
+        /// `loo_reference`); 0 disables the check.
+        loo_tolerance: f64 = 0.2, unit "mm",
         /// Leave-one-out check: neighbours used on each side.
         loo_neighbors: usize = 3, unit "",
         /// Leave-one-out check: neighbours farther than this around the axis are not used.
         loo_span: f64 = 30.0, unit "deg",
+        /// Leave-one-out check: the tolerance rises to this multiple of the median deviation
+        /// when that is larger (noisy scans scatter their key points more); 0 = fixed.
+        loo_median_factor: f64 = 4.0, unit "",
+        /// What the leave-one-out check judges: "model" — each key point's offset from the
+        /// cylinder intersection, which varies slowly along the loop, so the key points at the
+        /// edge of a gap can be judged from one side; "curve" — the key points themselves
+        /// (a quadratic through the neighbours; gap edges are not judged).
+        loo_reference: String = "model", unit "",
+        /// A sector whose band samples give no key point (too few, one line, beyond D_T) is
+        /// refitted with the dense points within this distance of the cylinder model's seam
+        /// point (in its mid-plane) added; 0 = off. Needs `points`.
+        gather_radius: f64 = 4.0, unit "mm",
+        /// Gaps between key points: "model" — bridged with the cylinder intersection, carrying
+        /// the neighbouring key points' offsets from it across; "none" — left to the spline
+        /// (the paper; it swings freely across a gap).
+        bridge: String = "model", unit "",
+        /// Largest arc of the loop without data key points that may be bridged; a larger gap
+        /// is an error (the band covers too little of the seam).
+        max_gap: f64 = 180.0, unit "deg",
     }
 }
 
@@ -716,7 +874,13 @@ impl SliceKeypoints {
                 neighbors: self.loo_neighbors,
                 tolerance: self.loo_tolerance,
                 span: self.loo_span.to_radians(),
+                one_sided: self.loo_reference == "model",
+                median_factor: self.loo_median_factor,
             }),
+            loo_on_model: self.loo_reference == "model",
+            gather_radius: (self.gather_radius > 0.0).then_some(self.gather_radius),
+            bridge: self.bridge == "model",
+            max_gap: self.max_gap.to_radians(),
         }
     }
 }
@@ -801,6 +965,36 @@ impl Stage for SliceKeypoints {
                 self.loo_tolerance
             ));
         }
+        if !matches!(self.loo_reference.as_str(), "model" | "curve") {
+            return Err(format!(
+                "`loo_reference` must be \"model\" or \"curve\", got {:?}",
+                self.loo_reference
+            ));
+        }
+        if !matches!(self.bridge.as_str(), "model" | "none") {
+            return Err(format!(
+                "`bridge` must be \"model\" or \"none\", got {:?}",
+                self.bridge
+            ));
+        }
+        if !(self.gather_radius.is_finite() && self.gather_radius >= 0.0) {
+            return Err(format!(
+                "`gather_radius` must be ≥ 0 mm (0 = off), got {}",
+                self.gather_radius
+            ));
+        }
+        if !(self.max_gap > 0.0 && self.max_gap <= 360.0) {
+            return Err(format!(
+                "`max_gap` must be in (0, 360] deg, got {}",
+                self.max_gap
+            ));
+        }
+        if !(self.loo_median_factor.is_finite() && self.loo_median_factor >= 0.0) {
+            return Err(format!(
+                "`loo_median_factor` must be ≥ 0 (0 = fixed tolerance), got {}",
+                self.loo_median_factor
+            ));
+        }
         if self.loo_tolerance > 0.0 {
             if self.loo_neighbors == 0 {
                 return Err("`loo_neighbors` must be at least 1".into());
@@ -822,14 +1016,11 @@ impl Stage for SliceKeypoints {
             ctx.count("non_finite_dropped", dropped as u64);
             ctx.warn(format!("band: dropped {dropped} non-finite points"));
         }
-        let dense = match inputs.cloud_opt("points")? {
-            Some(c) => Some(c.drop_non_finite().0),
-            None => None,
-        };
+        let dense = inputs.cloud_opt("points")?.map(|c| c.drop_non_finite().0);
         let kp = slice_keypoints(&band, dense.as_ref(), pipes, &self.settings())
             .map_err(|e| StageError::failed(e.to_string()))?;
         let mut m = kp.stats.to_metrics();
-        let mut sig = kp.sigma.clone();
+        let mut sig: Vec<f64> = kp.sigma.iter().copied().filter(|v| !v.is_nan()).collect();
         if let Some(med) = median(&mut sig) {
             m.insert("sigma_median", med, "mm");
             m.insert("sigma_max", sig.iter().copied().fold(0.0, f64::max), "mm");
@@ -837,11 +1028,27 @@ impl Stage for SliceKeypoints {
         for (k, v) in &m.values {
             ctx.metric(k, v.value, &v.unit);
         }
-        let lost = kp.stats.sectors - kp.stats.kept;
-        if lost * 4 > kp.stats.sectors {
+        let st = &kp.stats;
+        let lost = st.sectors - st.kept;
+        let (gap, at) = st.largest_gap_deg;
+        if st.bridged > 0 {
             ctx.warn(format!(
-                "{lost} of {} sectors gave no key point; the spline bridges the gaps",
-                kp.stats.sectors
+                "{lost} of {} sectors gave no key point from the data; {} points bridge the gaps \
+                 on the cylinder model (largest gap {gap:.0}° from φ = {at:.0}°: no data there)",
+                st.sectors, st.bridged
+            ));
+        } else if lost * 4 > st.sectors {
+            ctx.warn(format!(
+                "{lost} of {} sectors gave no key point; the spline bridges the gaps (largest \
+                 {gap:.0}° from φ = {at:.0}°)",
+                st.sectors
+            ));
+        }
+        if st.unbridgeable > 0 {
+            ctx.warn(format!(
+                "{} bridge points fell where the cylinder model has no seam (the nozzle \
+                 overhangs the main pipe there)",
+                st.unbridgeable
             ));
         }
         Ok(Outputs::new()

@@ -3,17 +3,22 @@
 //!
 //! - [`detector`]: `BetaDetector`, eqs. (1)–(4): β per point, candidates PE, band PW.
 //! - [`keypoints`]: `SliceKeypoints`, two RANSAC lines per sector around the branch axis, their
-//!   intersection, the D_T outlier loop and a leave-one-out check along the loop.
+//!   intersection, the D_T outlier loop, a leave-one-out check along the loop, and the
+//!   cylinder model across the gaps where the scan has no key point.
 //! - [`cluster`]: normal clustering modulo sign (eq. 4).
 //! - [`threshold`]: Otsu / quantile thresholds on β.
 //! - [`lines`]: 2-D RANSAC lines with an in-sector angle term, 3-D line intersection.
 //! - [`consistency`]: the leave-one-out check of key points along the loop.
+//! - [`frame`]: the branch-axis frame and the cylinder model's seam in it.
+//! - [`bridge`]: gaps without key points bridged with the cylinder model.
 //!
 //! Both stages are library functions first ([`detect`], [`slice_keypoints`]).
 
+pub mod bridge;
 pub mod cluster;
 pub mod consistency;
 pub mod detector;
+pub mod frame;
 pub mod keypoints;
 pub mod lines;
 pub mod threshold;

@@ -505,7 +505,15 @@ fn the_d_t_loop_drops_key_points_far_from_the_band() {
         kp.stats.kept, kp.stats.beyond_d_t, kp.stats.refits
     );
     assert!(kp.stats.beyond_d_t > 0 && kp.stats.refits > 0);
-    assert!(kp.band_distance.iter().all(|&d| d <= d_t));
+    // every data key point is within D_T of the band; the rest of the loop is bridged
+    let data: Vec<f64> = (0..kp.phis.len())
+        .filter(|&i| !kp.bridged[i])
+        .map(|i| kp.band_distance[i])
+        .collect();
+    assert_eq!(data.len(), kp.stats.kept);
+    assert!(data.iter().all(|&d| d <= d_t));
+    assert_eq!(kp.phis.len(), kp.stats.kept + kp.stats.bridged);
+    assert!(kp.stats.bridged > 0);
     let st = &kp.stats;
     assert_eq!(
         st.sparse
@@ -526,6 +534,84 @@ fn the_d_t_loop_drops_key_points_far_from_the_band() {
     )
     .unwrap();
     assert_eq!(auto.stats.beyond_d_t, 0);
+}
+
+/// `cloud` without its points at angles `lo..hi` (degrees) around the branch axis of `pipes`.
+fn without_sector(cloud: &PointCloud, pipes: &PipeModel, lo: f64, hi: f64) -> PointCloud {
+    let frame = super::frame::AxisFrame::new(pipes).unwrap();
+    cloud.filter(|i| {
+        let phi = frame
+            .coords(&cloud.points()[i].cast::<f64>())
+            .2
+            .to_degrees();
+        !(lo..hi).contains(&phi)
+    })
+}
+
+#[test]
+fn a_hole_in_the_band_is_bridged_on_the_model_and_reported() {
+    let case = synth(|_| {});
+    let cloud = preprocess(&case.scan, 1.0, 2.0);
+    let band = true_band(&cloud, &case.truth, 2.5);
+    // 60° of the loop (12 sectors) with neither band nor scan points
+    let (b, dense) = (
+        without_sector(&band, &case.pipes, 100.0, 160.0),
+        without_sector(&case.scan, &case.pipes, 100.0, 160.0),
+    );
+    let s = KeypointSettings::default();
+    let kp = slice_keypoints(&b, Some(&dense), &case.pipes, &s).unwrap();
+    let st = &kp.stats;
+    println!(
+        "60° hole: {} data key points, {} bridged, largest gap {:.1}° from {:.1}°",
+        st.kept, st.bridged, st.largest_gap_deg.0, st.largest_gap_deg.1
+    );
+    assert!(st.bridged >= 12 && st.kept + st.bridged == 72, "{st:?}");
+    assert!(st.largest_gap_deg.0 >= 64.9 && st.largest_gap_deg.0 < 80.0);
+    assert_eq!(kp.bridged.iter().filter(|&&b| b).count(), st.bridged);
+    // on the (true) model: the bridge points are on the seam; the data key points as usual
+    let e = keypoint_errors(&kp, &case.truth);
+    let worst = |bridged: bool| {
+        (0..e.len())
+            .filter(|&i| kp.bridged[i] == bridged)
+            .map(|i| e[i])
+            .fold(0.0, f64::max)
+    };
+    assert!(worst(true) < 0.10, "bridge {:.3} mm", worst(true));
+    assert!(worst(false) < 0.25, "data {:.3} mm", worst(false));
+    assert!(
+        kp.sigma
+            .iter()
+            .zip(&kp.bridged)
+            .all(|(s, &b)| s.is_nan() == b)
+    );
+    // without the bridge the gap stays open (for the spline to swing across)
+    let open = KeypointSettings {
+        bridge: false,
+        ..s.clone()
+    };
+    let kp = slice_keypoints(&b, Some(&dense), &case.pipes, &open).unwrap();
+    assert_eq!(kp.stats.bridged, 0);
+    assert!(kp.polyline.points.len() <= 60);
+    // the stage says how much of the loop is the model
+    let inputs = Inputs::new()
+        .with("band", Value::Cloud(Arc::new(b.clone())))
+        .with("pipes", Value::Cylinders(Arc::new(case.pipes.clone())))
+        .with("points", Value::Cloud(Arc::new(dense)));
+    let (_, ctx) = run("SliceKeypoints", serde_json::json!({}), inputs).unwrap();
+    let log = ctx.log();
+    assert!(log.metrics.get("bridged").is_some_and(|n| n >= 12.0));
+    assert!(
+        log.warnings
+            .iter()
+            .any(|w| w.contains("bridge the gaps on the cylinder model")),
+        "{:?}",
+        log.warnings
+    );
+    // more than `max_gap` without data: an error that says so, not a curve made of the model
+    let b = without_sector(&band, &case.pipes, 0.0, 200.0);
+    let err = slice_keypoints(&b, None, &case.pipes, &s).unwrap_err();
+    assert!(matches!(err, KeypointError::GapTooLarge { .. }), "{err}");
+    assert!(err.to_string().contains("max_gap"), "{err}");
 }
 
 #[test]
@@ -582,6 +668,31 @@ fn stages_are_registered_and_check_their_parameters() {
         "SliceKeypoints",
         serde_json::json!({ "min_line_angle": 90.0 }),
         "min_line_angle",
+    );
+    bad(
+        "SliceKeypoints",
+        serde_json::json!({ "bridge": "spline" }),
+        "bridge",
+    );
+    bad(
+        "SliceKeypoints",
+        serde_json::json!({ "loo_reference": "points" }),
+        "loo_reference",
+    );
+    bad(
+        "SliceKeypoints",
+        serde_json::json!({ "max_gap": 0.0 }),
+        "max_gap",
+    );
+    bad(
+        "SliceKeypoints",
+        serde_json::json!({ "gather_radius": -1.0 }),
+        "gather_radius",
+    );
+    bad(
+        "SliceKeypoints",
+        serde_json::json!({ "loo_median_factor": -1.0 }),
+        "loo_median_factor",
     );
     // a cloud without normals is the input's fault
     let e = run(

@@ -45,9 +45,9 @@ pub fn otsu_log(values: &[f32]) -> Option<f32> {
     // (first bin, last bin, variance) of the best split; empty bins between two modes give
     // equal variances, and the split is put in the middle of such a run
     let (mut first, mut last, mut best_var) = (0usize, 0usize, -1.0f64);
-    for b in 0..OTSU_BINS - 1 {
-        w0 += hist[b] as f64;
-        sum0 += hist[b] as f64 * centre(b);
+    for (b, &h) in hist.iter().enumerate().take(OTSU_BINS - 1) {
+        w0 += h as f64;
+        sum0 += h as f64 * centre(b);
         let w1 = total - w0;
         if w0 == 0.0 || w1 == 0.0 {
             continue;
