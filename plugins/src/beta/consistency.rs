@@ -14,8 +14,9 @@
 //! That is only meaningful when the values vary slowly along the loop, as a key point's offset
 //! from the cylinder model does (`SliceKeypoints` judges those): the points at the edge of a
 //! data gap are the ones most often wrong (the band thins out, one surface is occluded), and
-//! a curve through them has nothing on the far side to hold it. In that mode a point without
-//! a neighbour within `span` is dropped: a lone fit inside a gap.
+//! a curve through them has nothing on the far side to hold it. In that mode a point with
+//! fewer than two neighbours within `span` (a lone fit, or a pair, inside a gap) is judged
+//! against the median of all points.
 
 use std::f64::consts::TAU;
 
@@ -107,10 +108,16 @@ fn judge(
     s: &LooSettings,
 ) -> Option<f64> {
     let m = live.len();
+    let i = live[pos];
     if m < 3 {
         return s.one_sided.then_some(f64::INFINITY);
     }
-    let i = live[pos];
+    // the points' median, relative to this one: the reference of a point without neighbours
+    let centre = || {
+        let rows: Vec<(f64, Vector3<f64>)> =
+            live.iter().map(|&j| (0.0, points[j] - points[i])).collect();
+        median_vector(&rows)
+    };
     let k = s.neighbors.min((m - 1) / 2);
     let mut rows: Vec<(f64, Vector3<f64>)> = Vec::with_capacity(2 * k);
     let (mut before, mut after) = (0, 0);
@@ -128,7 +135,7 @@ fn judge(
         }
     }
     if before == 0 || after == 0 {
-        return one_sided(&rows, s);
+        return one_sided(&rows, s, centre);
     }
     // Trim: a neighbour that is itself off the curve through the others (another tack
     // sector, an unjudged end point) is left out and the fit repeated, as long as both sides
@@ -157,25 +164,30 @@ fn judge(
         if rows.iter().filter(|r| r.0.signum() == side).count() == 1 {
             // the only neighbour on that side is itself suspect: judge by the other side
             rows.retain(|r| r.0.signum() != side);
-            return one_sided(&rows, s);
+            return one_sided(&rows, s, centre);
         }
         rows.swap_remove(j);
     }
     predict(&rows).map(|fit| fit.at(0.0).norm())
 }
 
-/// The one-sided judgement: the deviation from the median of the (one side's) rows — from
-/// the one row if there is only one — or, with no row, infinite: an isolated point, without
-/// a neighbour within `span`, is a lone fit inside a gap (of a thin band, an occluded crotch)
-/// and cannot be vouched for. Without `one_sided`, `None` (not judged, kept).
-fn one_sided(rows: &[(f64, Vector3<f64>)], s: &LooSettings) -> Option<f64> {
+/// The one-sided judgement: the deviation from the median of the (one side's) rows, or —
+/// for a point with fewer than two neighbours within `span`, a lone fit (or a pair) inside a
+/// gap of a thin band or an occluded crotch — from `centre`, the median of all points (the
+/// values vary slowly along the loop, so that is still a fair reference, and a neighbour that
+/// is itself one of a bad pair is not). Without `one_sided`, `None` (not judged, kept).
+fn one_sided(
+    rows: &[(f64, Vector3<f64>)],
+    s: &LooSettings,
+    centre: impl FnOnce() -> Vector3<f64>,
+) -> Option<f64> {
     if !s.one_sided {
         return None;
     }
-    Some(match rows.len() {
-        0 => f64::INFINITY,
-        1 => rows[0].1.norm(),
-        _ => median_vector(rows).norm(),
+    Some(if rows.len() >= 2 {
+        median_vector(rows).norm()
+    } else {
+        centre().norm()
     })
 }
 
@@ -316,5 +328,61 @@ mod tests {
         s.one_sided = false;
         let r = leave_one_out(&phis, &pts, &s);
         assert!(r.kept[0] && r.kept[35]);
+    }
+
+    #[test]
+    fn lone_points_and_pairs_inside_a_gap_are_judged_against_the_median() {
+        // half the loop of offsets near (0.05, 0.02); inside the gap two pairs 5° apart, each
+        // pair self-consistent: one 0.5 mm off the others, one on them
+        let mut phis: Vec<f64> = (0..36).map(|i| TAU * (i as f64 + 0.5) / 72.0).collect();
+        let mut pts: Vec<Point3<f64>> = phis
+            .iter()
+            .map(|&p| Point3::new(0.05 + 0.01 * p.cos(), 0.02, 0.0))
+            .collect();
+        for (deg, off) in [(240.0, 0.5), (245.0, 0.5), (300.0, 0.0), (305.0, 0.0)] {
+            phis.push(f64::to_radians(deg));
+            pts.push(Point3::new(0.05 + off, 0.02 + 0.3 * off, 0.0));
+        }
+        let s = LooSettings {
+            neighbors: 3,
+            tolerance: 0.3,
+            span: 30f64.to_radians(),
+            one_sided: true,
+            median_factor: 4.0,
+        };
+        let r = leave_one_out(&phis, &pts, &s);
+        let dropped: Vec<usize> = (0..40).filter(|&i| !r.kept[i]).collect();
+        assert_eq!(dropped, vec![36, 37]);
+        assert!(r.deviation[38].is_some_and(|d| d < 0.05));
+        // the scatter is tiny: the tolerance stays at its floor
+        assert_eq!(r.tolerance, 0.3);
+    }
+
+    #[test]
+    fn the_tolerance_rises_with_the_scatter_of_a_noisy_loop() {
+        // a full loop of offsets with ±0.25 mm uniform noise per component (σ ≈ 0.14 mm), one
+        // key point 1.5 mm off
+        let mut g = crate::filters::SplitMix64(5);
+        let mut noise = || ((g.next_u64() >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.5;
+        let phis: Vec<f64> = (0..72).map(|i| TAU * (i as f64 + 0.5) / 72.0).collect();
+        let mut pts: Vec<Point3<f64>> = (0..72)
+            .map(|_| Point3::new(noise(), noise(), 0.0))
+            .collect();
+        pts[20].x += 1.5;
+        let mut s = LooSettings {
+            neighbors: 3,
+            tolerance: 0.2,
+            span: 30f64.to_radians(),
+            one_sided: true,
+            median_factor: 4.0,
+        };
+        let r = leave_one_out(&phis, &pts, &s);
+        let dropped: Vec<usize> = (0..72).filter(|&i| !r.kept[i]).collect();
+        assert!(r.tolerance > 0.5, "{}", r.tolerance);
+        assert_eq!(dropped, vec![20]);
+        // a fixed 0.2 mm would throw away a good part of the noisy loop
+        s.median_factor = 0.0;
+        let r = leave_one_out(&phis, &pts, &s);
+        assert!(r.kept.iter().filter(|&&k| !k).count() > 10);
     }
 }
