@@ -171,11 +171,15 @@ fn judge(
     predict(&rows).map(|fit| fit.at(0.0).norm())
 }
 
-/// The one-sided judgement: the deviation from the median of the (one side's) rows, or —
-/// for a point with fewer than two neighbours within `span`, a lone fit (or a pair) inside a
-/// gap of a thin band or an occluded crotch — from `centre`, the median of all points (the
-/// values vary slowly along the loop, so that is still a fair reference, and a neighbour that
-/// is itself one of a bad pair is not). Without `one_sided`, `None` (not judged, kept).
+/// The one-sided judgement: the larger of the deviations from the median of the (one side's)
+/// rows and from `centre`, the median of all points — or from `centre` alone for a point with
+/// fewer than two neighbours within `span` (a lone fit, or a pair, inside a gap of a thin band
+/// or an occluded crotch). The values vary slowly along the loop, so the median of all is still
+/// a fair reference; the side's median alone is not when the edge's key points are bad
+/// together (three adjacent fits 2.5 mm off at the edge of a 95° gap were measured on a
+/// 3-view R 110 mm scan, each vouching for the others). Dropping a good edge point costs one
+/// more bridged sector; keeping a bad one carries its error into the bridge. Without
+/// `one_sided`, `None` (not judged, kept).
 fn one_sided(
     rows: &[(f64, Vector3<f64>)],
     s: &LooSettings,
@@ -184,10 +188,11 @@ fn one_sided(
     if !s.one_sided {
         return None;
     }
+    let whole = centre().norm();
     Some(if rows.len() >= 2 {
-        median_vector(rows).norm()
+        median_vector(rows).norm().max(whole)
     } else {
-        centre().norm()
+        whole
     })
 }
 
@@ -328,6 +333,30 @@ mod tests {
         s.one_sided = false;
         let r = leave_one_out(&phis, &pts, &s);
         assert!(r.kept[0] && r.kept[35]);
+    }
+
+    #[test]
+    fn a_run_of_bad_points_at_a_gap_edge_cannot_vouch_for_itself() {
+        // offsets near (0.05, 0.02) on half the loop; the last three before the gap agree with
+        // each other but sit 2.4–2.6 mm off the rest
+        let phis: Vec<f64> = (0..36).map(|i| TAU * (i as f64 + 0.5) / 72.0).collect();
+        let mut pts: Vec<Point3<f64>> = phis
+            .iter()
+            .map(|&p| Point3::new(0.05 + 0.01 * p.cos(), 0.02, 0.0))
+            .collect();
+        for (k, off) in [(33, 2.4), (34, 2.5), (35, 2.6)] {
+            pts[k].x += off;
+        }
+        let s = LooSettings {
+            neighbors: 3,
+            tolerance: 0.3,
+            span: 30f64.to_radians(),
+            one_sided: true,
+            median_factor: 4.0,
+        };
+        let r = leave_one_out(&phis, &pts, &s);
+        let dropped: Vec<usize> = (0..36).filter(|&i| !r.kept[i]).collect();
+        assert_eq!(dropped, vec![33, 34, 35]);
     }
 
     #[test]

@@ -830,8 +830,10 @@ stage_params! {
         /// Leave-one-out check: neighbours farther than this around the axis are not used.
         loo_span: f64 = 30.0, unit "deg",
         /// Leave-one-out check: the tolerance rises to this multiple of the median deviation
-        /// when that is larger (noisy scans scatter their key points more); 0 = fixed.
-        loo_median_factor: f64 = 4.0, unit "",
+        /// when that is larger (noisy scans scatter their key points more); 0 = fixed. 2.5
+        /// (≈ 3σ of the key points' scatter) measured better than 4 on the σ 0.14–0.18 mm
+        /// scans of a random held-out set, and the same on the 18-case suite.
+        loo_median_factor: f64 = 2.5, unit "",
         /// What the leave-one-out check judges: "model" — each key point's offset from the
         /// cylinder intersection, which varies slowly along the loop, so the key points at the
         /// edge of a gap can be judged from one side; "curve" — the key points themselves
