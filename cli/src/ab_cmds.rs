@@ -150,7 +150,16 @@ fn run(
     quiet: bool,
 ) -> Result<SuiteReport, Failure> {
     let opts = args.options(out)?;
-    let reg = crate::graph_cmds::registry_with(&args.plugins)?;
+    // `--plugin` libraries and those the graphs name in `plugins: [...]`, each loaded once
+    let mut libs: Vec<PathBuf> = args.plugins.clone();
+    for c in candidates {
+        for p in crate::graph_cmds::graph_plugins(&c.variant.graph) {
+            if !libs.contains(&p) {
+                libs.push(p);
+            }
+        }
+    }
+    let reg = crate::graph_cmds::registry_with(&libs)?;
     let bar = ProgressBar::with_draw_target(None, ProgressDrawTarget::stderr());
     if quiet {
         bar.set_draw_target(ProgressDrawTarget::hidden());

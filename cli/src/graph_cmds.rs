@@ -25,6 +25,11 @@ fn load_plugin(path: &Path, reg: &mut Registry) -> Result<(), Failure> {
     Ok(())
 }
 
+/// The plugin libraries a graph names in `plugins: [...]`.
+pub fn graph_plugins(g: &LoadedGraph) -> Vec<PathBuf> {
+    g.def.plugins.iter().map(PathBuf::from).collect()
+}
+
 /// Load a graph with its overrides and plugins, and plan it.
 pub fn plan(args: &GraphArgs, out: Option<&Path>) -> Result<(Plan, LoadedGraph), Failure> {
     let mut g = LoadedGraph::load(&args.graph).map_err(Failure::usage)?;
@@ -47,7 +52,7 @@ pub fn plan(args: &GraphArgs, out: Option<&Path>) -> Result<(Plan, LoadedGraph),
     }
     g.apply(&o).map_err(Failure::usage)?;
     let mut libs: Vec<PathBuf> = args.plugins.clone();
-    libs.extend(g.def.plugins.iter().map(PathBuf::from));
+    libs.extend(graph_plugins(&g));
     let reg = registry_with(&libs)?;
     let plan = Plan::build(&g, &reg).map_err(Failure::usage)?;
     Ok((plan, g))

@@ -120,3 +120,57 @@ fn a_graph_runs_a_plugin_stage_loaded_from_its_plugins_list_and_from_the_flag() 
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
     assert!(text(&o).contains("/no/such/libplugin.so"), "{}", text(&o));
 }
+
+#[test]
+fn ab_and_bench_load_the_plugins_their_graphs_name() {
+    let lib = example_plugin();
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    let o = seamflow(dir, &["-q", "synth", "--out", "cases/c1", "--seed", "3"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let saddle = Path::new(env!("CARGO_MANIFEST_DIR")).join("../graphs/saddle.ron");
+    // saddle.ron plus a plugin stage on the voxelised cloud
+    let variant = |plugins: &str| {
+        format!(
+            r#"Variant(
+    base: {:?},
+    name: "saddle_density",
+    plugins: [{plugins}],
+    add: [Node(id: "density", stage: KnnDensity(k: 8), inputs: {{"cloud": "voxel.cloud"}})],
+)"#,
+            saddle.display().to_string()
+        )
+    };
+    std::fs::write(
+        dir.join("v.ron"),
+        variant(&format!("{:?}", lib.display().to_string())),
+    )
+    .unwrap();
+    let saddle = saddle.to_str().unwrap();
+    let o = seamflow(
+        dir,
+        &[
+            "ab", saddle, "v.ron", "--cases", "cases", "--out", "ab", "--jobs", "1",
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let stages = std::fs::read_to_string(dir.join("ab/ab_stages.csv")).unwrap();
+    let density: Vec<&str> = stages
+        .lines()
+        .filter(|l| l.contains("KnnDensity"))
+        .collect();
+    assert_eq!(
+        density.len(),
+        1,
+        "the plugin stage ran once, in B: {stages}"
+    );
+
+    // without the list, `bench` fails before running, naming the unknown stage
+    std::fs::write(dir.join("bare.ron"), variant("")).unwrap();
+    let o = seamflow(
+        dir,
+        &["bench", "bare.ron", "--cases", "cases", "--out", "b"],
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("KnnDensity"), "{}", text(&o));
+}

@@ -25,7 +25,6 @@ mod text;
 pub mod xyz;
 
 use std::fmt;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use crate::cloud::{CloudError, PointCloud};
@@ -371,35 +370,13 @@ pub fn encode(cloud: &PointCloud, format: WriteFormat) -> Vec<u8> {
     }
 }
 
-/// Write `bytes` to a temporary file beside `path`, sync it, and rename it over `path`.
+/// Write `bytes` to a temporary file beside `path`, sync it, and rename it over `path`
+/// ([`crate::fsutil::write_atomic`] with this module's error).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), IoError> {
-    let io = |source| IoError::Io {
+    crate::fsutil::write_atomic(path, bytes).map_err(|source| IoError::Io {
         path: path.to_path_buf(),
         source,
-    };
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .ok_or_else(|| {
-            io(std::io::Error::new(
-                std::io::ErrorKind::InvalidInput,
-                "not a file name",
-            ))
-        })?;
-    static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
-    let n = COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    let tmp = path.with_file_name(format!(".{name}.{}-{n}.tmp", std::process::id()));
-    let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        drop(f);
-        std::fs::rename(&tmp, path)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result.map_err(io)
+    })
 }
 
 #[cfg(test)]

@@ -12,7 +12,6 @@
 //!   curve that way, so every plotting tool draws the loop and reading it back round-trips.
 
 use std::fmt::Write as _;
-use std::io::Write as _;
 use std::path::Path;
 
 use nalgebra::{Point3, Vector3};
@@ -299,21 +298,7 @@ pub fn write_curve_csv(path: &Path, curve: &Polyline) -> Result<(), EvalError> {
         }
         s.push('\n');
     }
-    let name = path
-        .file_name()
-        .map(|f| f.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "curve.csv".into());
-    let tmp = path.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
-    let write = || -> std::io::Result<()> {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(s.as_bytes())?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    };
-    write().map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        EvalError::io(path, e)
-    })
+    seamflow_core::fsutil::write_atomic(path, s.as_bytes()).map_err(|e| EvalError::io(path, e))
 }
 
 #[cfg(test)]

@@ -7,51 +7,18 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use seamflow_core::PointCloud;
+use seamflow_core::fsutil;
 use seamflow_core::value::Polyline;
 use serde::{Deserialize, Serialize};
 
 use super::{SynthCase, SynthConfig, SynthError, SynthMeta, generate};
-
-/// A temporary path beside `target`; `keep_ext` keeps the extension last (`.x.tmp.ply`) for
-/// writers that pick the format from it.
-fn temp_beside(target: &Path, keep_ext: bool) -> PathBuf {
-    let stem = target
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let ext = target
-        .extension()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let pid = std::process::id();
-    let name = if keep_ext && !ext.is_empty() {
-        format!(".{stem}.seamflow-{pid}.tmp.{ext}")
-    } else {
-        format!(".{stem}.{ext}.seamflow-{pid}.tmp")
-    };
-    target.with_file_name(name)
-}
 
 /// Write with `body` into a temporary, then rename onto `path`.
 fn atomic(
     path: &Path,
     body: impl FnOnce(&mut BufWriter<File>) -> std::io::Result<()>,
 ) -> Result<(), SynthError> {
-    let tmp = temp_beside(path, false);
-    let result = File::create(&tmp).and_then(|f| {
-        let mut w = BufWriter::new(f);
-        body(&mut w)?;
-        w.flush()?;
-        w.get_ref().sync_all()
-    });
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(SynthError::io(path, e));
-    }
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        SynthError::io(path, e)
-    })
+    fsutil::write_atomic_with(path, body).map_err(|e| SynthError::io(path, e))
 }
 
 /// The truth curve as CSV (mm): header `x,y,z`, plus `n1x,n1y,n1z,n2x,n2y,n2z` (main and
@@ -115,7 +82,7 @@ where
         truth: dir.join("truth.csv"),
         meta: dir.join("meta.json"),
     };
-    let tmp = temp_beside(&files.scan, true);
+    let tmp = fsutil::temp_beside_keep_ext(&files.scan);
     if let Err(msg) = write_scan(&tmp, &case.scan) {
         let _ = std::fs::remove_file(&tmp);
         return Err(SynthError::Io {
