@@ -73,6 +73,58 @@ fn saddle_graph_meets_the_accuracy_and_pose_targets_on_the_quick_suite() {
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
+/// The paper's pipeline (`graphs/saddle_beta.ron`) on the same quick suite: the accuracy
+/// targets on every case. Its 45° lateral and r = 0.95 R cases pass through the cylinder-model
+/// bridge across the sectors without a β band (BENCHMARKS.md), which is counted and warned
+/// about in the report; the test also checks that warning. (At these ~120k-point scans the
+/// band is sparser than at the suite's 400k: even the tees bridge 14–31 of 72 sectors.)
+#[test]
+fn saddle_beta_graph_meets_the_accuracy_targets_on_the_quick_suite() {
+    let root = tempfile::tempdir().unwrap();
+    let mut failures = Vec::new();
+    for (name, cfg) in quick_suite(7) {
+        let case = write_synth_case(root.path(), &name, &cfg);
+        let out = case.dir.join("out");
+        let run = match run_graph_file("saddle_beta.ron", &case.files.scan, &out) {
+            Ok(r) => r,
+            Err(e) => {
+                failures.push(format!("{name}: run failed: {e}"));
+                continue;
+            }
+        };
+        let r = eval_files(
+            &case.files.truth,
+            &out.join("seam.csv"),
+            &EvalOptions::default(),
+        )
+        .unwrap();
+        let me = r.me_mm.x.max(r.me_mm.y).max(r.me_mm.z);
+        let rmse = r.rmse_mm.x.max(r.rmse_mm.y).max(r.rmse_mm.z);
+        let keys = run.report.node("keys").expect("keys node in the report");
+        let bridged = keys.metrics.get("bridged").unwrap_or(f64::NAN);
+        println!(
+            "{name:<22} ME {me:.3} mm  RMSE {rmse:.3} mm  coverage {:.3}  bridged {bridged}",
+            r.coverage
+        );
+        if me > ME_MM || rmse > RMSE_MM || r.coverage < COVERAGE {
+            failures.push(format!(
+                "{name}: ME {me:.3} mm, RMSE {rmse:.3} mm, coverage {:.3}",
+                r.coverage
+            ));
+        }
+        // the key points, not the model, must carry the curve: measured ≤ 36 bridged of 72
+        if !(bridged <= 45.0) {
+            failures.push(format!("{name}: {bridged} of 72 sectors bridged (> 45)"));
+        }
+        if bridged > 0.0 && !keys.warnings.iter().any(|w| w.contains("bridge")) {
+            failures.push(format!(
+                "{name}: {bridged} sectors bridged without a warning"
+            ));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
 fn write_ply(dir: &Path, name: &str, pts: Vec<Point3<f32>>) -> std::path::PathBuf {
     let path = dir.join(name);
     std::fs::write(
