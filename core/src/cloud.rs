@@ -65,6 +65,15 @@ impl PointCloud {
         }
     }
 
+    /// A cloud of positions already in an `Arc` (no copy; `from_points` moves the `Vec`'s
+    /// contents into a new allocation, 12 MB for a million points).
+    pub fn from_shared_points(points: Arc<[Point3<f32>]>) -> Self {
+        Self {
+            points,
+            ..Self::default()
+        }
+    }
+
     pub fn len(&self) -> usize {
         self.points.len()
     }
@@ -210,7 +219,12 @@ impl PointCloud {
 
     /// Drop points with a NaN or infinite coordinate; returns the cleaned cloud and how many went.
     pub fn drop_non_finite(&self) -> (Self, usize) {
-        let bad = self.points.iter().filter(|p| !is_finite(p)).count();
+        use rayon::prelude::*;
+        let bad = if self.points.len() > 1 << 16 {
+            self.points.par_iter().filter(|p| !is_finite(p)).count()
+        } else {
+            self.points.iter().filter(|p| !is_finite(p)).count()
+        };
         if bad == 0 {
             return (self.clone(), 0);
         }

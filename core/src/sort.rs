@@ -8,7 +8,7 @@ use rayon::prelude::*;
 ///
 /// When the keys fit in 32 bits (and the indices always do), each pair is packed into one
 /// `u64` (key high, index low) and sorted by a stable LSD radix sort over the key's bits only
-/// (passes of at most 11 bits, so the counts stay in L1); the pairs come in index order from
+/// (passes of at most 12 bits, so the counts stay in L1); the pairs come in index order from
 /// the callers, so the result is the (key, index) order of a comparison sort. Wider keys fall
 /// back to rayon's parallel unstable sort, which gives the same order since the pairs are
 /// distinct.
@@ -29,27 +29,36 @@ pub fn sort_keyed(v: &mut Vec<(u64, u32)>, key_bits: u32) {
 }
 
 /// Stable LSD radix sort of `v` by the bits `shift .. shift + bits` (the other bits must
-/// already be in the wanted order among equal keys). Digits of at most 11 bits.
+/// already be in the wanted order among equal keys). Digits of at most 12 bits: a 23-bit
+/// key (a 1 mm voxel grid over a 300 × 130 × 190 mm part) takes two passes, not three.
+///
+/// The counts of every digit are taken in one read of `v` (not one per pass), and a pass
+/// whose digit is the same for every element is skipped (it would not move anything).
 pub fn radix_sort_by_high_bits(v: &mut Vec<u64>, shift: u32, bits: u32) {
     if bits == 0 || v.len() < 2 {
         return;
     }
-    let passes = bits.div_ceil(11);
-    let width = bits.div_ceil(passes);
-    let mask = (1u64 << width) - 1;
-    let mut tmp = vec![0u64; v.len()];
-    let mut count = vec![0usize; 1 << width];
-    for pass in 0..passes {
-        let s = shift + pass * width;
-        count.iter_mut().for_each(|c| *c = 0);
-        for &x in v.iter() {
-            count[((x >> s) & mask) as usize] += 1;
+    let passes = bits.div_ceil(12) as usize;
+    let width = bits.div_ceil(passes as u32);
+    let (mask, buckets) = ((1u64 << width) - 1, 1usize << width);
+    let shifts: Vec<u32> = (0..passes as u32).map(|p| shift + p * width).collect();
+    let mut counts = vec![0usize; passes * buckets];
+    for &x in v.iter() {
+        for (p, &s) in shifts.iter().enumerate() {
+            counts[p * buckets + ((x >> s) & mask) as usize] += 1;
+        }
+    }
+    let mut tmp: Vec<u64> = Vec::new();
+    for (count, &s) in counts.chunks_exact_mut(buckets).zip(&shifts) {
+        if count.iter().any(|&c| c == v.len()) {
+            continue;
         }
         let mut sum = 0;
         for c in count.iter_mut() {
-            let n = *c;
-            *c = sum;
-            sum += n;
+            (*c, sum) = (sum, sum + *c);
+        }
+        if tmp.is_empty() {
+            tmp = vec![0u64; v.len()];
         }
         for &x in v.iter() {
             let d = ((x >> s) & mask) as usize;

@@ -4,6 +4,8 @@
 //! Readers decode straight into `f32` (positions through `f64` so a scale such as m→mm is
 //! applied before the single rounding), one record at a time, with no per-point allocation.
 
+use std::sync::Arc;
+
 use nalgebra::{Point3, Vector3};
 
 use super::Fault;
@@ -304,6 +306,9 @@ pub struct Sink {
     pub normals: Vec<Vector3<f32>>,
     pub colors: Vec<[u8; 3]>,
     pub scalars: Vec<Vec<f32>>,
+    /// The positions of a [`Sink::zeroed`] sink, allocated where the cloud will keep them
+    /// (moving a 12 MB `Vec` into an `Arc` would copy it); `points` is then empty.
+    shared: Option<Arc<[Point3<f32>]>>,
     normals_on: bool,
     colors_on: bool,
     scale: f64,
@@ -323,6 +328,7 @@ impl Sink {
                 .iter()
                 .map(|_| Vec::with_capacity(cap))
                 .collect(),
+            shared: None,
             normals_on: layout.normals,
             colors_on: layout.colors,
             scale,
@@ -330,7 +336,7 @@ impl Sink {
     }
 
     pub fn len(&self) -> usize {
-        self.points.len()
+        self.shared.as_ref().map_or(self.points.len(), |s| s.len())
     }
 
     /// Mark [`Sink::colors`] as filled (a reader that sets the colours itself).
@@ -365,7 +371,9 @@ impl Sink {
     pub fn zeroed(layout: &Layout, n: usize, scale: f64) -> Self {
         let if_on = |on: bool| if on { n } else { 0 };
         Self {
-            points: vec![Point3::origin(); n],
+            points: Vec::new(),
+            // `repeat_n` has an exact length, so this allocates the `Arc` once and fills it.
+            shared: Some(std::iter::repeat_n(Point3::origin(), n).collect()),
             normals: vec![Vector3::zeros(); if_on(layout.normals)],
             colors: vec![[0; 3]; if_on(layout.colors)],
             scalars: layout.scalar_names.iter().map(|_| vec![0.0; n]).collect(),
@@ -379,9 +387,14 @@ impl Sink {
     /// [`Sink::zeroed`] sink in parallel without copying.
     pub fn views(&mut self, chunk: usize) -> Vec<View<'_>> {
         let chunk = chunk.max(1);
-        let k = self.points.len().div_ceil(chunk);
+        let k = self.len().div_ceil(chunk);
         let scale = self.scale;
-        let mut pts = self.points.chunks_mut(chunk);
+        // The Arc was made by `zeroed` and never shared, so `get_mut` always succeeds.
+        let points = match self.shared.as_mut().and_then(Arc::get_mut) {
+            Some(s) => s,
+            None => &mut self.points[..],
+        };
+        let mut pts = points.chunks_mut(chunk);
         let mut nrm = self.normals.chunks_mut(chunk);
         let mut col = self.colors.chunks_mut(chunk);
         let mut sc: Vec<_> = self
@@ -463,7 +476,10 @@ impl Sink {
 
     /// The cloud, with scalars named by `layout`.
     pub fn into_cloud(self, layout: &Layout) -> Result<PointCloud, CloudError> {
-        let mut cloud = PointCloud::from_points(self.points);
+        let mut cloud = match self.shared {
+            Some(points) => PointCloud::from_shared_points(points),
+            None => PointCloud::from_points(self.points),
+        };
         if self.normals_on {
             cloud = cloud.with_normals(self.normals)?;
         }
@@ -475,6 +491,19 @@ impl Sink {
         }
         Ok(cloud)
     }
+}
+
+/// The offset of x when a record holds x, y, z as consecutive `f32` values (the layout of
+/// every PLY and PCD writer we know), given `(offset, type, role)` of the decoded properties.
+pub fn xyz_f32_offset(ops: impl Iterator<Item = (usize, Num, Role)> + Clone) -> Option<usize> {
+    let at = |c: u8| {
+        ops.clone()
+            .find(|&(_, _, r)| r == Role::Pos(c))
+            .filter(|&(_, n, _)| n == Num::F32)
+            .map(|(o, _, _)| o)
+    };
+    let x = at(0)?;
+    (at(1)? == x + 4 && at(2)? == x + 8).then_some(x)
 }
 
 /// A window of records in a [`Sink::zeroed`] sink (see [`Sink::views`]).
@@ -560,6 +589,37 @@ impl View<'_> {
             Num::F32 => go!(f32),
             Num::F64 => go!(f64),
         }
+    }
+
+    /// Decode the positions of every record of this view when x, y and z are three
+    /// consecutive `f32` values, x at `data[first + i * step..]`: one pass over the records
+    /// instead of three strided ones (see [`xyz_f32_offset`]). `Err(i)` if record `i` lies
+    /// past the end of `data`.
+    pub fn positions_f32(
+        &mut self,
+        data: &[u8],
+        first: usize,
+        step: usize,
+        big: bool,
+    ) -> Result<(), usize> {
+        let s = self.scale;
+        let rd = |b: &[u8], k: usize| f32::get(&b[4 * k..4 * k + 4], big);
+        let tail = data.get(first..).unwrap_or_default();
+        for (i, p) in self.points.iter_mut().enumerate() {
+            let at = i * step;
+            let Some(b) = tail.get(at..at + 12) else {
+                return Err(i);
+            };
+            let (x, y, z) = (rd(b, 0), rd(b, 1), rd(b, 2));
+            // f32 -> f64 -> f32 is exact, so a unit scale needs no arithmetic.
+            *p = if s == 1.0 {
+                Point3::new(x, y, z)
+            } else {
+                let m = |v: f32| (f64::from(v) * s) as f32;
+                Point3::new(m(x), m(y), m(z))
+            };
+        }
+        Ok(())
     }
 
     /// The first record whose position is not finite.

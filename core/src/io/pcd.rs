@@ -12,7 +12,7 @@
 
 use rayon::prelude::*;
 
-use super::layout::{Layout, Num, Rec, Role, Sink};
+use super::layout::{Layout, Num, Rec, Role, Sink, xyz_f32_offset};
 use super::lzf;
 use super::ply::packed_from_text;
 use super::text::{self, fault, number, show, tokens};
@@ -443,6 +443,15 @@ fn decode(
         .filter(|(_, _, _, r)| *r != Role::Skip)
         .filter_map(|(o, s, f, r)| Some((*o, *s, f.num()?, *r)))
         .collect();
+    // x, y, z as three consecutive floats of one record: one fused pass for the positions
+    // (not in decompressed data, where each field is a column of its own).
+    let step0 = ops.first().map_or(0, |o| o.1);
+    let xyz = xyz_f32_offset(ops.iter().map(|&(o, _, n, r)| (o, n, r)))
+        .filter(|_| ops.iter().all(|o| o.1 == step0));
+    let ops: Vec<_> = ops
+        .into_iter()
+        .filter(|&(_, _, _, r)| xyz.is_none() || !matches!(r, Role::Pos(_)))
+        .collect();
     let mut sink = Sink::zeroed(layout, n, opts.scale);
     let done: Vec<Result<(), Fault>> = sink
         .views(CHUNK)
@@ -450,6 +459,16 @@ fn decode(
         .enumerate()
         .map(|(c, mut view)| {
             let lo = c * CHUNK;
+            if let Some(off) = xyz {
+                view.positions_f32(data, off + lo * step0, step0, false)
+                    .map_err(|k| {
+                        Fault::new(
+                            At::Record(format!("point {}", lo + k)),
+                            "point data",
+                            "the end of the data",
+                        )
+                    })?;
+            }
             for &(off, step, num, role) in &ops {
                 view.column(data, off + lo * step, step, num, role, false)
                     .map_err(|k| {

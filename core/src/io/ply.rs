@@ -12,7 +12,7 @@
 
 use rayon::prelude::*;
 
-use super::layout::{Layout, Num, Rec, Role, Sink};
+use super::layout::{Layout, Num, Rec, Role, Sink, xyz_f32_offset};
 use super::text::{self, fault, number, show, tokens};
 use super::{At, Fault, NonFinite, Parsed, ReadOptions, non_finite_fault};
 use crate::cloud::PointCloud;
@@ -653,6 +653,11 @@ fn binary_vertices(
             off += num.size();
         }
     }
+    // x, y, z as three consecutive floats: one fused pass for the positions.
+    let xyz = xyz_f32_offset(ops.iter().copied());
+    if xyz.is_some() {
+        ops.retain(|&(_, _, r)| !matches!(r, Role::Pos(_)));
+    }
     let mut sink = Sink::zeroed(layout, n, opts.scale);
     let done: Vec<Result<(), Fault>> = sink
         .views(CHUNK)
@@ -661,6 +666,10 @@ fn binary_vertices(
         .map(|(c, mut view)| {
             let lo = c * CHUNK;
             let base = start + lo * stride;
+            if let Some(off) = xyz {
+                view.positions_f32(data, base + off, stride, big)
+                    .map_err(|_| truncated(data, start, el, stride))?;
+            }
             for &(off, num, role) in &ops {
                 view.column(data, base + off, stride, num, role, big)
                     .map_err(|_| truncated(data, start, el, stride))?;

@@ -834,3 +834,87 @@ fn truncations_and_corruptions_never_panic() {
         assert_eq!(read(&p).unwrap().cloud.len(), c.len());
     }
 }
+
+#[test]
+fn fused_position_decoding_matches_the_per_property_columns() {
+    // x y z as consecutive floats take the fused pass; in the order y x z they are decoded
+    // one property at a time. Both must give the same points, in either byte order and with
+    // a unit scale or not, PLY and PCD alike.
+    let pts = [
+        [1.5f32, -2.25, 3.0],
+        [1e7, -0.0, f32::MIN_POSITIVE],
+        [0.1, f32::NAN, 0.3],
+        [-4.0, 5.0, -6.5],
+    ];
+    let names = ["x", "y", "z"];
+    let body = |order: [usize; 3], big: bool| {
+        let mut b = Vec::new();
+        for p in &pts {
+            let mut put = |v: f32| {
+                b.extend_from_slice(&if big {
+                    v.to_be_bytes()
+                } else {
+                    v.to_le_bytes()
+                })
+            };
+            put(7.0);
+            for &a in &order {
+                put(p[a]);
+            }
+            b.push(9);
+        }
+        b
+    };
+    let ply = |order: [usize; 3], big: bool| {
+        let enc = if big { "big" } else { "little" };
+        let mut h = format!(
+            "ply\nformat binary_{enc}_endian 1.0\nelement vertex {}\nproperty float a\n",
+            pts.len()
+        );
+        for &a in &order {
+            h += &format!("property float {}\n", names[a]);
+        }
+        h += "property uchar k\nend_header\n";
+        let mut f = h.into_bytes();
+        f.extend(body(order, big));
+        f
+    };
+    let pcd = |order: [usize; 3]| {
+        let f: Vec<&str> = order.iter().map(|&a| names[a]).collect();
+        let mut h = format!(
+            "VERSION 0.7\nFIELDS a {} k\nSIZE 4 4 4 4 1\nTYPE F F F F U\nCOUNT 1 1 1 1 1\n\
+             WIDTH {n}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}\nDATA binary\n",
+            f.join(" "),
+            n = pts.len()
+        )
+        .into_bytes();
+        h.extend(body(order, false));
+        h
+    };
+    for scale in [1.0, 1000.0] {
+        let opts = ReadOptions {
+            scale,
+            ..Default::default()
+        };
+        let rd = |b: &[u8], kind| match read_bytes(b, kind, &opts) {
+            Ok(r) => r,
+            Err(_) => panic!("read failed"),
+        };
+        let want: Vec<Point3<f32>> = [0, 1, 3]
+            .iter()
+            .map(|&i| pts[i].map(|v| (f64::from(v) * scale) as f32).into())
+            .collect();
+        let mut files = vec![(pcd([0, 1, 2]), Kind::Pcd), (pcd([1, 0, 2]), Kind::Pcd)];
+        for big in [false, true] {
+            files.push((ply([0, 1, 2], big), Kind::Ply));
+            files.push((ply([1, 0, 2], big), Kind::Ply));
+        }
+        for (f, kind) in &files {
+            let r = rd(f, *kind);
+            assert_eq!(r.cloud.points(), &want[..], "{kind:?} scale {scale}");
+            assert_eq!(r.dropped_non_finite, 1);
+            assert_eq!(r.cloud.scalar("a"), Some(&[7.0f32; 3][..]));
+            assert_eq!(r.cloud.scalar("k"), Some(&[9.0f32; 3][..]));
+        }
+    }
+}

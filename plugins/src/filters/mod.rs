@@ -69,21 +69,32 @@ pub(crate) fn finite_input(
     if dropped == 0 {
         return Ok(cloud.clone());
     }
+    report_non_finite(port, dropped, cloud.len(), ctx)?;
+    Ok(Arc::new(clean))
+}
+
+/// Count and warn about `dropped` non-finite points of the `total` on `port`; an input error
+/// when that is all of them.
+pub(crate) fn report_non_finite(
+    port: &str,
+    dropped: usize,
+    total: usize,
+    ctx: &mut StageContext,
+) -> Result<(), StageError> {
+    if dropped == 0 {
+        return Ok(());
+    }
     ctx.count("non_finite_dropped", dropped as u64);
     ctx.warn(format!(
-        "input `{port}`: dropped {dropped} of {} points with a NaN or infinite coordinate",
-        cloud.len()
+        "input `{port}`: dropped {dropped} of {total} points with a NaN or infinite coordinate"
     ));
-    if clean.is_empty() {
+    if dropped == total {
         return Err(StageError::Input {
             port: port.to_string(),
-            msg: format!(
-                "all {} points have a NaN or infinite coordinate",
-                cloud.len()
-            ),
+            msg: format!("all {total} points have a NaN or infinite coordinate"),
         });
     }
-    Ok(Arc::new(clean))
+    Ok(())
 }
 
 /// Check that a parameter is a finite number > 0.

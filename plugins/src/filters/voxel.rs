@@ -19,18 +19,21 @@
 //! - Coordinates are divided by `leaf` in f64 (PCL multiplies by 1/leaf in f32), so boundary
 //!   cases are decided more exactly.
 //!
-//! Speed: keys are computed in parallel, (key, index) pairs sorted — by a stable LSD radix
-//! sort for `u64` keys, rayon's parallel unstable sort otherwise (the index makes every pair
-//! distinct, so the order — and every float sum — is the same on any number of threads) —
-//! then each run of equal keys is reduced in parallel. On 1M points this beats a
-//! `HashMap<u64, accumulator>` (see the ignored test `sort_vs_hashmap_timing`).
+//! Speed: one parallel pass finds the bounds and counts the non-finite points; a second
+//! computes each point's cell key and packs it with the point's index into one `u64`; a
+//! stable LSD radix sort over the key bits (3 passes for a 1 mm grid over half a metre)
+//! groups the points by voxel in index order; each run of equal keys is then reduced in
+//! parallel straight from the sorted words. The order — and every float sum — is the same on
+//! any number of threads. On 1M points this beats a `HashMap<u64, accumulator>` (see the
+//! ignored test `sort_vs_hashmap_timing`). Grids of more than 2³² cells sort (key, index)
+//! pairs with rayon's parallel sort instead.
 
 use nalgebra::{Point3, Vector3};
 use rayon::prelude::*;
 use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
 use seamflow_core::{PointCloud, stage_params};
 
-use super::{FilterError, finite_input, positive};
+use super::{FilterError, positive, report_non_finite};
 
 stage_params! {
     /// Voxel-grid down-sampling (PCL `VoxelGrid`): one point per occupied voxel, at the
@@ -59,11 +62,15 @@ impl Stage for VoxelGrid {
         check_params(self.leaf, self.min_points_per_voxel).map_err(|e| e.to_string())
     }
     fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
-        let cloud = finite_input(inputs, "cloud", ctx)?;
-        let out = voxel_downsample(&cloud, self.leaf, self.min_points_per_voxel)?;
-        ctx.count("input_points", cloud.len() as u64);
-        ctx.count("voxels", out.len() as u64);
-        Ok(Outputs::cloud(out))
+        let cloud = inputs.nonempty_cloud("cloud")?;
+        // The bounds pass counts the non-finite points; the key pass skips them (no filtered
+        // copy of the cloud).
+        let scan = Scan::of(cloud.points());
+        report_non_finite("cloud", scan.non_finite, cloud.len(), ctx)?;
+        let out = downsample_scanned(cloud, &scan, self.leaf, self.min_points_per_voxel)?;
+        ctx.count("input_points", (cloud.len() - scan.non_finite) as u64);
+        ctx.count("voxels", out.cloud.len() as u64);
+        Ok(Outputs::cloud(out.cloud))
     }
 }
 
@@ -138,60 +145,120 @@ fn floor_i64(t: f64) -> i64 {
     if (k as f64) > t { k - 1 } else { k }
 }
 
+/// Bounds of the finite points and the number of the others: one parallel pass that also
+/// serves as the stage's NaN scan.
+#[derive(Debug, Clone, Copy)]
+struct Scan {
+    lo: [f32; 3],
+    hi: [f32; 3],
+    non_finite: usize,
+}
+
+impl Scan {
+    const EMPTY: Scan = Scan {
+        lo: [f32::INFINITY; 3],
+        hi: [f32::NEG_INFINITY; 3],
+        non_finite: 0,
+    };
+
+    fn of(pts: &[Point3<f32>]) -> Scan {
+        pts.par_chunks(1 << 16)
+            .map(|c| {
+                let mut s = Scan::EMPTY;
+                for p in c {
+                    if finite(p) {
+                        for a in 0..3 {
+                            s.lo[a] = s.lo[a].min(p[a]);
+                            s.hi[a] = s.hi[a].max(p[a]);
+                        }
+                    } else {
+                        s.non_finite += 1;
+                    }
+                }
+                s
+            })
+            .reduce(
+                || Scan::EMPTY,
+                |a, b| Scan {
+                    lo: [0, 1, 2].map(|k| a.lo[k].min(b.lo[k])),
+                    hi: [0, 1, 2].map(|k| a.hi[k].max(b.hi[k])),
+                    non_finite: a.non_finite + b.non_finite,
+                },
+            )
+    }
+}
+
+#[inline]
+fn finite(p: &Point3<f32>) -> bool {
+    p.x.is_finite() && p.y.is_finite() && p.z.is_finite()
+}
+
+/// A down-sampled cloud and the number of input points skipped for a non-finite coordinate.
+#[derive(Debug, Clone)]
+pub struct Voxelised {
+    pub cloud: PointCloud,
+    pub non_finite: usize,
+}
+
 /// Down-sample `cloud` to the centroids of its occupied voxels (see the module doc).
 ///
 /// Points with a non-finite coordinate are skipped. Errors when the leaf is not a positive
-/// number, when it is so small that a voxel index would not fit, or when no voxel has
-/// `min_points` points.
+/// number, when it is so small that a voxel index would not fit, when no point is finite, or
+/// when no voxel has `min_points` points.
 pub fn voxel_downsample(
     cloud: &PointCloud,
     leaf: f64,
     min_points: usize,
 ) -> Result<PointCloud, FilterError> {
+    voxel_grid(cloud, leaf, min_points).map(|v| v.cloud)
+}
+
+/// [`voxel_downsample`], also returning how many non-finite points were skipped.
+pub fn voxel_grid(
+    cloud: &PointCloud,
+    leaf: f64,
+    min_points: usize,
+) -> Result<Voxelised, FilterError> {
     check_params(leaf, min_points)?;
-    let pts = cloud.points();
-    let finite = |p: &Point3<f32>| p.x.is_finite() && p.y.is_finite() && p.z.is_finite();
-    let (lo, hi) = pts
-        .par_iter()
-        .filter(|p| finite(p))
-        .fold(
-            || ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
-            |(mut lo, mut hi), p| {
-                for (a, v) in [p.x, p.y, p.z].into_iter().enumerate() {
-                    lo[a] = lo[a].min(f64::from(v));
-                    hi[a] = hi[a].max(f64::from(v));
-                }
-                (lo, hi)
-            },
-        )
-        .reduce(
-            || ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
-            |(l1, h1), (l2, h2)| {
-                (
-                    [0, 1, 2].map(|a| l1[a].min(l2[a])),
-                    [0, 1, 2].map(|a| h1[a].max(h2[a])),
-                )
-            },
-        );
-    if lo[0] > hi[0] {
+    downsample_scanned(cloud, &Scan::of(cloud.points()), leaf, min_points)
+}
+
+fn downsample_scanned(
+    cloud: &PointCloud,
+    scan: &Scan,
+    leaf: f64,
+    min_points: usize,
+) -> Result<Voxelised, FilterError> {
+    check_params(leaf, min_points)?;
+    if scan.non_finite == cloud.len() {
         return Err(FilterError::data("the cloud has no finite point"));
     }
-    let grid = Grid::covering(lo, hi, leaf)?;
+    if u32::try_from(cloud.len() - 1).is_err() {
+        return Err(FilterError::data(format!(
+            "{} points: VoxelGrid indexes points by u32 (at most 2^32 points)",
+            cloud.len()
+        )));
+    }
+    let grid = Grid::covering(scan.lo.map(f64::from), scan.hi.map(f64::from), leaf)?;
     let [dx, dy, dz] = grid.dims;
-    let runs = if dx.checked_mul(dy).and_then(|v| v.checked_mul(dz)).is_some() {
-        let key = |[x, y, z]: [u64; 3]| (z * dy + y) * dx + x;
-        sorted_runs(cloud, &grid, min_points, key, radix_sort)
-    } else if (dx as u128)
-        .checked_mul(dy as u128)
-        .and_then(|v| v.checked_mul(dz as u128))
-        .is_some()
-    {
-        let (dx, dy) = (dx as u128, dy as u128);
-        let key = |[x, y, z]: [u64; 3]| (z as u128 * dy + y as u128) * dx + x as u128;
-        sorted_runs(cloud, &grid, min_points, key, compare_sort)
-    } else {
-        let key = |[x, y, z]: [u64; 3]| (z, y, x);
-        sorted_runs(cloud, &grid, min_points, key, compare_sort)
+    let cells = dx.checked_mul(dy).and_then(|v| v.checked_mul(dz));
+    let runs = match cells {
+        // The common case: every cell key (and the sentinel `cells`) fits in 32 bits.
+        Some(c) if c <= u64::from(u32::MAX) => packed_runs(cloud, &grid, scan, min_points),
+        Some(_) => {
+            let key = |[x, y, z]: [u64; 3]| (z * dy + y) * dx + x;
+            sorted_runs(cloud, &grid, min_points, key)
+        }
+        None if (dx as u128)
+            .checked_mul(dy as u128)
+            .and_then(|v| v.checked_mul(dz as u128))
+            .is_some() =>
+        {
+            let (dx, dy) = (dx as u128, dy as u128);
+            let key = |[x, y, z]: [u64; 3]| (z as u128 * dy + y as u128) * dx + x as u128;
+            sorted_runs(cloud, &grid, min_points, key)
+        }
+        None => sorted_runs(cloud, &grid, min_points, |[x, y, z]| (z, y, x)),
     };
     if runs.is_empty() {
         return Err(FilterError::data(format!(
@@ -199,13 +266,17 @@ pub fn voxel_downsample(
              `min_points_per_voxel` or raise `leaf`)"
         )));
     }
-    Ok(reduce_runs(cloud, &runs))
+    Ok(Voxelised {
+        cloud: reduce_runs(cloud, &runs),
+        non_finite: scan.non_finite,
+    })
 }
 
 /// Point indices grouped by voxel: `order` holds every finite point index sorted by voxel
-/// key, `spans` the [start, end) range of each kept voxel in that order.
+/// key (in the low 32 bits of each entry; the high bits may hold the key), `spans` the
+/// [start, end) range of each kept voxel in that order.
 struct Runs {
-    order: Vec<u32>,
+    order: Vec<u64>,
     spans: Vec<(u32, u32)>,
 }
 
@@ -213,85 +284,126 @@ impl Runs {
     fn is_empty(&self) -> bool {
         self.spans.is_empty()
     }
-    fn members(&self, s: (u32, u32)) -> &[u32] {
-        &self.order[s.0 as usize..s.1 as usize]
+    fn members(&self, s: (u32, u32)) -> impl ExactSizeIterator<Item = usize> + '_ {
+        self.order[s.0 as usize..s.1 as usize]
+            .iter()
+            .map(|&e| e as u32 as usize)
+    }
+    fn first(&self, s: (u32, u32)) -> usize {
+        self.order[s.0 as usize] as u32 as usize
     }
 }
 
-fn sorted_runs<K, F>(
-    cloud: &PointCloud,
-    grid: &Grid,
-    min_points: usize,
-    key: F,
-    sort: fn(&mut Vec<(K, u32)>),
-) -> Runs
-where
-    K: Ord + Copy + Send + Sync,
-    F: Fn([u64; 3]) -> K + Sync,
-{
-    let pts = cloud.points();
-    let finite = |p: &Point3<f32>| p.x.is_finite() && p.y.is_finite() && p.z.is_finite();
-    let mut entries: Vec<(K, u32)> = if pts.par_iter().all(finite) {
-        // Indexed: rayon collects straight into the vector.
-        pts.par_iter()
-            .enumerate()
-            .map(|(i, p)| (key(grid.cell(p)), i as u32))
-            .collect()
-    } else {
-        pts.par_iter()
-            .enumerate()
-            .filter(|(_, p)| finite(p))
-            .map(|(i, p)| (key(grid.cell(p)), i as u32))
-            .collect()
-    };
-    sort(&mut entries);
-    let mut spans = Vec::new();
+/// The [start, end) ranges of equal keys with at least `min_points` members.
+fn spans_of<T>(entries: &[T], min_points: usize, same: impl Fn(&T, &T) -> bool) -> Vec<(u32, u32)> {
+    let mut spans = Vec::with_capacity(entries.len() / 4);
     let mut start = 0usize;
     for i in 1..=entries.len() {
-        if i == entries.len() || entries[i].0 != entries[start].0 {
+        if i == entries.len() || !same(&entries[i], &entries[start]) {
             if i - start >= min_points {
                 spans.push((start as u32, i as u32));
             }
             start = i;
         }
     }
-    let order = entries.into_iter().map(|(_, i)| i).collect();
+    spans
+}
+
+/// Runs for grids of at most 2³² cells: each point becomes one `u64`, its cell key in the
+/// high half and its index in the low half, so the keys sorted are the point order itself
+/// (8 bytes a point, no separate order array). Non-finite points get the key `cells`, past
+/// every real cell: the sort moves them to the end, where they are cut off, so the NaN test
+/// costs nothing beyond the bounds pass. A stable LSD radix sort over the key bits only keeps
+/// the indices ascending within a voxel, the order of a comparison sort of (key, index).
+fn packed_runs(cloud: &PointCloud, grid: &Grid, scan: &Scan, min_points: usize) -> Runs {
+    let [dx, dy, dz] = grid.dims;
+    let sentinel = dx * dy * dz;
+    let top = if scan.non_finite > 0 {
+        sentinel
+    } else {
+        sentinel - 1
+    };
+    let key_bits = u64::BITS - top.leading_zeros();
+    const CHUNK: usize = 1 << 14;
+    let pts = cloud.points();
+    let mut order = vec![0u64; pts.len()];
+    order
+        .par_chunks_mut(CHUNK)
+        .zip(pts.par_chunks(CHUNK))
+        .enumerate()
+        .for_each(|(c, (out, p))| pack_keys(grid, sentinel, p, c * CHUNK, out));
+    seamflow_core::sort::radix_sort_by_high_bits(&mut order, 32, key_bits);
+    order.truncate(order.len() - scan.non_finite);
+    let spans = spans_of(&order, min_points, |a, b| a >> 32 == b >> 32);
     Runs { order, spans }
 }
 
-/// Sort (key, index) pairs; they are all distinct, so the unstable sort has one result.
-#[allow(clippy::ptr_arg)] // one signature with `radix_sort`, which swaps whole buffers
-fn compare_sort<K: Ord + Send>(entries: &mut Vec<(K, u32)>) {
-    entries.par_sort_unstable();
+/// `out[i]` = (cell key of `pts[i]`, or `sentinel` if it is not finite) << 32 | `first + i`,
+/// for a grid of at most 2³² cells.
+fn pack_keys(grid: &Grid, sentinel: u64, pts: &[Point3<f32>], first: usize, out: &mut [u64]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above), all `pack_keys_avx2` requires.
+        unsafe { pack_keys_avx2(grid, sentinel, pts, first, out) };
+        return;
+    }
+    let [dx, dy, _] = grid.dims;
+    for (i, (p, o)) in pts.iter().zip(out).enumerate() {
+        let k = if finite(p) {
+            let [x, y, z] = grid.cell(p);
+            (z * dy + y) * dx + x
+        } else {
+            sentinel
+        };
+        *o = (k << 32) | (first + i) as u64;
+    }
 }
 
-/// Stable LSD radix sort by key, 11 bits a pass, only as many passes as the largest key
-/// needs (3 for a 1 mm grid over half a metre). The pairs arrive in ascending index order,
-/// so stability gives the same (key, index) order as [`compare_sort`], about twice as fast.
-fn radix_sort(entries: &mut Vec<(u64, u32)>) {
-    const BITS: u32 = 11;
-    const MASK: u64 = (1 << BITS) - 1;
-    let max = entries.par_iter().map(|e| e.0).max().unwrap_or(0);
-    let bits = u64::BITS - max.leading_zeros();
-    let mut buf = vec![(0u64, 0u32); entries.len()];
-    let mut shift = 0;
-    while shift < bits {
-        let mut start = [0usize; 1 << BITS];
-        for e in entries.iter() {
-            start[((e.0 >> shift) & MASK) as usize] += 1;
-        }
-        let mut sum = 0;
-        for c in start.iter_mut() {
-            (*c, sum) = (sum, sum + *c);
-        }
-        for e in entries.iter() {
-            let d = ((e.0 >> shift) & MASK) as usize;
-            buf[start[d]] = *e;
-            start[d] += 1;
-        }
-        std::mem::swap(entries, &mut buf);
-        shift += BITS;
+/// [`pack_keys`] in f64 arithmetic, which the compiler can vectorise with AVX2 (and whose
+/// `floor` is one `roundpd`, not a libm call as on baseline x86-64). The same keys as
+/// [`Grid::cell`], exactly: the quotient `v / leaf` is the same division; `floor` of it and
+/// the grid's lowest cell `lo` are integers in f64, and their difference is below 2³² for a
+/// point inside the bounds, so it is exact (both below 2⁵³ in magnitude: integers there are
+/// exact; otherwise they lie within a factor 2 of each other: Sterbenz); the linear key
+/// (z·dy + y)·dx + x is an integer below 2³² at every step, exact in f64; adding 2⁵² puts
+/// that integer in the low mantissa bits, read off without a float-to-int conversion.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn pack_keys_avx2(grid: &Grid, sentinel: u64, pts: &[Point3<f32>], first: usize, out: &mut [u64]) {
+    const TWO52: f64 = (1u64 << 52) as f64;
+    let leaf = grid.leaf;
+    // `lo` came from an f64 integer below 2^62, so the conversion back is exact.
+    let lo = grid.lo.map(|l| l as f64);
+    let top = grid.dims.map(|d| (d - 1) as f64);
+    let (dx, dy) = (grid.dims[0] as f64, grid.dims[1] as f64);
+    let sentinel = sentinel as f64;
+    for (i, (p, o)) in pts.iter().zip(out).enumerate() {
+        let c = |v: f32, a: usize| ((f64::from(v) / leaf).floor() - lo[a]).clamp(0.0, top[a]);
+        let k = (c(p.z, 2) * dy + c(p.y, 1)) * dx + c(p.x, 0);
+        let k = if finite(p) { k } else { sentinel };
+        *o = (((k + TWO52).to_bits() - TWO52.to_bits()) << 32) | (first + i) as u64;
     }
+}
+
+/// Runs for larger grids: (key, index) pairs of the finite points, sorted by rayon's parallel
+/// unstable sort (the index makes every pair distinct, so the order — and every float sum —
+/// is the same on any number of threads).
+fn sorted_runs<K, F>(cloud: &PointCloud, grid: &Grid, min_points: usize, key: F) -> Runs
+where
+    K: Ord + Copy + Send + Sync,
+    F: Fn([u64; 3]) -> K + Sync,
+{
+    let mut entries: Vec<(K, u32)> = cloud
+        .points()
+        .par_iter()
+        .enumerate()
+        .filter(|(_, p)| finite(p))
+        .map(|(i, p)| (key(grid.cell(p)), i as u32))
+        .collect();
+    entries.par_sort_unstable();
+    let spans = spans_of(&entries, min_points, |a, b| a.0 == b.0);
+    let order = entries.into_par_iter().map(|(_, i)| u64::from(i)).collect();
+    Runs { order, spans }
 }
 
 /// Centroids (and averaged attributes) of every run.
@@ -302,13 +414,11 @@ fn reduce_runs(cloud: &PointCloud, runs: &Runs) -> PointCloud {
         .par_iter()
         .map(|&s| {
             let m = runs.members(s);
+            let n = m.len() as f64;
             // Sum offsets from the voxel's first point: exact far from the origin.
-            let anchor = pts[m[0] as usize].cast::<f64>();
-            let sum: Vector3<f64> = m
-                .iter()
-                .map(|&i| pts[i as usize].cast::<f64>() - anchor)
-                .sum();
-            (anchor + sum / m.len() as f64).cast::<f32>()
+            let anchor = pts[runs.first(s)].cast::<f64>();
+            let sum: Vector3<f64> = m.map(|i| pts[i].cast::<f64>() - anchor).sum();
+            (anchor + sum / n).cast::<f32>()
         })
         .collect();
     let mut out = PointCloud::from_points(points);
@@ -318,12 +428,13 @@ fn reduce_runs(cloud: &PointCloud, runs: &Runs) -> PointCloud {
             .par_iter()
             .map(|&s| {
                 let m = runs.members(s);
-                let sum: Vector3<f64> = m.iter().map(|&i| normals[i as usize].cast()).sum();
+                let n = m.len() as f64;
+                let sum: Vector3<f64> = m.map(|i| normals[i].cast()).sum();
                 let len = sum.norm();
-                if len > 1e-12 * m.len() as f64 && len.is_finite() {
+                if len > 1e-12 * n && len.is_finite() {
                     (sum / len).cast()
                 } else {
-                    normals[m[0] as usize]
+                    normals[runs.first(s)]
                 }
             })
             .collect();
@@ -335,13 +446,13 @@ fn reduce_runs(cloud: &PointCloud, runs: &Runs) -> PointCloud {
             .par_iter()
             .map(|&s| {
                 let m = runs.members(s);
+                let n = m.len() as u64;
                 let mut sum = [0u64; 3];
-                for &i in m {
-                    for (acc, v) in sum.iter_mut().zip(colors[i as usize]) {
+                for i in m {
+                    for (acc, v) in sum.iter_mut().zip(colors[i]) {
                         *acc += u64::from(v);
                     }
                 }
-                let n = m.len() as u64;
                 // Round to nearest; the mean of u8 values is at most 255.
                 sum.map(|v| ((2 * v + n) / (2 * n)) as u8)
             })
@@ -354,8 +465,9 @@ fn reduce_runs(cloud: &PointCloud, runs: &Runs) -> PointCloud {
             .par_iter()
             .map(|&s| {
                 let m = runs.members(s);
-                let sum: f64 = m.iter().map(|&i| f64::from(values[i as usize])).sum();
-                (sum / m.len() as f64) as f32
+                let n = m.len() as f64;
+                let sum: f64 = m.map(|i| f64::from(values[i])).sum();
+                (sum / n) as f32
             })
             .collect();
         out = out.with_scalar(name, v).expect("one value per voxel");
@@ -534,7 +646,7 @@ mod tests {
     #[test]
     fn key_encodings_agree() {
         let mut rng = Rng(11);
-        let pts: Vec<Point3<f32>> = (0..5000)
+        let mut pts: Vec<Point3<f32>> = (0..5000)
             .map(|_| {
                 Point3::new(
                     rng.range(-50.0, 50.0) as f32,
@@ -543,25 +655,78 @@ mod tests {
                 )
             })
             .collect();
+        pts[17].y = f32::NAN;
+        pts[4000].z = f32::NEG_INFINITY;
         let c = cloud(pts);
+        let scan = Scan::of(c.points());
+        assert_eq!(scan.non_finite, 2);
         let grid = Grid::covering([-50.0; 3], [50.0; 3], 3.0).unwrap();
         let [dx, dy, _] = grid.dims;
-        let lin = |[x, y, z]: [u64; 3]| (z * dy + y) * dx + x;
-        let a = sorted_runs(&c, &grid, 1, lin, radix_sort);
-        let a2 = sorted_runs(&c, &grid, 1, lin, compare_sort);
-        let b = sorted_runs(
-            &c,
-            &grid,
-            1,
-            |[x, y, z]| (z as u128 * dy as u128 + y as u128) * dx as u128 + x as u128,
-            compare_sort,
-        );
-        let t = sorted_runs(&c, &grid, 1, |[x, y, z]| (z, y, x), compare_sort);
-        assert_eq!(a.order, a2.order);
-        assert_eq!(a.spans, a2.spans);
-        assert_eq!(a.order, b.order);
-        assert_eq!(a.order, t.order);
-        assert_eq!(a.spans, t.spans);
+        let packed = packed_runs(&c, &grid, &scan, 1);
+        let lin = sorted_runs(&c, &grid, 1, |[x, y, z]| (z * dy + y) * dx + x);
+        let wide = sorted_runs(&c, &grid, 1, |[x, y, z]| {
+            (z as u128 * dy as u128 + y as u128) * dx as u128 + x as u128
+        });
+        let t = sorted_runs(&c, &grid, 1, |[x, y, z]| (z, y, x));
+        let idx = |r: &Runs| r.order.iter().map(|&e| e as u32).collect::<Vec<_>>();
+        assert_eq!(idx(&packed).len(), 4998);
+        assert!(!idx(&packed).contains(&17) && !idx(&packed).contains(&4000));
+        for r in [&lin, &wide, &t] {
+            assert_eq!(idx(&packed), idx(r));
+            assert_eq!(packed.spans, r.spans);
+        }
+        // Within a voxel the indices ascend (the sums run in input order).
+        for &s in &packed.spans {
+            let m: Vec<usize> = packed.members(s).collect();
+            assert!(m.windows(2).all(|w| w[0] < w[1]));
+        }
+    }
+
+    #[test]
+    fn non_finite_points_give_the_voxels_of_the_cloud_without_them() {
+        // The same voxels, attributes included, as the cloud with the bad points left out.
+        let mut rng = Rng(21);
+        let n = 3000;
+        let good: Vec<Point3<f32>> = (0..n)
+            .map(|_| {
+                Point3::new(
+                    rng.range(0.0, 6.0) as f32,
+                    rng.range(0.0, 6.0) as f32,
+                    rng.range(-3.0, 0.0) as f32,
+                )
+            })
+            .collect();
+        let s: Vec<f32> = (0..n).map(|i| i as f32).collect();
+        let bad = [
+            Point3::new(f32::NAN, 1.0, 1.0),
+            Point3::new(1.0, f32::INFINITY, 1.0),
+            Point3::new(1.0, 1.0, f32::NEG_INFINITY),
+            Point3::new(f32::NAN, f32::NAN, f32::NAN),
+        ];
+        let (mut pts, mut sc) = (Vec::new(), Vec::new());
+        for (i, (p, v)) in good.iter().zip(&s).enumerate() {
+            if i % 700 == 3 {
+                pts.push(bad[(i / 700) % bad.len()]);
+                sc.push(-1e9);
+            }
+            pts.push(*p);
+            sc.push(*v);
+        }
+        let dropped = pts.len() - n;
+        assert_eq!(dropped, 5);
+        let clean = cloud(good).with_scalar("s", s).unwrap();
+        let dirty = cloud(pts).with_scalar("s", sc).unwrap();
+        let want = voxel_downsample(&clean, 1.0, 1).unwrap();
+        let (out, ctx) = run_stage("VoxelGrid", json!({"leaf": 1.0}), dirty.clone()).unwrap();
+        let got = out_cloud(&out, "cloud");
+        assert_eq!(got.points(), want.points());
+        assert_eq!(got.scalar("s"), want.scalar("s"));
+        assert_eq!(ctx.log().counts["non_finite_dropped"], dropped as u64);
+        assert_eq!(ctx.log().counts["input_points"], n as u64);
+        let v = voxel_grid(&dirty, 1.0, 2).unwrap();
+        assert_eq!(v.non_finite, dropped);
+        let want2 = voxel_downsample(&clean, 1.0, 2).unwrap();
+        assert_eq!(v.cloud.points(), want2.points());
     }
 
     #[test]
