@@ -272,11 +272,17 @@ fn downsample_scanned(
     })
 }
 
-/// Point indices grouped by voxel: `order` holds every finite point index sorted by voxel
-/// key (in the low 32 bits of each entry; the high bits may hold the key), `spans` the
-/// [start, end) range of each kept voxel in that order.
+/// Points grouped by voxel. Points are taken in *streaks*: streak `r` is the index range
+/// `starts[r] .. starts[r + 1]`, consecutive points in one voxel (scans are raster-ordered, so
+/// a 1 mm voxel of a 0.6 mm-spaced scan holds streaks of about two points; the wide-key paths
+/// use one-point streaks, streak `r` = point `r`). `order` holds streak numbers (the low 32
+/// bits of each word; the high bits may hold the key) sorted by voxel, the streaks of a voxel
+/// in ascending order, so its points come in index order; `spans` are the [start, end)
+/// ranges of `order` of the kept voxels.
 struct Runs {
     order: Vec<u64>,
+    /// `None`: streak `r` is point `r`.
+    starts: Option<Vec<u32>>,
     spans: Vec<(u32, u32)>,
 }
 
@@ -284,37 +290,59 @@ impl Runs {
     fn is_empty(&self) -> bool {
         self.spans.is_empty()
     }
-    fn members(&self, s: (u32, u32)) -> impl ExactSizeIterator<Item = usize> + '_ {
+    /// The point indices of streak `r`.
+    #[inline]
+    fn streak(&self, word: u64) -> std::ops::Range<usize> {
+        let r = word as u32 as usize;
+        match &self.starts {
+            Some(s) => s[r] as usize..s[r + 1] as usize,
+            None => r..r + 1,
+        }
+    }
+    /// The point indices of the voxel of span `s`, ascending.
+    fn members(&self, s: (u32, u32)) -> impl Iterator<Item = usize> + '_ {
         self.order[s.0 as usize..s.1 as usize]
             .iter()
-            .map(|&e| e as u32 as usize)
+            .flat_map(|&w| self.streak(w))
     }
     fn first(&self, s: (u32, u32)) -> usize {
-        self.order[s.0 as usize] as u32 as usize
+        self.streak(self.order[s.0 as usize]).start
     }
 }
 
-/// The [start, end) ranges of equal keys with at least `min_points` members.
-fn spans_of<T>(entries: &[T], min_points: usize, same: impl Fn(&T, &T) -> bool) -> Vec<(u32, u32)> {
-    let mut spans = Vec::with_capacity(entries.len() / 4);
-    let mut start = 0usize;
-    for i in 1..=entries.len() {
-        if i == entries.len() || !same(&entries[i], &entries[start]) {
-            if i - start >= min_points {
+/// The [start, end) ranges of `order` with one key (`same`) holding at least `min_points`
+/// points (`size` of each entry).
+fn spans_of<T>(
+    order: &[T],
+    min_points: usize,
+    same: impl Fn(&T, &T) -> bool,
+    size: impl Fn(&T) -> usize,
+) -> Vec<(u32, u32)> {
+    let mut spans = Vec::with_capacity(order.len() / 4);
+    let (mut start, mut count) = (0usize, 0usize);
+    for i in 0..=order.len() {
+        if i == order.len() || !same(&order[i], &order[start]) {
+            if i > start && count >= min_points {
                 spans.push((start as u32, i as u32));
             }
             start = i;
+            count = 0;
+        }
+        if let Some(e) = order.get(i) {
+            count += size(e);
         }
     }
     spans
 }
 
-/// Runs for grids of at most 2³² cells: each point becomes one `u64`, its cell key in the
-/// high half and its index in the low half, so the keys sorted are the point order itself
-/// (8 bytes a point, no separate order array). Non-finite points get the key `cells`, past
-/// every real cell: the sort moves them to the end, where they are cut off, so the NaN test
-/// costs nothing beyond the bounds pass. A stable LSD radix sort over the key bits only keeps
-/// the indices ascending within a voxel, the order of a comparison sort of (key, index).
+/// Runs for grids of at most 2³² cells. Each chunk of points gets its cell keys, and each
+/// streak of consecutive points with one key becomes one `u64`: the key in the high half and
+/// the streak number in the low half, so the words sorted are the point order itself (no
+/// (key, index) pairs, no separate order array, about half as many words as points on a
+/// scan). Non-finite points get the key `cells`, past every real cell: the sort moves them
+/// to the end, where they are cut off, so the NaN test costs nothing beyond the bounds pass.
+/// A stable LSD radix sort over the key bits only keeps the streaks (and so the indices)
+/// ascending within a voxel: the order of a comparison sort of (key, index).
 fn packed_runs(cloud: &PointCloud, grid: &Grid, scan: &Scan, min_points: usize) -> Runs {
     let [dx, dy, dz] = grid.dims;
     let sentinel = dx * dy * dz;
@@ -326,16 +354,48 @@ fn packed_runs(cloud: &PointCloud, grid: &Grid, scan: &Scan, min_points: usize) 
     let key_bits = u64::BITS - top.leading_zeros();
     const CHUNK: usize = 1 << 14;
     let pts = cloud.points();
-    let mut order = vec![0u64; pts.len()];
-    order
-        .par_chunks_mut(CHUNK)
-        .zip(pts.par_chunks(CHUNK))
+    // Per chunk: the streaks as (key << 32 | first index).
+    let parts: Vec<Vec<u64>> = pts
+        .par_chunks(CHUNK)
         .enumerate()
-        .for_each(|(c, (out, p))| pack_keys(grid, sentinel, p, c * CHUNK, out));
+        .map_init(Vec::new, |keys, (c, p)| {
+            keys.resize(p.len(), 0);
+            pack_keys(grid, sentinel, p, c * CHUNK, keys);
+            let mut streaks = Vec::with_capacity(p.len() / 2);
+            let mut prev = u64::MAX;
+            for &w in keys.iter() {
+                if w >> 32 != prev {
+                    streaks.push(w);
+                    prev = w >> 32;
+                }
+            }
+            streaks
+        })
+        .collect();
+    let total: usize = parts.iter().map(Vec::len).sum();
+    let mut order = Vec::with_capacity(total);
+    let mut starts = Vec::with_capacity(total + 1);
+    for part in parts {
+        for w in part {
+            starts.push(w as u32);
+            order.push((w & !0xffff_ffff) | starts.len() as u64 - 1);
+        }
+    }
+    starts.push(pts.len() as u32);
     seamflow_core::sort::radix_sort_by_high_bits(&mut order, 32, key_bits);
-    order.truncate(order.len() - scan.non_finite);
-    let spans = spans_of(&order, min_points, |a, b| a >> 32 == b >> 32);
-    Runs { order, spans }
+    while order.last().is_some_and(|&w| w >> 32 == sentinel) {
+        order.pop();
+    }
+    let size = |w: &u64| {
+        let r = *w as u32 as usize;
+        (starts[r + 1] - starts[r]) as usize
+    };
+    let spans = spans_of(&order, min_points, |a, b| a >> 32 == b >> 32, size);
+    Runs {
+        order,
+        starts: Some(starts),
+        spans,
+    }
 }
 
 /// `out[i]` = (cell key of `pts[i]`, or `sentinel` if it is not finite) << 32 | `first + i`,
@@ -401,9 +461,13 @@ where
         .map(|(i, p)| (key(grid.cell(p)), i as u32))
         .collect();
     entries.par_sort_unstable();
-    let spans = spans_of(&entries, min_points, |a, b| a.0 == b.0);
+    let spans = spans_of(&entries, min_points, |a, b| a.0 == b.0, |_| 1);
     let order = entries.into_par_iter().map(|(_, i)| u64::from(i)).collect();
-    Runs { order, spans }
+    Runs {
+        order,
+        starts: None,
+        spans,
+    }
 }
 
 /// Centroids (and averaged attributes) of every run.
@@ -413,12 +477,14 @@ fn reduce_runs(cloud: &PointCloud, runs: &Runs) -> PointCloud {
         .spans
         .par_iter()
         .map(|&s| {
-            let m = runs.members(s);
-            let n = m.len() as f64;
             // Sum offsets from the voxel's first point: exact far from the origin.
             let anchor = pts[runs.first(s)].cast::<f64>();
-            let sum: Vector3<f64> = m.map(|i| pts[i].cast::<f64>() - anchor).sum();
-            (anchor + sum / n).cast::<f32>()
+            let (mut sum, mut n) = (Vector3::<f64>::zeros(), 0usize);
+            for i in runs.members(s) {
+                sum += pts[i].cast::<f64>() - anchor;
+                n += 1;
+            }
+            (anchor + sum / n as f64).cast::<f32>()
         })
         .collect();
     let mut out = PointCloud::from_points(points);
@@ -427,11 +493,13 @@ fn reduce_runs(cloud: &PointCloud, runs: &Runs) -> PointCloud {
             .spans
             .par_iter()
             .map(|&s| {
-                let m = runs.members(s);
-                let n = m.len() as f64;
-                let sum: Vector3<f64> = m.map(|i| normals[i].cast()).sum();
+                let (mut sum, mut n) = (Vector3::<f64>::zeros(), 0usize);
+                for i in runs.members(s) {
+                    sum += normals[i].cast::<f64>();
+                    n += 1;
+                }
                 let len = sum.norm();
-                if len > 1e-12 * n && len.is_finite() {
+                if len > 1e-12 * n as f64 && len.is_finite() {
                     (sum / len).cast()
                 } else {
                     normals[runs.first(s)]
@@ -445,10 +513,9 @@ fn reduce_runs(cloud: &PointCloud, runs: &Runs) -> PointCloud {
             .spans
             .par_iter()
             .map(|&s| {
-                let m = runs.members(s);
-                let n = m.len() as u64;
-                let mut sum = [0u64; 3];
-                for i in m {
+                let (mut sum, mut n) = ([0u64; 3], 0u64);
+                for i in runs.members(s) {
+                    n += 1;
                     for (acc, v) in sum.iter_mut().zip(colors[i]) {
                         *acc += u64::from(v);
                     }
@@ -464,10 +531,12 @@ fn reduce_runs(cloud: &PointCloud, runs: &Runs) -> PointCloud {
             .spans
             .par_iter()
             .map(|&s| {
-                let m = runs.members(s);
-                let n = m.len() as f64;
-                let sum: f64 = m.map(|i| f64::from(values[i])).sum();
-                (sum / n) as f32
+                let (mut sum, mut n) = (0.0f64, 0usize);
+                for i in runs.members(s) {
+                    sum += f64::from(values[i]);
+                    n += 1;
+                }
+                (sum / n as f64) as f32
             })
             .collect();
         out = out.with_scalar(name, v).expect("one value per voxel");
@@ -668,18 +737,21 @@ mod tests {
             (z as u128 * dy as u128 + y as u128) * dx as u128 + x as u128
         });
         let t = sorted_runs(&c, &grid, 1, |[x, y, z]| (z, y, x));
-        let idx = |r: &Runs| r.order.iter().map(|&e| e as u32).collect::<Vec<_>>();
-        assert_eq!(idx(&packed).len(), 4998);
-        assert!(!idx(&packed).contains(&17) && !idx(&packed).contains(&4000));
+        let voxels = |r: &Runs| {
+            r.spans
+                .iter()
+                .map(|&s| r.members(s).collect::<Vec<_>>())
+                .collect::<Vec<_>>()
+        };
+        let v = voxels(&packed);
+        let all: Vec<usize> = v.concat();
+        assert_eq!(all.len(), 4998);
+        assert!(!all.contains(&17) && !all.contains(&4000));
         for r in [&lin, &wide, &t] {
-            assert_eq!(idx(&packed), idx(r));
-            assert_eq!(packed.spans, r.spans);
+            assert_eq!(v, voxels(r));
         }
         // Within a voxel the indices ascend (the sums run in input order).
-        for &s in &packed.spans {
-            let m: Vec<usize> = packed.members(s).collect();
-            assert!(m.windows(2).all(|w| w[0] < w[1]));
-        }
+        assert!(v.iter().all(|m| m.windows(2).all(|w| w[0] < w[1])));
     }
 
     #[test]
