@@ -19,6 +19,12 @@ use seamflow_tests::{run_graph_file, write_synth_case};
 const ME_MM: f64 = 0.30;
 const RMSE_MM: f64 = 0.10;
 const COVERAGE: f64 = 0.98;
+/// Issue 4's pose targets: Z within 2° of the true bisector; smoothness as the excess of each
+/// neighbour jump over the true frames' jump at the same two places (the geometry alone turns
+/// the torch by ≈ 57.3°/r per mm on a branch of radius r, so a fixed 5° per 1 mm limit would
+/// fail a perfect trajectory on small branches). A flip is ~180°, a wobble several degrees.
+const BISECTOR_DEG: f64 = 2.0;
+const EXCESS_JUMP_DEG: f64 = 2.0;
 
 #[test]
 fn saddle_graph_meets_the_accuracy_and_pose_targets_on_the_quick_suite() {
@@ -58,15 +64,25 @@ fn saddle_graph_meets_the_accuracy_and_pose_targets_on_the_quick_suite() {
                 r.coverage
             ));
         }
-        // torch poses: right-handed, Z within 2° of the true bisector, no jump above 5°
+        // torch poses: right-handed, Z on the true bisector, turning as the true frames do
         let traj = read_trajectory_csv(&out.join("trajectory.csv")).unwrap();
         let truth = read_curve_csv(&case.files.truth).unwrap();
         let p = check_trajectory(&traj, &truth).unwrap();
         println!(
-            "{:<22} poses {}  bisector max {:.2}°  jump max {:.2}°  |det-1| {:.1e}",
-            "", p.poses, p.max_bisector_error_deg, p.max_jump_deg, p.max_det_error
+            "{:<22} poses {}  bisector max {:.2}°  jump max {:.2}° (true frames {:.2}°, \
+             excess {:.2}°)  |det-1| {:.1e}",
+            "",
+            p.poses,
+            p.max_bisector_error_deg,
+            p.max_jump_deg,
+            p.max_true_jump_deg,
+            p.max_excess_jump_deg,
+            p.max_det_error
         );
-        if p.max_det_error > 1e-6 || p.max_bisector_error_deg > 2.0 || p.max_jump_deg > 5.0 {
+        if p.max_det_error > 1e-6
+            || p.max_bisector_error_deg > BISECTOR_DEG
+            || p.max_excess_jump_deg > EXCESS_JUMP_DEG
+        {
             failures.push(format!("{name}: poses {p:?}"));
         }
     }

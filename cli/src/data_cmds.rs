@@ -9,6 +9,7 @@ use seamflow_core::stage::{Inputs, StageContext};
 use seamflow_core::{PointCloud, PortType, Value};
 use seamflow_plugins::eval::{self, EvalOptions};
 use seamflow_plugins::synth::{self, SynthConfig};
+use seamflow_plugins::torch;
 
 use crate::Failure;
 
@@ -94,10 +95,12 @@ pub fn synth(
     Ok(())
 }
 
-/// `seamflow eval`.
+/// `seamflow eval`: the seam against the truth, and with `trajectory` the torch poses too
+/// (JSON: the pose figures under `"poses"`).
 pub fn eval(
     truth: &Path,
     seam: &Path,
+    trajectory: Option<&Path>,
     json: bool,
     samples: usize,
     seed: u64,
@@ -107,14 +110,35 @@ pub fn eval(
         seed,
         ..EvalOptions::default()
     };
-    let report = eval::eval_files(truth, seam, &opts).map_err(Failure::usage)?;
+    let truth_curve = eval::read_curve_csv(truth).map_err(Failure::usage)?;
+    let seam_curve = eval::read_curve_csv(seam).map_err(Failure::usage)?;
+    let report = eval::evaluate(&truth_curve, &seam_curve, &opts).map_err(Failure::usage)?;
+    let poses = match trajectory {
+        Some(path) => {
+            let traj = torch::read_trajectory_csv(path).map_err(Failure::usage)?;
+            let r = torch::check_trajectory(&traj, &truth_curve)
+                .map_err(|e| Failure::usage(format!("{}: {e}", path.display())))?;
+            Some(r)
+        }
+        None => None,
+    };
     if json {
+        let mut v = serde_json::to_value(&report).map_err(Failure::run)?;
+        if let (Some(p), Some(obj)) = (&poses, v.as_object_mut()) {
+            obj.insert(
+                "poses".into(),
+                serde_json::to_value(p).map_err(Failure::run)?,
+            );
+        }
         println!(
             "{}",
-            serde_json::to_string_pretty(&report).map_err(Failure::run)?
+            serde_json::to_string_pretty(&v).map_err(Failure::run)?
         );
     } else {
         print!("{}", report.table1());
+        if let Some(p) = &poses {
+            print!("{}", p.summary());
+        }
     }
     Ok(())
 }

@@ -179,6 +179,11 @@ enum Command {
         /// Extracted seam CSV (x,y,z; mm).
         #[arg(long)]
         seam: PathBuf,
+        /// Also check torch poses (trajectory.csv: x,y,z,qw,qx,qy,qz) against the truth's
+        /// analytic normals (n1x..n2z columns): Z vs. the true bisector, and each
+        /// neighbour jump against the true frames' jump (the excess), in degrees.
+        #[arg(long)]
+        trajectory: Option<PathBuf>,
         /// Print JSON.
         #[arg(long)]
         json: bool,
@@ -275,10 +280,11 @@ fn main() -> ExitCode {
         Command::Eval {
             truth,
             seam,
+            trajectory,
             json,
             samples,
             seed,
-        } => data_cmds::eval(&truth, &seam, json, samples, seed),
+        } => data_cmds::eval(&truth, &seam, trajectory.as_deref(), json, samples, seed),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -7,10 +7,14 @@ use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, Stage
 use seamflow_core::{PortType, Value, stage_params};
 
 use super::{EvalError, EvalOptions, evaluate, read_curve_csv};
+use crate::torch::check_trajectory;
 
 stage_params! {
     /// Seam accuracy against ground truth by the paper's protocol (§4.3, Table 1: per-axis ME
-    /// and RMSE over random seam points), plus 3-D distances, coverage and Hausdorff distance.
+    /// and RMSE over random seam points), plus 3-D distances, coverage and Hausdorff distance;
+    /// with a `trajectory`, the torch poses against the truth's analytic normals too
+    /// ([`crate::torch::check_trajectory`]: Z vs. the true bisector, the jump in excess of
+    /// the true frames').
     pub struct EvaluateAgainstTruth {
         /// Random points on the seam (the paper: 300).
         samples: usize = 300, unit "",
@@ -47,13 +51,19 @@ impl Stage for EvaluateAgainstTruth {
                 "the ground-truth curve (else `truth_path`)",
             )
             .optional(),
+            PortSpec::new(
+                "trajectory",
+                PortType::Trajectory,
+                "torch poses to check against the truth's normals (n1, n2), optional",
+            )
+            .optional(),
         ]
     }
     fn outputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::new(
             "metrics",
             PortType::Metrics,
-            "Table-1 figures, 3-D distances, coverage, Hausdorff (mm)",
+            "Table-1 figures, 3-D distances, coverage, Hausdorff (mm); pose figures (deg)",
         )]
     }
     fn validate(&self) -> Result<(), String> {
@@ -106,7 +116,16 @@ impl Stage for EvaluateAgainstTruth {
             },
             other => StageError::failed(other.to_string()),
         })?;
-        let metrics = report.to_metrics();
+        let mut metrics = report.to_metrics();
+        if let Some(traj) = inputs.trajectory_opt("trajectory")? {
+            let poses = check_trajectory(traj, truth).map_err(|e| StageError::Input {
+                port: "trajectory".into(),
+                msg: e.to_string(),
+            })?;
+            for (name, m) in poses.to_metrics().values {
+                metrics.insert(&format!("pose_{name}"), m.value, &m.unit);
+            }
+        }
         for (name, m) in &metrics.values {
             ctx.metric(name, m.value, &m.unit);
         }
@@ -204,5 +223,60 @@ mod tests {
 
         p.insert("coverage_tolerance".into(), 0.0.into());
         assert!(reg.instantiate("EvaluateAgainstTruth", &p).is_err());
+    }
+
+    #[test]
+    fn trajectory_port_adds_the_pose_figures() {
+        use crate::torch::{PoseOptions, testutil::tee, torch_poses};
+        let t = tee();
+        let truth = t.path(&t.phis(0.1));
+        let path = t.path(&t.phis(1.0));
+        let mut traj = torch_poses(&path, &PoseOptions::default())
+            .unwrap()
+            .trajectory;
+        let reg = Registry::builtin();
+        let st = reg
+            .instantiate("EvaluateAgainstTruth", &Default::default())
+            .unwrap();
+        let run = |traj: &seamflow_core::value::Trajectory| {
+            let mut ctx = StageContext::new("eval", None);
+            st.run(
+                &Inputs::new()
+                    .with("seam", Value::Polyline(Arc::new(path.clone())))
+                    .with("truth", Value::Polyline(Arc::new(truth.clone())))
+                    .with("trajectory", Value::Trajectory(Arc::new(traj.clone()))),
+                &mut ctx,
+            )
+            .map(|_| ctx.log().metrics.clone())
+        };
+        let m = run(&traj).unwrap();
+        assert!(m.get("pose_max_excess_jump_deg").unwrap().abs() < 0.01);
+        assert!(m.get("pose_max_bisector_error_deg").unwrap() < 0.01);
+        assert!(m.get("pose_max_true_jump_deg").unwrap() > 1.0);
+        // one pose tilted 4° about its travel direction: Z error and excess both see it
+        traj.poses[5].rotation *= nalgebra::UnitQuaternion::from_axis_angle(
+            &nalgebra::Vector3::x_axis(),
+            4f64.to_radians(),
+        );
+        let m = run(&traj).unwrap();
+        assert!((m.get("pose_max_bisector_error_deg").unwrap() - 4.0).abs() < 0.01);
+        assert!((m.get("pose_max_error_change_deg").unwrap() - 4.0).abs() < 0.05);
+        // the tilt is partly across the true turning: the raw jump grows by less than 4°
+        assert!(m.get("pose_max_excess_jump_deg").unwrap() > 1.5);
+        // a truth without normals cannot judge poses: the error names the port
+        let mut bare = truth.clone();
+        bare.normals_main = None;
+        let mut ctx = StageContext::new("eval", None);
+        let e = st
+            .run(
+                &Inputs::new()
+                    .with("seam", Value::Polyline(Arc::new(path.clone())))
+                    .with("truth", Value::Polyline(Arc::new(bare)))
+                    .with("trajectory", Value::Trajectory(Arc::new(traj))),
+                &mut ctx,
+            )
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("trajectory") && e.contains("normals"), "{e}");
     }
 }

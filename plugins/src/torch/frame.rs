@@ -9,6 +9,17 @@
 //! lengths; second-order accurate also for uneven spacing) is exact on a circle and O(h²)
 //! elsewhere. The ends of an open path use the one-sided chord.
 //!
+//! **Tangent window.** A path through noisy key points (the paper's interpolating spline)
+//! wobbles laterally with an amplitude `a` of a fraction of a millimetre over the key-point
+//! spacing `λ`; a 1 mm difference turns that into a tangent error of ≈ `2πa/λ`, and since X is
+//! the tangent orthogonalised against Z, the torch spins about its own axis by as much from
+//! pose to pose. With `tangent_window_mm = w > 0` the tangent is the chord between the path
+//! points `w/2` before and after (by arc length, linear along the polyline): a wobble of
+//! wavelength `λ` is damped by `|sin(πw/λ)|/(πw/λ)` (gone at `w = λ`), while on a circle the
+//! symmetric chord is still exactly parallel to the tangent, and elsewhere its error is
+//! `O(w²)` in the change of curvature (the synthetic joints: see `TorchPoses`' doc). Near the
+//! ends of an open path the window shrinks symmetrically to fit.
+//!
 //! **Bisector.** `Z_s = (n1 + n2)/|n1 + n2|` with unit normals. It is well conditioned
 //! whenever the normals are not nearly opposite: at a near-tangent flank (r → R, n1 ≈ n2) it
 //! is simply n1 ≈ n2. Where the normals are more than `max_normal_angle_deg` apart (a fin-like
@@ -74,6 +85,9 @@ pub struct PoseOptions {
     pub direction: Direction,
     /// Normals further apart than this (deg) give no usable bisector: it is interpolated.
     pub max_normal_angle_deg: f64,
+    /// Arc length (mm) of the chord that gives the travel direction (module doc); 0 = the
+    /// three-point central difference.
+    pub tangent_window_mm: f64,
 }
 
 impl Default for PoseOptions {
@@ -84,9 +98,13 @@ impl Default for PoseOptions {
             standoff_mm: 0.0,
             direction: Direction::Ccw,
             max_normal_angle_deg: 160.0,
+            tangent_window_mm: DEFAULT_TANGENT_WINDOW_MM,
         }
     }
 }
+
+/// The default [`PoseOptions::tangent_window_mm`] (and `TorchPoses`' `tangent_window`).
+pub const DEFAULT_TANGENT_WINDOW_MM: f64 = 5.0;
 
 impl PoseOptions {
     /// Range checks; the message names the parameter as the stage spells it.
@@ -107,6 +125,12 @@ impl PoseOptions {
                 "standoff must be >= 0 mm (got {}); a negative stand-off would put the TCP \
                  inside the material",
                 self.standoff_mm
+            )));
+        }
+        let w = self.tangent_window_mm;
+        if !(w.is_finite() && w >= 0.0) {
+            return Err(TorchError::Param(format!(
+                "tangent_window must be >= 0 mm (got {w}; 0 = central difference)"
             )));
         }
         let m = self.max_normal_angle_deg;
@@ -180,7 +204,10 @@ pub fn torch_poses(path: &Polyline, opts: &PoseOptions) -> Result<PoseResult, To
     let n1: Vec<Vector3<f64>> = order.iter().map(|&i| n1[i]).collect();
     let n2: Vec<Vector3<f64>> = order.iter().map(|&i| n2[i]).collect();
 
-    let tangents = tangents(&pts, closed, &order)?;
+    let mut tangents = tangents(&pts, closed, &order)?;
+    if opts.tangent_window_mm > 0.0 {
+        window_tangents(&pts, closed, &order, opts.tangent_window_mm, &mut tangents)?;
+    }
     let (bisectors, interpolated) = bisectors(&pts, &n1, &n2, closed, &order, opts)?;
 
     // Seam frame → torch frame (eqs. 9–10 corrected).
@@ -474,6 +501,69 @@ fn tangents(
             Ok(t / len)
         })
         .collect()
+}
+
+/// Replace each tangent by the chord between the path points `window/2` before and after it
+/// by arc length (module doc). Where the window does not fit (the very ends of an open path)
+/// the central / one-sided difference stays. On a closed path the half-window is at most a
+/// quarter of the loop.
+fn window_tangents(
+    pts: &[Point3<f64>],
+    closed: bool,
+    order: &[usize],
+    window: f64,
+    tangents: &mut [Vector3<f64>],
+) -> Result<(), TorchError> {
+    let n = pts.len();
+    let mut cum = Vec::with_capacity(n + 1);
+    cum.push(0.0);
+    for i in 1..n {
+        let last = cum[i - 1];
+        cum.push(last + (pts[i] - pts[i - 1]).norm());
+    }
+    if closed {
+        cum.push(cum[n - 1] + (pts[0] - pts[n - 1]).norm());
+    }
+    let total = cum[cum.len() - 1];
+    if !(total > 0.0 && total.is_finite()) {
+        return Ok(());
+    }
+    // The point at arc length u (wrapped on a loop, clamped on an open path).
+    let at = |u: f64| -> Point3<f64> {
+        let u = if closed {
+            u.rem_euclid(total)
+        } else {
+            u.clamp(0.0, total)
+        };
+        let k = cum.partition_point(|&c| c <= u).clamp(1, cum.len() - 1) - 1;
+        let (a, b) = (pts[k], pts[(k + 1) % n]);
+        let len = cum[k + 1] - cum[k];
+        let f = if len > 0.0 { (u - cum[k]) / len } else { 0.0 };
+        a + (b - a) * f
+    };
+    let extent = extent(pts);
+    for i in 0..n {
+        let mut h = window / 2.0;
+        if closed {
+            h = h.min(total / 4.0);
+        } else {
+            h = h.min(cum[i]).min(total - cum[i]);
+        }
+        if h <= 0.0 {
+            continue;
+        }
+        let d = at(cum[i] + h) - at(cum[i] - h);
+        let len = d.norm();
+        if !(len > 1e-9 * extent.max(1e-300)) {
+            return Err(TorchError::Geometry(format!(
+                "the path turns back on itself around point {} (within tangent_window): no \
+                 travel direction",
+                order[i]
+            )));
+        }
+        tangents[i] = d / len;
+    }
+    Ok(())
 }
 
 fn extent(pts: &[Point3<f64>]) -> f64 {

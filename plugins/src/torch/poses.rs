@@ -11,8 +11,9 @@ use super::frame::{Direction, PoseOptions, torch_poses};
 
 stage_params! {
     /// Torch poses along the seam, paper eqs. (9)–(10) corrected (METHOD.md §7): X = travel
-    /// direction (central difference, orthogonalised against Z), Z = −(n1 + n2)/|n1 + n2| into
-    /// the joint, Y = Z × X (det = +1); then work and travel angles and the stand-off.
+    /// direction (the chord over `tangent_window`, orthogonalised against Z), Z =
+    /// −(n1 + n2)/|n1 + n2| into the joint, Y = Z × X (det = +1); then work and travel angles
+    /// and the stand-off.
     pub struct TorchPoses {
         /// Work angle from the bisector, about the travel direction; positive aims the torch
         /// more at the main pipe (its axis turns toward −n1), negative at the branch.
@@ -30,6 +31,15 @@ stage_params! {
         max_normal_angle: f64 = 160.0, unit "deg",
         /// Warn when neighbouring poses differ by more than this rotation.
         warn_jump: f64 = 5.0, unit "deg",
+        /// Travel direction from the chord between the path points ±window/2 away by arc
+        /// length, instead of the 1-point central difference: exact on a circle, and it damps
+        /// the lateral wobble of a path through noisy key points, which would spin the torch
+        /// about its axis (frame.rs module doc). 0 = central difference. 5 mm by measurement
+        /// (seamflow eval --trajectory, 18-case suite + 14 held-out scans): saddle_beta.ron's
+        /// largest jump in excess of the true frames' 13.1° → 2.5° (X error 12.3° → 5.4°),
+        /// saddle.ron's X error max 0.77° → 0.65° (its chord bias on r ≈ 11 mm branches;
+        /// 8 mm doubles it), Z unchanged (the bisector's noise is ≤ 0.6°: not smoothed).
+        tangent_window: f64 = super::frame::DEFAULT_TANGENT_WINDOW_MM, unit "mm",
     }
 }
 
@@ -41,6 +51,7 @@ impl TorchPoses {
             standoff_mm: self.standoff,
             direction: Direction::parse(&self.direction)?,
             max_normal_angle_deg: self.max_normal_angle,
+            tangent_window_mm: self.tangent_window,
         };
         o.check().map_err(|e| e.to_string())?;
         Ok(o)

@@ -40,7 +40,12 @@ fn tee_poses_are_rotations_on_the_bisector_and_smooth() {
     let t = tee();
     let phis = t.phis(1.0);
     let path = t.path(&phis);
-    let r = torch_poses(&path, &opts()).unwrap();
+    // the three-point central difference (no tangent window)
+    let central = PoseOptions {
+        tangent_window_mm: 0.0,
+        ..opts()
+    };
+    let r = torch_poses(&path, &central).unwrap();
     let poses = &r.trajectory.poses;
     assert_eq!(poses.len(), phis.len());
     assert!(r.trajectory.closed && !r.stats.reversed);
@@ -418,6 +423,7 @@ fn parameters_are_range_checked_by_name() {
         ("direction", serde_json::json!("up")),
         ("max_normal_angle", serde_json::json!(45.0)),
         ("warn_jump", serde_json::json!(0.0)),
+        ("tangent_window", serde_json::json!(-1.0)),
     ] {
         let e = make(k, v).unwrap_err();
         assert!(e.contains(k), "{k}: {e}");
@@ -590,5 +596,153 @@ fn synthetic_joints_laterals_eccentric_and_near_tangent() {
             (r.stats.winding_deg.unwrap() - 360.0).abs() < 1e-6,
             "{name}"
         );
+    }
+}
+
+/// The excess jump: an exact trajectory turns exactly as the true frames do, even on a small
+/// branch where the geometry itself needs more than 5° per mm; one pose spun about its own
+/// axis (invisible to the bisector check) shows in full.
+#[test]
+fn excess_jump_is_zero_for_exact_poses_and_shows_a_spun_pose() {
+    for t in [
+        tee(),
+        Tee {
+            main: 30.15,
+            branch: 11.41,
+        },
+    ] {
+        let truth = t.path(&t.phis(0.1));
+        let exact = torch_poses(&t.path(&t.phis(1.0)), &opts()).unwrap();
+        let rep = check_trajectory(&exact.trajectory, &truth).unwrap();
+        println!("R {} r {}: {rep:?}", t.main, t.branch);
+        // (the default 5 mm tangent window: its chord is O(w²) off the tangent where the
+        // curvature changes: 0.06° on the R 57 tee, 0.25° on the r 11.4 one, varying by
+        // 0.07° along its loop)
+        assert!(rep.max_excess_jump_deg.abs() < 0.03, "{rep:?}");
+        assert!(rep.max_error_change_deg < 0.1, "{rep:?}");
+        assert!(rep.max_tangent_error_deg < 0.5 && rep.max_frame_error_deg < 0.5);
+        assert!((rep.max_true_jump_deg - rep.max_jump_deg).abs() < 0.02);
+        // the geometry's own turning: 57.3°/r per mm at least where the seam is a circle
+        // of radius ~r seen from the branch axis
+        assert!(rep.max_true_jump_deg > 57.3 / t.branch * 0.9, "{rep:?}");
+
+        // one pose spun 3° about its torch axis: Z still on the bisector, X off by 3°
+        let mut spun = exact.trajectory.clone();
+        let rz = nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 3f64.to_radians());
+        spun.poses[7].rotation *= rz;
+        let rep = check_trajectory(&spun, &truth).unwrap();
+        assert!(rep.max_bisector_error_deg < 0.01, "{rep:?}");
+        assert!((rep.max_tangent_error_deg - 3.0).abs() < 0.05, "{rep:?}");
+        assert!((rep.max_error_change_deg - 3.0).abs() < 0.05, "{rep:?}");
+        // the raw jump to a neighbour grows by between 3° − (true jump) and 3°... at
+        // least the part of the spin not along the true turning
+        assert!(rep.max_excess_jump_deg > 1.0, "{rep:?}");
+        assert!(rep.max_excess_jump_deg <= rep.max_error_change_deg + 1e-9);
+        assert!(rep.max_excess_jump_at == 6 || rep.max_excess_jump_at == 7);
+
+        // a constant work and travel tilt is no jump at all
+        let tilted = torch_poses(
+            &t.path(&t.phis(1.0)),
+            &PoseOptions {
+                work_angle_deg: 12.0,
+                travel_angle_deg: -7.0,
+                ..opts()
+            },
+        )
+        .unwrap();
+        let rep = check_trajectory(&tilted.trajectory, &truth).unwrap();
+        assert!(rep.max_bisector_error_deg > 13.0, "{rep:?}");
+        assert!(rep.max_excess_jump_deg.abs() < 0.03, "{rep:?}");
+        assert!(rep.max_error_change_deg < 0.1, "{rep:?}");
+
+        // a flipped pose (torch turned over about X) is a jump of ~180° over the geometry
+        let mut flip = exact.trajectory.clone();
+        flip.poses[20].rotation *=
+            nalgebra::UnitQuaternion::from_axis_angle(&Vector3::x_axis(), PI);
+        let rep = check_trajectory(&flip, &truth).unwrap();
+        assert!(rep.max_excess_jump_deg > 170.0, "{rep:?}");
+
+        // travelling the other way round changes nothing
+        let cw = torch_poses(
+            &t.path(&t.phis(1.0)),
+            &PoseOptions {
+                direction: Direction::Cw,
+                ..opts()
+            },
+        )
+        .unwrap();
+        let rep = check_trajectory(&cw.trajectory, &truth).unwrap();
+        assert!(rep.max_excess_jump_deg.abs() < 0.03 && rep.max_frame_error_deg < 0.5);
+    }
+}
+
+/// `tangent_window`: exact poses stay exact (the symmetric chord on the tee's seam), and a
+/// path wobbling across the seam by ±0.1 mm every 8 mm (a spline through noisy key points)
+/// no longer spins the torch about its axis.
+#[test]
+fn tangent_window_keeps_exact_poses_and_damps_a_wobble() {
+    let t = tee();
+    let phis = t.phis(1.0);
+    let truth = t.path(&t.phis(0.1));
+    let with = |path: &Polyline, w: f64| {
+        let r = torch_poses(
+            path,
+            &PoseOptions {
+                tangent_window_mm: w,
+                ..opts()
+            },
+        )
+        .unwrap();
+        check_trajectory(&r.trajectory, &truth).unwrap()
+    };
+    let exact = t.path(&phis);
+    for w in [2.0, 5.0, 8.0] {
+        let rep = with(&exact, w);
+        println!("exact path, window {w} mm: {rep:?}");
+        assert!(rep.max_bisector_error_deg < 0.01, "{w}: {rep:?}");
+        assert!(
+            rep.max_tangent_error_deg < 0.05 * w * w / 4.0,
+            "{w}: {rep:?}"
+        );
+        assert!(rep.max_excess_jump_deg.abs() < 0.05, "{w}: {rep:?}");
+    }
+    // the wobble: across the seam (⊥ tangent and bisector), amplitude 0.1 mm, λ = 8 mm
+    let mut wobbly = exact.clone();
+    let total: f64 = (0..phis.len())
+        .map(|i| (exact.points[(i + 1) % phis.len()] - exact.points[i]).norm())
+        .sum();
+    let waves = (total / 8.0).round();
+    let mut s = 0.0;
+    for i in 0..phis.len() {
+        if i > 0 {
+            s += (exact.points[i] - exact.points[i - 1]).norm();
+        }
+        let across = t.bisector(phis[i]).cross(&tangent(&t, phis[i])).normalize();
+        wobbly.points[i] += across * 0.1 * (std::f64::consts::TAU * waves * s / total).sin();
+    }
+    let raw = with(&wobbly, 0.0);
+    let smooth = with(&wobbly, 8.0);
+    println!("wobble ±0.1 mm / 8 mm: window 0 {raw:?}\nwindow 8 mm {smooth:?}");
+    // 2πa/λ = 4.5°: the central difference follows it, the 8 mm chord averages it out
+    assert!(raw.max_tangent_error_deg > 3.5, "{raw:?}");
+    assert!(raw.max_excess_jump_deg > 2.0, "{raw:?}");
+    assert!(smooth.max_tangent_error_deg < 0.5, "{smooth:?}");
+    assert!(smooth.max_excess_jump_deg < 0.3, "{smooth:?}");
+    // open paths: the window shrinks at the ends, nothing fails
+    let half: Vec<f64> = phis.iter().copied().filter(|&f| f <= PI).collect();
+    let mut open = t.path(&half);
+    open.closed = false;
+    let r = torch_poses(
+        &open,
+        &PoseOptions {
+            tangent_window_mm: 6.0,
+            ..opts()
+        },
+    )
+    .unwrap();
+    for (i, p) in r.trajectory.poses.iter().enumerate() {
+        assert!(angle(&axis(p, 2), &-t.bisector(half[i])).to_degrees() < 0.01);
+        let a = angle(&axis(p, 0), &tangent(&t, half[i])).to_degrees();
+        assert!(a < 3.0, "pose {i}: {a}°");
     }
 }
