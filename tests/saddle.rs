@@ -22,9 +22,10 @@ const COVERAGE: f64 = 0.98;
 /// Issue 4's pose targets: Z within 2° of the true bisector; smoothness as the excess of each
 /// neighbour jump over the true frames' jump at the same two places (the geometry alone turns
 /// the torch by ≈ 57.3°/r per mm on a branch of radius r, so a fixed 5° per 1 mm limit would
-/// fail a perfect trajectory on small branches). A flip is ~180°, a wobble several degrees.
+/// fail a perfect trajectory on small branches). A flip is ~180°, a wobble several degrees;
+/// saddle.ron measured ≤ 0.24° on 32 suite and held-out scans.
 const BISECTOR_DEG: f64 = 2.0;
-const EXCESS_JUMP_DEG: f64 = 2.0;
+const EXCESS_JUMP_DEG: f64 = 1.0;
 
 #[test]
 fn saddle_graph_meets_the_accuracy_and_pose_targets_on_the_quick_suite() {

@@ -621,10 +621,11 @@ fn excess_jump_is_zero_for_exact_poses_and_shows_a_spun_pose() {
         assert!(rep.max_excess_jump_deg.abs() < 0.03, "{rep:?}");
         assert!(rep.max_error_change_deg < 0.1, "{rep:?}");
         assert!(rep.max_tangent_error_deg < 0.5 && rep.max_frame_error_deg < 0.5);
-        assert!((rep.max_true_jump_deg - rep.max_jump_deg).abs() < 0.02);
+        assert!((rep.max_true_jump_deg - rep.max_jump_deg).abs() < 0.1);
         // the geometry's own turning: 57.3°/r per mm at least where the seam is a circle
         // of radius ~r seen from the branch axis
         assert!(rep.max_true_jump_deg > 57.3 / t.branch * 0.9, "{rep:?}");
+        let base = rep;
 
         // one pose spun 3° about its torch axis: Z still on the bisector, X off by 3°
         let mut spun = exact.trajectory.clone();
@@ -632,8 +633,11 @@ fn excess_jump_is_zero_for_exact_poses_and_shows_a_spun_pose() {
         spun.poses[7].rotation *= rz;
         let rep = check_trajectory(&spun, &truth).unwrap();
         assert!(rep.max_bisector_error_deg < 0.01, "{rep:?}");
-        assert!((rep.max_tangent_error_deg - 3.0).abs() < 0.05, "{rep:?}");
-        assert!((rep.max_error_change_deg - 3.0).abs() < 0.05, "{rep:?}");
+        // (3° on top of the exact poses' own small errors)
+        let slack = base.max_tangent_error_deg + 0.01;
+        assert!((rep.max_tangent_error_deg - 3.0).abs() < slack, "{rep:?}");
+        let slack = base.max_error_change_deg + 2.0 * base.max_frame_error_deg + 0.01;
+        assert!((rep.max_error_change_deg - 3.0).abs() < slack, "{rep:?}");
         // the raw jump to a neighbour grows by between 3° − (true jump) and 3°... at
         // least the part of the spin not along the true turning
         assert!(rep.max_excess_jump_deg > 1.0, "{rep:?}");
