@@ -278,7 +278,7 @@ fn true_frame(
 ) -> Result<UnitQuaternion<f64>, TorchError> {
     let x = tangent - bisector * tangent.dot(bisector);
     let len = x.norm();
-    if !(len > 1e-9) {
+    if len.is_nan() || len <= 1e-9 {
         return Err(TorchError::Geometry(format!(
             "at truth segment {at} the truth curve runs along its normals' bisector: no true \
              frame"

@@ -554,7 +554,7 @@ fn window_tangents(
         }
         let d = at(cum[i] + h) - at(cum[i] - h);
         let len = d.norm();
-        if !(len > 1e-9 * extent.max(1e-300)) {
+        if len.is_nan() || len <= 1e-9 * extent.max(1e-300) {
             return Err(TorchError::Geometry(format!(
                 "the path turns back on itself around point {} (within tangent_window): no \
                  travel direction",

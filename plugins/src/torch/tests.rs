@@ -717,11 +717,11 @@ fn tangent_window_keeps_exact_poses_and_damps_a_wobble() {
         .sum();
     let waves = (total / 8.0).round();
     let mut s = 0.0;
-    for i in 0..phis.len() {
+    for (i, &phi) in phis.iter().enumerate() {
         if i > 0 {
             s += (exact.points[i] - exact.points[i - 1]).norm();
         }
-        let across = t.bisector(phis[i]).cross(&tangent(&t, phis[i])).normalize();
+        let across = t.bisector(phi).cross(&tangent(&t, phi)).normalize();
         wobbly.points[i] += across * 0.1 * (std::f64::consts::TAU * waves * s / total).sin();
     }
     let raw = with(&wobbly, 0.0);
