@@ -130,7 +130,7 @@ fn saddle_beta_graph_meets_the_accuracy_targets_on_the_quick_suite() {
             ));
         }
         // the key points, not the model, must carry the curve: measured ≤ 36 bridged of 72
-        if !(bridged <= 45.0) {
+        if bridged.is_nan() || bridged > 45.0 {
             failures.push(format!("{name}: {bridged} of 72 sectors bridged (> 45)"));
         }
         if bridged > 0.0 && !keys.warnings.iter().any(|w| w.contains("bridge")) {

@@ -50,7 +50,7 @@ pub fn radix_sort_by_high_bits(v: &mut Vec<u64>, shift: u32, bits: u32) {
     }
     let mut tmp: Vec<u64> = Vec::new();
     for (count, &s) in counts.chunks_exact_mut(buckets).zip(&shifts) {
-        if count.iter().any(|&c| c == v.len()) {
+        if count.contains(&v.len()) {
             continue;
         }
         let mut sum = 0;

@@ -378,7 +378,7 @@ fn packed_runs(cloud: &PointCloud, grid: &Grid, scan: &Scan, min_points: usize) 
     for part in parts {
         for w in part {
             starts.push(w as u32);
-            order.push((w & !0xffff_ffff) | starts.len() as u64 - 1);
+            order.push((w & !0xffff_ffff) | (starts.len() as u64 - 1));
         }
     }
     starts.push(pts.len() as u32);
