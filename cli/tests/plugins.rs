@@ -1,27 +1,17 @@
 //! A graph that uses a stage from a shared library, run by the real binary: the example
-//! plugin crate is built here, then loaded through a graph's `plugins: [...]` list and through
-//! `--plugin`; a missing library is a usage error naming its path.
+//! plugin (as `cargo test` builds it) is loaded through a graph's `plugins: [...]` list and
+//! through `--plugin`; a missing library is a usage error naming its path.
 
-use std::env::consts::{DLL_PREFIX, DLL_SUFFIX};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-/// Builds the example plugin into the folder `core/tests/plugin_load.rs` uses, so the build
-/// is shared between the two test binaries.
+#[path = "../../core/tests/common/example_plugins.rs"]
+mod example_plugins;
+
+/// The example plugin's shared library (see [`example_plugins`]).
 fn example_plugin() -> PathBuf {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let target = Path::new(env!("CARGO_TARGET_TMPDIR")).join("plugin-build");
-    let o = Command::new(env!("CARGO"))
-        .args(["build", "-p", "seamflow-example-plugin", "--lib"])
-        .args(["--example", "panicking_plugin", "--manifest-path"])
-        .arg(root.join("Cargo.toml"))
-        .env("CARGO_TARGET_DIR", &target)
-        .output()
-        .expect("run cargo");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    target
-        .join("debug")
-        .join(format!("{DLL_PREFIX}seamflow_example_plugin{DLL_SUFFIX}"))
+    example_plugins::example_plugins(&root).0
 }
 
 fn seamflow(dir: &Path, args: &[&str]) -> Output {

@@ -1,5 +1,5 @@
-//! Loading plugins for real: the Rust example plugin built with cargo, C plugins compiled
-//! here with `cc` against `core/include/seamflow_plugin.h`, and the refusals.
+//! Loading plugins for real: the Rust example plugin (as `cargo test` builds it), C plugins
+//! compiled here with `cc` against `core/include/seamflow_plugin.h`, and the refusals.
 
 use std::collections::BTreeMap;
 use std::env::consts::{DLL_PREFIX, DLL_SUFFIX};
@@ -19,6 +19,9 @@ use seamflow_core::stage::{Inputs, Stage, StageContext};
 use seamflow_core::{PointCloud, Value};
 use serde_json::{Map, Value as Json, json};
 
+#[path = "common/example_plugins.rs"]
+mod example_plugins;
+
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap()
 }
@@ -29,35 +32,11 @@ fn tmp() -> PathBuf {
     d
 }
 
-/// The example plugin and the panicking test plugin (an example of the same package), built
-/// by one cargo call per test run in their own target directory (the outer cargo holds the
-/// lock on the workspace's). The first build compiles the dependencies once more.
+/// The example plugin and the panicking test plugin (see [`example_plugins`]), found or
+/// built once per test run.
 fn rust_plugins() -> &'static (PathBuf, PathBuf) {
     static LIBS: OnceLock<(PathBuf, PathBuf)> = OnceLock::new();
-    LIBS.get_or_init(|| {
-        let target = Path::new(env!("CARGO_TARGET_TMPDIR")).join("plugin-build");
-        let o = Command::new(env!("CARGO"))
-            .args(["build", "-p", "seamflow-example-plugin", "--lib"])
-            .args(["--example", "panicking_plugin", "--manifest-path"])
-            .arg(root().join("Cargo.toml"))
-            .env("CARGO_TARGET_DIR", &target)
-            .output()
-            .expect("run cargo");
-        assert!(
-            o.status.success(),
-            "building the example plugin failed:\n{}",
-            String::from_utf8_lossy(&o.stderr)
-        );
-        let debug = target.join("debug");
-        let lib = debug.join(format!("{DLL_PREFIX}seamflow_example_plugin{DLL_SUFFIX}"));
-        let panicking = debug
-            .join("examples")
-            .join(format!("{DLL_PREFIX}panicking_plugin{DLL_SUFFIX}"));
-        for l in [&lib, &panicking] {
-            assert!(l.exists(), "{} was not built", l.display());
-        }
-        (lib, panicking)
-    })
+    LIBS.get_or_init(|| example_plugins::example_plugins(root()))
 }
 
 /// Compile `core/tests/c_plugin/plugin.c` with `defines` into a shared library `name`.

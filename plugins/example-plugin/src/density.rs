@@ -75,7 +75,7 @@ impl CloudPlugin for KnnDensity {
                 self.k + 1
             ));
         }
-        crate::check_finite(cloud)?;
+        super::check_finite(cloud)?;
         let tree = KdIndex::build(cloud.points());
         let k = self.k;
         let kf = k as f64;

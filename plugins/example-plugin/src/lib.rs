@@ -7,8 +7,9 @@
 //!   optionally, their normals).
 //!
 //! The unit tests register the stages in-process through the same ABI path
-//! (`seamflow_core::plugin::sdk::register_local`); `core/tests/plugin_load.rs` builds the
-//! library and loads it for real.
+//! (`seamflow_core::plugin::sdk::register_local`); `core/tests/plugin_load.rs` and
+//! `cli/tests/plugins.rs` load it for real, as `examples/example_plugin_for_tests.rs` (this
+//! source once more, as an example target that `cargo test` builds).
 
 mod density;
 mod variation;

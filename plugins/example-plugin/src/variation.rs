@@ -73,7 +73,7 @@ impl CloudPlugin for KnnSurfaceVariation {
                 self.k
             ));
         }
-        crate::check_finite(cloud)?;
+        super::check_finite(cloud)?;
         let pts = cloud.points();
         let tree = KdIndex::build(pts);
         let k = self.k;
