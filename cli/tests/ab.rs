@@ -1,24 +1,12 @@
 //! `seamflow ab`, `sweep` and `bench` driven as a user would, on small synthetic cases.
 
+mod common;
+
+use common::{seamflow, text};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
 use serde_json::Value;
-
-fn seamflow(args: &[&str], cwd: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_seamflow"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .expect("run seamflow")
-}
-
-fn text(o: &Output) -> (String, String) {
-    (
-        String::from_utf8_lossy(&o.stdout).into_owned(),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
-    )
-}
 
 fn saddle() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../graphs/saddle.ron")

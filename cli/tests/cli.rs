@@ -1,22 +1,8 @@
 //! The real binary, driven as a user would.
 
-use std::path::Path;
-use std::process::{Command, Output};
+mod common;
 
-fn seamflow(args: &[&str], cwd: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_seamflow"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .expect("run seamflow")
-}
-
-fn text(o: &Output) -> (String, String) {
-    (
-        String::from_utf8_lossy(&o.stdout).into_owned(),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
-    )
-}
+use common::{seamflow, text};
 
 const SMALL: &str = r#"// a small synthetic pipeline
 Graph(

@@ -147,6 +147,18 @@ pub struct Cylinder {
 }
 
 impl Cylinder {
+    /// A cylinder with no fit behind it (`rmse` 0, no inliers): a nominal pipe or a test's
+    /// ground truth. `axis` need not be of unit length.
+    pub fn exact(point: Point3<f64>, axis: Vector3<f64>, radius: f64) -> Self {
+        Cylinder {
+            point,
+            axis: nalgebra::Unit::new_normalize(axis),
+            radius,
+            rmse: 0.0,
+            inliers: 0,
+        }
+    }
+
     /// Signed distance of `p` from the surface (positive outside).
     pub fn signed_distance(&self, p: &Point3<f64>) -> f64 {
         let d = p - self.point;
@@ -215,13 +227,8 @@ mod tests {
 
     #[test]
     fn cylinder_distance_and_normal() {
-        let c = Cylinder {
-            point: Point3::origin(),
-            axis: Vector3::z_axis(),
-            radius: 2.0,
-            rmse: 0.0,
-            inliers: 0,
-        };
+        let c = Cylinder::exact(Point3::origin(), Vector3::z() * 3.0, 2.0);
+        assert_eq!(c.axis.into_inner(), Vector3::z());
         let p = Point3::new(3.0, 0.0, 7.0);
         assert!((c.signed_distance(&p) - 1.0).abs() < 1e-12);
         assert!((c.normal_at(&p) - Vector3::x()).norm() < 1e-12);

@@ -14,6 +14,7 @@
 //! - [`merge`]: fan-in of clouds.
 //! - [`mls`]: `MlsSmooth`, moving-least-squares smoothing (PCL `MovingLeastSquares`).
 //! - [`normals`]: `PcaNormals`, covariance normals, surface variation and orientation.
+//! - [`rng`]: the one seeded generator (SplitMix64) behind every random draw.
 //! - [`saddle`]: the saddle joint as a model: `CylinderFit`, `CylinderIntersection`, `SeamRefine`.
 //! - [`stitch`]: `Transform` (robot pose × hand-eye) and `Icp` (point-to-plane / point-to-point).
 //! - [`synth`]: synthetic scans with analytic ground truth (`seamflow synth`, `SynthScan`).
@@ -31,6 +32,7 @@ pub mod io;
 pub mod merge;
 pub mod mls;
 pub mod normals;
+pub mod rng;
 pub mod saddle;
 pub mod stitch;
 pub mod synth;

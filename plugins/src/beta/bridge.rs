@@ -139,19 +139,13 @@ fn median_of(v: &mut [f64]) -> f64 {
 
 #[cfg(test)]
 mod tests {
-    use nalgebra::{Unit, Vector3};
+    use nalgebra::Vector3;
     use seamflow_core::value::Cylinder;
 
     use super::*;
 
     fn tee() -> PipeModel {
-        let cyl = |point, axis, radius| Cylinder {
-            point,
-            axis: Unit::new_normalize(axis),
-            radius,
-            rmse: 0.0,
-            inliers: 0,
-        };
+        let cyl = Cylinder::exact;
         PipeModel {
             main: cyl(Point3::origin(), Vector3::x(), 50.0),
             branch: cyl(Point3::new(0.0, 0.0, 60.0), Vector3::z(), 30.0),

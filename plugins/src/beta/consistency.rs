@@ -254,6 +254,22 @@ fn predict(rows: &[(f64, Vector3<f64>)]) -> Option<Fit> {
 mod tests {
     use super::*;
 
+    /// Three neighbours a side within 30°: the settings every test starts from.
+    fn loo(tolerance: f64, one_sided: bool, median_factor: f64) -> LooSettings {
+        LooSettings {
+            neighbors: 3,
+            tolerance,
+            span: 30f64.to_radians(),
+            one_sided,
+            median_factor,
+        }
+    }
+
+    /// The indices `leave_one_out` dropped.
+    fn dropped(r: &LooResult) -> Vec<usize> {
+        (0..r.kept.len()).filter(|&i| !r.kept[i]).collect()
+    }
+
     fn saddle(phi: f64) -> Point3<f64> {
         Point3::new(
             30.0 * phi.cos(),
@@ -267,13 +283,7 @@ mod tests {
         let n = 72;
         let phis: Vec<f64> = (0..n).map(|i| TAU * (i as f64 + 0.5) / n as f64).collect();
         let mut pts: Vec<Point3<f64>> = phis.iter().map(|&p| saddle(p)).collect();
-        let s = LooSettings {
-            neighbors: 3,
-            tolerance: 0.3,
-            span: 30f64.to_radians(),
-            one_sided: false,
-            median_factor: 0.0,
-        };
+        let s = loo(0.3, false, 0.0);
         let r = leave_one_out(&phis, &pts, &s);
         assert!(r.kept.iter().all(|&k| k));
         let worst = r.deviation.iter().flatten().fold(0.0f64, |a, &b| a.max(b));
@@ -283,8 +293,7 @@ mod tests {
         pts[11].z += 1.5;
         pts[40].x += 1.0;
         let r = leave_one_out(&phis, &pts, &s);
-        let dropped: Vec<usize> = (0..n).filter(|&i| !r.kept[i]).collect();
-        assert_eq!(dropped, vec![10, 11, 40]);
+        assert_eq!(dropped(&r), vec![10, 11, 40]);
     }
 
     #[test]
@@ -293,13 +302,7 @@ mod tests {
         let phis: Vec<f64> = (0..36).map(|i| TAU * (i as f64 + 0.5) / 72.0).collect();
         let mut pts: Vec<Point3<f64>> = phis.iter().map(|&p| saddle(p)).collect();
         pts[0].z += 5.0;
-        let s = LooSettings {
-            neighbors: 3,
-            tolerance: 0.3,
-            span: 30f64.to_radians(),
-            one_sided: false,
-            median_factor: 0.0,
-        };
+        let s = loo(0.3, false, 0.0);
         let r = leave_one_out(&phis, &pts, &s);
         assert!(r.kept[0] && r.deviation[0].is_none());
         assert!(r.kept.iter().all(|&k| k));
@@ -318,16 +321,9 @@ mod tests {
         pts[1].y -= 1.0;
         pts[2].x += 0.2;
         pts[35].y += 0.8;
-        let mut s = LooSettings {
-            neighbors: 3,
-            tolerance: 0.3,
-            span: 30f64.to_radians(),
-            one_sided: true,
-            median_factor: 0.0,
-        };
+        let mut s = loo(0.3, true, 0.0);
         let r = leave_one_out(&phis, &pts, &s);
-        let dropped: Vec<usize> = (0..36).filter(|&i| !r.kept[i]).collect();
-        assert_eq!(dropped, vec![0, 1, 35]);
+        assert_eq!(dropped(&r), vec![0, 1, 35]);
         assert!(r.deviation[2].is_some_and(|d| d < 0.3));
         // without it the gap's edges cannot be judged and the worst survive
         s.one_sided = false;
@@ -347,16 +343,9 @@ mod tests {
         for (k, off) in [(33, 2.4), (34, 2.5), (35, 2.6)] {
             pts[k].x += off;
         }
-        let s = LooSettings {
-            neighbors: 3,
-            tolerance: 0.3,
-            span: 30f64.to_radians(),
-            one_sided: true,
-            median_factor: 4.0,
-        };
+        let s = loo(0.3, true, 4.0);
         let r = leave_one_out(&phis, &pts, &s);
-        let dropped: Vec<usize> = (0..36).filter(|&i| !r.kept[i]).collect();
-        assert_eq!(dropped, vec![33, 34, 35]);
+        assert_eq!(dropped(&r), vec![33, 34, 35]);
     }
 
     #[test]
@@ -372,16 +361,9 @@ mod tests {
             phis.push(f64::to_radians(deg));
             pts.push(Point3::new(0.05 + off, 0.02 + 0.3 * off, 0.0));
         }
-        let s = LooSettings {
-            neighbors: 3,
-            tolerance: 0.3,
-            span: 30f64.to_radians(),
-            one_sided: true,
-            median_factor: 4.0,
-        };
+        let s = loo(0.3, true, 4.0);
         let r = leave_one_out(&phis, &pts, &s);
-        let dropped: Vec<usize> = (0..40).filter(|&i| !r.kept[i]).collect();
-        assert_eq!(dropped, vec![36, 37]);
+        assert_eq!(dropped(&r), vec![36, 37]);
         assert!(r.deviation[38].is_some_and(|d| d < 0.05));
         // the scatter is tiny: the tolerance stays at its floor
         assert_eq!(r.tolerance, 0.3);
@@ -391,24 +373,17 @@ mod tests {
     fn the_tolerance_rises_with_the_scatter_of_a_noisy_loop() {
         // a full loop of offsets with ±0.25 mm uniform noise per component (σ ≈ 0.14 mm), one
         // key point 1.5 mm off
-        let mut g = crate::filters::SplitMix64(5);
-        let mut noise = || ((g.next_u64() >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.5;
+        let mut g = crate::rng::SplitMix64(5);
+        let mut noise = || (g.f64() - 0.5) * 0.5;
         let phis: Vec<f64> = (0..72).map(|i| TAU * (i as f64 + 0.5) / 72.0).collect();
         let mut pts: Vec<Point3<f64>> = (0..72)
             .map(|_| Point3::new(noise(), noise(), 0.0))
             .collect();
         pts[20].x += 1.5;
-        let mut s = LooSettings {
-            neighbors: 3,
-            tolerance: 0.2,
-            span: 30f64.to_radians(),
-            one_sided: true,
-            median_factor: 4.0,
-        };
+        let mut s = loo(0.2, true, 4.0);
         let r = leave_one_out(&phis, &pts, &s);
-        let dropped: Vec<usize> = (0..72).filter(|&i| !r.kept[i]).collect();
         assert!(r.tolerance > 0.5, "{}", r.tolerance);
-        assert_eq!(dropped, vec![20]);
+        assert_eq!(dropped(&r), vec![20]);
         // a fixed 0.2 mm would throw away a good part of the noisy loop
         s.median_factor = 0.0;
         let r = leave_one_out(&phis, &pts, &s);

@@ -24,17 +24,19 @@
 //! gathers the neighbour normals in a per-task buffer (rayon `map_init`), so a point costs one
 //! tree walk, one `acos` per neighbour and a few dot products per neighbour for clustering.
 
-use std::sync::Arc;
-
 use nalgebra::Vector3;
 use rayon::prelude::*;
 use seamflow_core::PointCloud;
 use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
 use seamflow_core::stage_params;
-use seamflow_core::value::{Metrics, PortType, Value};
 
 use super::cluster::{ClusterScratch, count_clusters};
-use super::threshold::{otsu_log, quantile};
+use crate::detectors::common::{
+    BandSettings, finish_counted, finite_input, output_ports, outputs, stage_error, validate_common,
+};
+pub use crate::detectors::common::{
+    DetectError as BetaError, Detection as BetaResult, MEDIAN_FACTOR, Threshold,
+};
 
 /// The distance weight of eq. (3).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -44,24 +46,6 @@ pub enum Kernel {
     /// w = 1 − d/R_s.
     Linear,
 }
-
-/// How T is chosen.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Threshold {
-    /// T as given (rad²).
-    Fixed(f64),
-    /// T = this quantile of β over the non-edge points (e.g. 0.9: the top 10 % are candidates).
-    Quantile(f64),
-    /// T = Otsu's split of log₁₀ β, but at least `floor` (rad²).
-    Otsu { floor: f64 },
-    /// T = [`MEDIAN_FACTOR`] × the median β of the non-edge points, but at least `floor`.
-    Median { floor: f64 },
-}
-
-/// The automatic rule's multiple of the median β: a smooth surface's β is the weighted
-/// variance of its normals' noise and curvature, which the median measures (the seam band is a
-/// few percent of the points); the band's β is one to two orders of magnitude above it.
-pub const MEDIAN_FACTOR: f64 = 20.0;
 
 /// Everything [`detect`] needs.
 #[derive(Debug, Clone, PartialEq)]
@@ -83,40 +67,6 @@ impl Default for BetaSettings {
         let d = BetaDetector::default();
         d.settings()
     }
-}
-
-/// Per-point results of [`detect`] and the two point sets.
-#[derive(Debug, Clone, Default)]
-pub struct BetaResult {
-    /// β_i (rad²); 0 for edge points.
-    pub beta: Vec<f32>,
-    /// Normal clusters in the neighbourhood; 0 for edge points.
-    pub clusters: Vec<u32>,
-    /// Neighbours within R_s, the point itself excluded.
-    pub neighbors: Vec<u32>,
-    /// The edge-point limit used.
-    pub min_neighbors: usize,
-    /// Median of `neighbors`.
-    pub median_neighbors: u32,
-    /// T used (rad²).
-    pub threshold: f64,
-    pub edge_points: usize,
-    /// PE: indices with β ≥ T (edge points excluded), ascending.
-    pub candidates: Vec<u32>,
-    /// PW: the candidates with at least two normal clusters, ascending.
-    pub band: Vec<u32>,
-}
-
-/// Why the detector cannot run.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum BetaError {
-    #[error("the cloud has no normals: run PcaNormals (or another normal estimator) first")]
-    NoNormals,
-    #[error(
-        "`radius` = {radius} mm is too small: every point is an edge point (the most neighbours \
-         any point has is {max}, fewer than {need}); increase `radius` or lower `min_neighbors`"
-    )]
-    AllEdge { radius: f64, max: u32, need: usize },
 }
 
 /// Run eqs. (1)–(4) on `cloud` (which must have normals; non-finite normals make their point
@@ -180,74 +130,16 @@ pub fn detect(cloud: &PointCloud, s: &BetaSettings) -> Result<BetaResult, BetaEr
         )
         .collect();
 
-    let mut beta: Vec<f32> = rows.iter().map(|r| r.0).collect();
-    let mut clusters: Vec<u32> = rows.iter().map(|r| r.1).collect();
+    let beta: Vec<f32> = rows.iter().map(|r| r.0).collect();
+    let clusters: Vec<u32> = rows.iter().map(|r| r.1).collect();
     let neighbors: Vec<u32> = rows.iter().map(|r| r.2).collect();
-    let median_neighbors = median_u32(&neighbors);
-    let min_neighbors = s
-        .min_neighbors
-        .unwrap_or_else(|| 4usize.max((0.2 * median_neighbors as f64).ceil() as usize));
-    let finite_normal = |i: usize| normals[i].iter().all(|v| v.is_finite());
-    let edge: Vec<bool> = (0..points.len())
-        .map(|i| (neighbors[i] as usize) < min_neighbors || !finite_normal(i))
-        .collect();
-    let edge_points = edge.iter().filter(|&&e| e).count();
-    if edge_points == points.len() {
-        return Err(BetaError::AllEdge {
-            radius: s.radius,
-            max: neighbors.iter().copied().max().unwrap_or(0),
-            need: min_neighbors,
-        });
-    }
-    for (i, &e) in edge.iter().enumerate() {
-        if e {
-            beta[i] = 0.0;
-            clusters[i] = 0;
-        }
-    }
-    let inner: Vec<f32> = (0..points.len())
-        .filter(|&i| !edge[i])
-        .map(|i| beta[i])
-        .collect();
-    let threshold = match s.threshold {
-        Threshold::Fixed(t) => t,
-        Threshold::Quantile(q) => quantile(&inner, q).map(f64::from).unwrap_or(f64::INFINITY),
-        Threshold::Otsu { floor } => otsu_log(&inner).map(f64::from).unwrap_or(floor).max(floor),
-        Threshold::Median { floor } => quantile(&inner, 0.5)
-            .map(|m| MEDIAN_FACTOR * f64::from(m))
-            .unwrap_or(floor)
-            .max(floor),
+    let band = BandSettings {
+        radius: s.radius,
+        min_neighbors: s.min_neighbors,
+        threshold: s.threshold,
+        clusters: None,
     };
-    let t = threshold as f32;
-    let candidates: Vec<u32> = (0..points.len() as u32)
-        .filter(|&i| !edge[i as usize] && beta[i as usize] >= t)
-        .collect();
-    let band: Vec<u32> = candidates
-        .iter()
-        .copied()
-        .filter(|&i| clusters[i as usize] >= 2)
-        .collect();
-    Ok(BetaResult {
-        beta,
-        clusters,
-        neighbors,
-        min_neighbors,
-        median_neighbors,
-        threshold,
-        edge_points,
-        candidates,
-        band,
-    })
-}
-
-fn median_u32(v: &[u32]) -> u32 {
-    if v.is_empty() {
-        return 0;
-    }
-    let mut c = v.to_vec();
-    let mid = c.len() / 2;
-    let (_, m, _) = c.select_nth_unstable(mid);
-    *m
+    finish_counted(cloud, beta, neighbors, clusters, &band)
 }
 
 const KERNELS: [&str; 2] = ["gaussian", "linear"];
@@ -326,42 +218,22 @@ impl Stage for BetaDetector {
         )]
     }
     fn outputs(&self) -> Vec<PortSpec> {
-        vec![
-            PortSpec::cloud("cloud", "all points, with scalars `beta` and `clusters`"),
-            PortSpec::cloud("candidates", "PE: points with β ≥ T"),
-            PortSpec::cloud(
-                "band",
-                "PW: candidates with ≥ 2 normal clusters, the seam feature band",
-            ),
-            PortSpec::new(
-                "metrics",
-                PortType::Metrics,
-                "threshold, edge-point limit and the sizes of PE and PW",
-            ),
-        ]
+        output_ports("beta", "rad²")
     }
     fn validate(&self) -> Result<(), String> {
-        if !(self.radius.is_finite() && self.radius > 0.0) {
-            return Err(format!("`radius` must be > 0 mm, got {}", self.radius));
-        }
+        validate_common(
+            self.radius,
+            self.threshold,
+            self.threshold_quantile,
+            self.min_threshold,
+            self.cluster_angle,
+            self.min_cluster_fraction,
+        )?;
         if !KERNELS.contains(&self.kernel.as_str()) {
             return Err(format!(
                 "`kernel` must be \"gaussian\" or \"linear\", got \"{}\"",
                 self.kernel
             ));
-        }
-        if self.threshold.is_some() && self.threshold_quantile.is_some() {
-            return Err("set at most one of `threshold` and `threshold_quantile`".into());
-        }
-        if let Some(t) = self.threshold
-            && !(t.is_finite() && t >= 0.0)
-        {
-            return Err(format!("`threshold` must be ≥ 0 rad², got {t}"));
-        }
-        if let Some(q) = self.threshold_quantile
-            && !(q > 0.0 && q < 1.0)
-        {
-            return Err(format!("`threshold_quantile` must be in (0, 1), got {q}"));
         }
         if !["median", "otsu"].contains(&self.auto_threshold.as_str()) {
             return Err(format!(
@@ -369,78 +241,11 @@ impl Stage for BetaDetector {
                 self.auto_threshold
             ));
         }
-        if !(self.min_threshold.is_finite() && self.min_threshold >= 0.0) {
-            return Err(format!(
-                "`min_threshold` must be ≥ 0 rad², got {}",
-                self.min_threshold
-            ));
-        }
-        if !(self.cluster_angle > 0.0 && self.cluster_angle < 90.0) {
-            return Err(format!(
-                "`cluster_angle` must be in (0, 90) deg, got {}",
-                self.cluster_angle
-            ));
-        }
-        if !(self.min_cluster_fraction > 0.0 && self.min_cluster_fraction < 0.5) {
-            return Err(format!(
-                "`min_cluster_fraction` must be in (0, 0.5) (two clusters must fit), got {}",
-                self.min_cluster_fraction
-            ));
-        }
         Ok(())
     }
     fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
-        let input = inputs.nonempty_cloud("cloud")?;
-        let (cloud, dropped) = input.drop_non_finite();
-        if dropped > 0 {
-            ctx.count("non_finite_dropped", dropped as u64);
-            ctx.warn(format!(
-                "dropped {dropped} points with a NaN or infinite coordinate"
-            ));
-        }
-        if cloud.is_empty() {
-            return Err(StageError::Input {
-                port: "cloud".into(),
-                msg: "every point has a non-finite coordinate".into(),
-            });
-        }
-        let r = detect(&cloud, &self.settings()).map_err(|e| match e {
-            BetaError::NoNormals => StageError::Input {
-                port: "cloud".into(),
-                msg: e.to_string(),
-            },
-            other => StageError::failed(other.to_string()),
-        })?;
-        let mut m = Metrics::default();
-        m.insert("threshold", r.threshold, "rad²");
-        m.insert("min_neighbors", r.min_neighbors as f64, "");
-        m.insert("median_neighbors", f64::from(r.median_neighbors), "");
-        m.insert("edge_points", r.edge_points as f64, "points");
-        m.insert("candidates", r.candidates.len() as f64, "points");
-        m.insert("band", r.band.len() as f64, "points");
-        for (k, v) in &m.values {
-            ctx.metric(k, v.value, &v.unit);
-        }
-        if r.band.is_empty() {
-            return Err(StageError::failed(format!(
-                "no seam feature band: {} of {} points have β ≥ T = {:.4} rad², and none of \
-                 them has two or more normal clusters within {} mm (a lone pipe, a plane or \
-                 noise? otherwise lower `cluster_angle` or `threshold`)",
-                r.candidates.len(),
-                cloud.len(),
-                r.threshold,
-                self.radius
-            )));
-        }
-        let all = cloud
-            .with_scalar("beta", r.beta.clone())?
-            .with_scalar("clusters", r.clusters.iter().map(|&c| c as f32).collect())?;
-        let pe = all.select(&r.candidates);
-        let pw = all.select(&r.band);
-        Ok(Outputs::new()
-            .with("cloud", Value::Cloud(Arc::new(all)))
-            .with("candidates", Value::Cloud(Arc::new(pe)))
-            .with("band", Value::Cloud(Arc::new(pw)))
-            .with("metrics", Value::Metrics(Arc::new(m))))
+        let cloud = finite_input(inputs.nonempty_cloud("cloud")?, ctx)?;
+        let r = detect(&cloud, &self.settings()).map_err(stage_error)?;
+        outputs(cloud, r, "beta", "rad²", self.radius, &[], ctx)
     }
 }

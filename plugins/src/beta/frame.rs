@@ -132,19 +132,12 @@ impl AxisFrame {
 
 #[cfg(test)]
 mod tests {
-    use nalgebra::Unit;
     use seamflow_core::value::Cylinder;
 
     use super::*;
 
     fn cyl(point: Point3<f64>, axis: Vector3<f64>, radius: f64) -> Cylinder {
-        Cylinder {
-            point,
-            axis: Unit::new_normalize(axis),
-            radius,
-            rmse: 0.0,
-            inliers: 0,
-        }
+        Cylinder::exact(point, axis, radius)
     }
 
     #[test]

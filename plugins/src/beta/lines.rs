@@ -283,7 +283,7 @@ mod tests {
         // branch wall ρ = 30 (t from 40 to 43), main surface t = 40 − 0.3 (ρ − 30) + 4 ψ,
         // ψ uniform in ±0.04 rad (±2.3°)
         let mut g = SplitMix64(3);
-        let mut psi = || (g.next_u64() >> 11) as f64 / (1u64 << 53) as f64 * 0.08 - 0.04;
+        let mut psi = || g.f64() * 0.08 - 0.04;
         let mut pts = Vec::new();
         for i in 0..30 {
             let s = i as f64 * 0.1;

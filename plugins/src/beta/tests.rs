@@ -13,6 +13,7 @@ use seamflow_core::{PointCloud, Value};
 
 use super::*;
 use crate::eval::CurveIndex;
+use crate::normals::synth::grid_cylinder_z as cylinder;
 use crate::synth::{SynthCase, SynthConfig, generate};
 
 pub(super) fn run(
@@ -153,7 +154,7 @@ fn beta_is_zero_on_a_plane_and_one_cluster() {
         .with_normals(vec![n.cast::<f32>(); cloud.len()])
         .unwrap();
     let r = detect_default(&cloud);
-    assert!(r.beta.iter().all(|&b| b.abs() < 1e-6), "β on a plane");
+    assert!(r.score.iter().all(|&b| b.abs() < 1e-6), "β on a plane");
     assert!(r.clusters.iter().all(|&c| c <= 1));
     assert!(r.band.is_empty());
     // border points have about half a neighbourhood; corners a quarter: not edge points at
@@ -184,23 +185,6 @@ fn isolated_points_are_edge_points_and_no_normals_is_an_error() {
     assert!(r.min_neighbors > 4);
 }
 
-/// Points on the cylinder of radius `rho` around z, `h` apart along z and along the arc, with
-/// exact (radial) normals.
-fn cylinder(rho: f64, len: f64, h: f64) -> PointCloud {
-    let n_arc = (std::f64::consts::TAU * rho / h).round() as usize;
-    let n_z = (len / h).round() as usize;
-    let mut pts = Vec::new();
-    let mut nrm = Vec::new();
-    for i in 0..n_arc {
-        let a = std::f64::consts::TAU * i as f64 / n_arc as f64;
-        for k in 0..=n_z {
-            pts.push(Point3::new(rho * a.cos(), rho * a.sin(), k as f64 * h).cast::<f32>());
-            nrm.push(Vector3::new(a.cos(), a.sin(), 0.0).cast::<f32>());
-        }
-    }
-    PointCloud::from_points(pts).with_normals(nrm).unwrap()
-}
-
 #[test]
 fn beta_on_a_cylinder_matches_the_curvature_closed_form() {
     // On a cylinder of radius ρ, θ_ij = Δs/ρ (Δs the circumferential part of d_ij), so with a
@@ -226,7 +210,7 @@ fn beta_on_a_cylinder_matches_the_curvature_closed_form() {
         .unwrap();
         let inner: Vec<f64> = (0..cloud.len())
             .filter(|&i| (cloud.points()[i].z as f64 - 10.0).abs() < 10.0 - r - 0.1)
-            .map(|i| res.beta[i] as f64)
+            .map(|i| res.score[i] as f64)
             .collect();
         let mean = inner.iter().sum::<f64>() / inner.len() as f64;
         println!(
@@ -284,7 +268,7 @@ fn a_dihedral_edge_has_the_closed_form_beta_and_two_clusters() {
     let want = gamma * gamma * 0.5 * mean_w;
     let edge: Vec<f64> = (0..cloud.len())
         .filter(|&i| mid(i) && s_of[i] == 0.0)
-        .map(|i| res.beta[i] as f64)
+        .map(|i| res.score[i] as f64)
         .collect();
     let mean = edge.iter().sum::<f64>() / edge.len() as f64;
     println!(
@@ -295,11 +279,11 @@ fn a_dihedral_edge_has_the_closed_form_beta_and_two_clusters() {
     for i in (0..cloud.len()).filter(|&i| mid(i)) {
         if s_of[i] <= 0.6 {
             assert_eq!(res.clusters[i], 2, "s = {}", s_of[i]);
-            assert!(res.beta[i] as f64 >= res.threshold);
+            assert!(res.score[i] as f64 >= res.threshold);
         }
         if s_of[i] > r + 0.1 {
             assert_eq!(res.clusters[i], 1);
-            assert_eq!(res.beta[i], 0.0);
+            assert_eq!(res.score[i], 0.0);
         }
     }
     // the band is the strip along the edge, nothing beyond R_s
@@ -323,7 +307,7 @@ fn synthetic_tee_band_lies_on_the_seam() {
         .filter(|&i| d[i] > 10.0 && r.clusters[i] > 0 && on_pipe(&cloud.points()[i].cast::<f64>()))
         .collect();
     let seam: Vec<usize> = (0..cloud.len()).filter(|&i| d[i] < 1.0).collect();
-    let b_smooth: Vec<f64> = smooth.iter().map(|&i| r.beta[i] as f64).collect();
+    let b_smooth: Vec<f64> = smooth.iter().map(|&i| r.score[i] as f64).collect();
     let one = smooth.iter().filter(|&&i| r.clusters[i] == 1).count() as f64 / smooth.len() as f64;
     let two = seam.iter().filter(|&&i| r.clusters[i] >= 2).count() as f64 / seam.len() as f64;
     let band_set: std::collections::HashSet<u32> = r.band.iter().copied().collect();

@@ -1,5 +1,6 @@
-//! What the alternate detectors share with `BetaDetector`: from one score per point to the two
-//! point sets (candidates PE, band PW), and from those to the stage's four output ports.
+//! What every seam-feature detector (`BetaDetector` and the alternates) shares: from one score
+//! per point to the two point sets (candidates PE, band PW), and from those to the stage's four
+//! output ports.
 //!
 //! 1. Edge points: fewer than `min_neighbors` neighbours within the radius (the point itself
 //!    excluded), or a non-finite normal. The default (`None`) is BetaDetector's rule,
@@ -9,7 +10,8 @@
 //! 3. Band: the candidates whose neighbourhood normals form at least two clusters
 //!    ([`crate::beta::cluster`], the paper's eq. 4), when the cluster test is on; otherwise the
 //!    candidates themselves. Only candidates are clustered (one more radius query each), so
-//!    the scalar `clusters` is 0 on every point that is not a candidate.
+//!    the scalar `clusters` is 0 on every point that is not a candidate. `BetaDetector` counts
+//!    them at every point within its β query instead ([`finish_counted`]).
 
 use std::sync::Arc;
 
@@ -20,10 +22,15 @@ use seamflow_core::stage::{Outputs, PortSpec, StageContext, StageError};
 use seamflow_core::value::{Metrics, PortType, Value};
 
 use crate::beta::cluster::{ClusterScratch, count_clusters};
-use crate::beta::threshold::quantile;
+use crate::beta::threshold::{otsu_log, quantile};
 
 /// MAD → standard deviation of a normal distribution (1 / Φ⁻¹(3/4)).
 pub const MAD_TO_SIGMA: f64 = 1.482_602_218_505_602;
+
+/// The `Median` rule's multiple of the median score: a smooth surface's β is the weighted
+/// variance of its normals' noise and curvature, which the median measures (the seam band is a
+/// few percent of the points); the band's β is one to two orders of magnitude above it.
+pub const MEDIAN_FACTOR: f64 = 20.0;
 
 /// How T is chosen from the non-edge scores.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -37,6 +44,10 @@ pub enum Threshold {
     /// noise and curvature); a point `k` robust standard deviations above them is unlike the
     /// surface. The floor keeps T meaningful on noise-free clouds, where MAD → 0.
     RobustZ { k: f64, floor: f64 },
+    /// T = Otsu's split of log₁₀ of the scores, but at least `floor` (BetaDetector's "otsu").
+    Otsu { floor: f64 },
+    /// T = [`MEDIAN_FACTOR`] × the median score, but at least `floor` (BetaDetector's default).
+    Median { floor: f64 },
 }
 
 impl Threshold {
@@ -59,6 +70,13 @@ impl Threshold {
                 Some((med, mad)) => (med + k * MAD_TO_SIGMA * mad).max(floor),
                 None => f64::INFINITY,
             },
+            Threshold::Otsu { floor } => {
+                otsu_log(scores).map(f64::from).unwrap_or(floor).max(floor)
+            }
+            Threshold::Median { floor } => quantile(scores, 0.5)
+                .map(|m| MEDIAN_FACTOR * f64::from(m))
+                .unwrap_or(floor)
+                .max(floor),
         }
     }
 }
@@ -149,8 +167,31 @@ pub fn neighbour_counts(cloud: &PointCloud, radius: f64) -> Vec<u32> {
 /// Points with a non-finite normal or score are edge points.
 pub fn finish(
     cloud: &PointCloud,
+    score: Vec<f32>,
+    neighbors: Vec<u32>,
+    s: &BandSettings,
+) -> Result<Detection, DetectError> {
+    finish_with(cloud, score, neighbors, None, s)
+}
+
+/// As [`finish`], with the normal clusters already counted around every point (BetaDetector
+/// counts them in the same radius query as β): `s.clusters` is not used, and the counts of
+/// edge points become 0.
+pub fn finish_counted(
+    cloud: &PointCloud,
+    score: Vec<f32>,
+    neighbors: Vec<u32>,
+    clusters: Vec<u32>,
+    s: &BandSettings,
+) -> Result<Detection, DetectError> {
+    finish_with(cloud, score, neighbors, Some(clusters), s)
+}
+
+fn finish_with(
+    cloud: &PointCloud,
     mut score: Vec<f32>,
     neighbors: Vec<u32>,
+    counted: Option<Vec<u32>>,
     s: &BandSettings,
 ) -> Result<Detection, DetectError> {
     let normals = cloud.normals().ok_or(DetectError::NoNormals)?;
@@ -187,19 +228,33 @@ pub fn finish(
         .filter(|&i| !edge[i as usize] && f64::from(score[i as usize]) >= threshold)
         .collect();
     let mut clusters = vec![0u32; n];
-    let band = match s.clusters {
-        None => candidates.clone(),
-        Some(ct) => {
+    let test = match (counted, s.clusters) {
+        (Some(mut counts), _) => {
+            for (c, &e) in counts.iter_mut().zip(&edge) {
+                if e {
+                    *c = 0;
+                }
+            }
+            clusters = counts;
+            true
+        }
+        (None, Some(ct)) => {
             let counts = cluster_counts(cloud, &candidates, s.radius, ct);
             for (&i, &c) in candidates.iter().zip(&counts) {
                 clusters[i as usize] = c;
             }
-            candidates
-                .iter()
-                .copied()
-                .filter(|&i| clusters[i as usize] >= 2)
-                .collect()
+            true
         }
+        (None, None) => false,
+    };
+    let band = if test {
+        candidates
+            .iter()
+            .copied()
+            .filter(|&i| clusters[i as usize] >= 2)
+            .collect()
+    } else {
+        candidates.clone()
     };
     Ok(Detection {
         score,
@@ -355,13 +410,11 @@ pub fn outputs(
         .with("metrics", Value::Metrics(Arc::new(m))))
 }
 
-/// Checks of the parameters every detector has; messages name the parameter.
-#[allow(clippy::too_many_arguments)]
+/// Checks of the parameters every detector (BetaDetector too) has; messages name the parameter.
 pub fn validate_common(
     radius: f64,
     threshold: Option<f64>,
     threshold_quantile: Option<f64>,
-    robust_k: f64,
     min_threshold: f64,
     cluster_angle: f64,
     min_cluster_fraction: f64,
@@ -382,9 +435,6 @@ pub fn validate_common(
     {
         return Err(format!("`threshold_quantile` must be in (0, 1), got {q}"));
     }
-    if !(robust_k.is_finite() && robust_k > 0.0) {
-        return Err(format!("`robust_k` must be > 0, got {robust_k}"));
-    }
     if !(min_threshold.is_finite() && min_threshold >= 0.0) {
         return Err(format!("`min_threshold` must be ≥ 0, got {min_threshold}"));
     }
@@ -400,6 +450,52 @@ pub fn validate_common(
     }
     Ok(())
 }
+
+/// `band_settings()` and `validate_band()` for a band detector (entropy, FPFH, surface
+/// variation): its parameters include, by the same names, `radius`, `min_neighbors`,
+/// `threshold`, `threshold_quantile`, `robust_k`, `min_threshold`, `cluster_test`,
+/// `cluster_angle` (deg) and `min_cluster_fraction`.
+macro_rules! band_params {
+    ($stage:ty) => {
+        impl $stage {
+            /// The shared settings these parameters describe (call after `validate`).
+            fn band_settings(&self) -> $crate::detectors::common::BandSettings {
+                use $crate::detectors::common::{BandSettings, ClusterTest, Threshold};
+                BandSettings {
+                    radius: self.radius,
+                    min_neighbors: (self.min_neighbors > 0).then_some(self.min_neighbors),
+                    threshold: Threshold::from_params(
+                        self.threshold,
+                        self.threshold_quantile,
+                        self.robust_k,
+                        self.min_threshold,
+                    ),
+                    clusters: self.cluster_test.then_some(ClusterTest {
+                        angle: self.cluster_angle.to_radians(),
+                        min_fraction: self.min_cluster_fraction,
+                    }),
+                }
+            }
+
+            /// Checks of the shared parameters; messages name the parameter.
+            fn validate_band(&self) -> Result<(), String> {
+                $crate::detectors::common::validate_common(
+                    self.radius,
+                    self.threshold,
+                    self.threshold_quantile,
+                    self.min_threshold,
+                    self.cluster_angle,
+                    self.min_cluster_fraction,
+                )?;
+                if !(self.robust_k.is_finite() && self.robust_k > 0.0) {
+                    return Err(format!("`robust_k` must be > 0, got {}", self.robust_k));
+                }
+                Ok(())
+            }
+        }
+    };
+}
+pub(crate) use band_params;
 
 #[cfg(test)]
 mod tests {

@@ -29,8 +29,8 @@ use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, Stage
 use seamflow_core::stage_params;
 
 use super::common::{
-    BandSettings, ClusterTest, DetectError, Detection, Threshold, finish, finite, finite_input,
-    output_ports, outputs, stage_error, validate_common,
+    BandSettings, DetectError, Detection, band_params, finish, finite, finite_input, output_ports,
+    outputs, stage_error,
 };
 
 /// Everything [`entropy`] needs.
@@ -141,24 +141,13 @@ stage_params! {
     }
 }
 
+band_params!(EntropyDetector);
+
 impl EntropyDetector {
     /// The library settings these parameters describe (call after `validate`).
     pub fn settings(&self) -> EntropySettings {
         EntropySettings {
-            band: BandSettings {
-                radius: self.radius,
-                min_neighbors: (self.min_neighbors > 0).then_some(self.min_neighbors),
-                threshold: Threshold::from_params(
-                    self.threshold,
-                    self.threshold_quantile,
-                    self.robust_k,
-                    self.min_threshold,
-                ),
-                clusters: self.cluster_test.then_some(ClusterTest {
-                    angle: self.cluster_angle.to_radians(),
-                    min_fraction: self.min_cluster_fraction,
-                }),
-            },
+            band: self.band_settings(),
             bins: self.bins,
         }
     }
@@ -176,15 +165,7 @@ impl Stage for EntropyDetector {
         output_ports("entropy", "bits")
     }
     fn validate(&self) -> Result<(), String> {
-        validate_common(
-            self.radius,
-            self.threshold,
-            self.threshold_quantile,
-            self.robust_k,
-            self.min_threshold,
-            self.cluster_angle,
-            self.min_cluster_fraction,
-        )?;
+        self.validate_band()?;
         if !(2..=90).contains(&self.bins) {
             return Err(format!(
                 "`bins` must be in 2..=90 (bins of 1° to 45°), got {}",

@@ -32,8 +32,8 @@ use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, Stage
 use seamflow_core::stage_params;
 
 use super::common::{
-    BandSettings, ClusterTest, DetectError, Detection, Threshold, finish, finite_input,
-    output_ports, outputs, stage_error, validate_common,
+    BandSettings, DetectError, Detection, band_params, finish, finite_input, output_ports, outputs,
+    stage_error,
 };
 use super::fpfh::{FPFH_BINS, FPFH_LEN, FpfhError, FpfhSearch, Histogram, fpfh_counts, mirrored};
 use crate::beta::threshold::quantile;
@@ -190,24 +190,13 @@ stage_params! {
     }
 }
 
+band_params!(FpfhDetector);
+
 impl FpfhDetector {
     /// The library settings these parameters describe (call after `validate`).
     pub fn settings(&self) -> FpfhSettings {
         FpfhSettings {
-            band: BandSettings {
-                radius: self.radius,
-                min_neighbors: (self.min_neighbors > 0).then_some(self.min_neighbors),
-                threshold: Threshold::from_params(
-                    self.threshold,
-                    self.threshold_quantile,
-                    self.robust_k,
-                    self.min_threshold,
-                ),
-                clusters: self.cluster_test.then_some(ClusterTest {
-                    angle: self.cluster_angle.to_radians(),
-                    min_fraction: self.min_cluster_fraction,
-                }),
-            },
+            band: self.band_settings(),
             max_nn: (self.max_nn > 0).then_some(self.max_nn),
             orient: match self.orient.as_str() {
                 "mst" => Orient::Mst,
@@ -230,15 +219,7 @@ impl Stage for FpfhDetector {
         output_ports("fpfh_distance", "0–1")
     }
     fn validate(&self) -> Result<(), String> {
-        validate_common(
-            self.radius,
-            self.threshold,
-            self.threshold_quantile,
-            self.robust_k,
-            self.min_threshold,
-            self.cluster_angle,
-            self.min_cluster_fraction,
-        )?;
+        self.validate_band()?;
         if self.max_nn == 1 {
             return Err("`max_nn` must be 0 (no limit) or at least 2, got 1".into());
         }

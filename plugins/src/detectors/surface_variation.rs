@@ -22,8 +22,8 @@ use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, Stage
 use seamflow_core::stage_params;
 
 use super::common::{
-    BandSettings, ClusterTest, DetectError, Detection, Threshold, finish, finite_input,
-    neighbour_counts, output_ports, outputs, stage_error, validate_common,
+    BandSettings, DetectError, Detection, band_params, finish, finite_input, neighbour_counts,
+    output_ports, outputs, stage_error,
 };
 use crate::normals::{Neighborhood, estimate, estimate_subset};
 
@@ -123,24 +123,13 @@ stage_params! {
     }
 }
 
+band_params!(SurfaceVariationDetector);
+
 impl SurfaceVariationDetector {
     /// The library settings these parameters describe (call after `validate`).
     pub fn settings(&self) -> SurfaceVariationSettings {
         SurfaceVariationSettings {
-            band: BandSettings {
-                radius: self.radius,
-                min_neighbors: (self.min_neighbors > 0).then_some(self.min_neighbors),
-                threshold: Threshold::from_params(
-                    self.threshold,
-                    self.threshold_quantile,
-                    self.robust_k,
-                    self.min_threshold,
-                ),
-                clusters: self.cluster_test.then_some(ClusterTest {
-                    angle: self.cluster_angle.to_radians(),
-                    min_fraction: self.min_cluster_fraction,
-                }),
-            },
+            band: self.band_settings(),
             reuse: self.reuse == "auto",
         }
     }
@@ -158,15 +147,7 @@ impl Stage for SurfaceVariationDetector {
         output_ports("surface_variation", "λ0/Σλ")
     }
     fn validate(&self) -> Result<(), String> {
-        validate_common(
-            self.radius,
-            self.threshold,
-            self.threshold_quantile,
-            self.robust_k,
-            self.min_threshold,
-            self.cluster_angle,
-            self.min_cluster_fraction,
-        )?;
+        self.validate_band()?;
         if !["auto", "never"].contains(&self.reuse.as_str()) {
             return Err(format!(
                 "`reuse` must be \"auto\" or \"never\", got \"{}\"",

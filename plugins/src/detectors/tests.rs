@@ -19,6 +19,7 @@ use super::entropy::{EntropySettings, binary_entropy, entropy};
 use super::fpfh::{FPFH_LEN, FpfhSearch, fpfh};
 use super::surface_variation::{SurfaceVariationSettings, surface_variation};
 use crate::eval::{CurveIndex, EvalOptions, EvalReport, evaluate};
+use crate::normals::synth::grid_cylinder_z as cylinder;
 use crate::synth::{SynthCase, SynthConfig, generate};
 
 fn run(
@@ -205,22 +206,6 @@ fn entropy_of_a_dihedral_edge_is_the_binary_entropy_of_the_split() {
         .filter(|&i| mid(i) && s_of[i] <= 1.0)
         .all(|i| d.candidates.binary_search(&(i as u32)).is_ok());
     assert!(close, "points within 1 mm of the edge are candidates");
-}
-
-/// Points on the cylinder of radius `rho` around z, `h` apart, with exact (radial) normals.
-fn cylinder(rho: f64, len: f64, h: f64) -> PointCloud {
-    let n_arc = (std::f64::consts::TAU * rho / h).round() as usize;
-    let n_z = (len / h).round() as usize;
-    let mut pts = Vec::new();
-    let mut nrm = Vec::new();
-    for i in 0..n_arc {
-        let a = std::f64::consts::TAU * i as f64 / n_arc as f64;
-        for k in 0..=n_z {
-            pts.push(Point3::new(rho * a.cos(), rho * a.sin(), k as f64 * h).cast::<f32>());
-            nrm.push(Vector3::new(a.cos(), a.sin(), 0.0).cast::<f32>());
-        }
-    }
-    PointCloud::from_points(pts).with_normals(nrm).unwrap()
 }
 
 #[test]

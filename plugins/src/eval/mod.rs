@@ -153,29 +153,8 @@ pub struct EvalReport {
     pub seam_closed: bool,
 }
 
-/// SplitMix64 (Steele, Lea & Flood 2014): a tiny, well-mixed, seedable generator, so the
-/// sample points are the same for a seed on every platform.
-#[derive(Debug, Clone)]
-pub struct SplitMix64(u64);
-
-impl SplitMix64 {
-    pub fn new(seed: u64) -> Self {
-        Self(seed)
-    }
-
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in `[0, 1)`.
-    pub fn next_f64(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
-    }
-}
+/// The sample points come from [`SplitMix64`], the same for a seed on every platform.
+pub use crate::rng::SplitMix64;
 
 /// Evaluate `seam` against `truth` by the paper's protocol plus the 3-D, coverage and
 /// Hausdorff figures (see the module doc).
@@ -193,9 +172,7 @@ pub fn evaluate(
 
     // the paper's protocol: random points on the extracted curve
     let mut rng = SplitMix64::new(opts.seed);
-    let positions: Vec<f64> = (0..opts.samples)
-        .map(|_| rng.next_f64() * s.length())
-        .collect();
+    let positions: Vec<f64> = (0..opts.samples).map(|_| rng.f64() * s.length()).collect();
     let errors: Vec<Vector3<f64>> = positions
         .par_iter()
         .map_init(Vec::new, |buf, &pos| {

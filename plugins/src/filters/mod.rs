@@ -187,25 +187,9 @@ pub(crate) fn typical_spacing(cloud: &PointCloud) -> Option<f64> {
     Some(d[mid])
 }
 
-/// SplitMix64 (Steele, Lea & Flood 2014): a tiny, fast, seeded generator. RANSAC draws its
-/// samples from one sequential stream, so results depend on the seed only, never on threads.
-#[derive(Debug, Clone)]
-pub struct SplitMix64(pub u64);
-
-impl SplitMix64 {
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in `0..n` (Lemire's multiply-shift; bias below 2^-32 for n < 2^32).
-    pub fn below(&mut self, n: usize) -> usize {
-        ((u128::from(self.next_u64()) * n as u128) >> 64) as usize
-    }
-}
+/// RANSAC draws its samples from one sequential stream, so results depend on the seed only,
+/// never on threads.
+pub use crate::rng::SplitMix64;
 
 #[cfg(test)]
 pub(crate) mod testutil {
@@ -217,15 +201,13 @@ pub(crate) mod testutil {
     use seamflow_core::stage::{Inputs, Outputs, StageContext, StageError};
     use seamflow_core::{PointCloud, Value};
 
-    /// A seeded test generator over [`SplitMix64`](super::SplitMix64).
+    /// A seeded test generator over [`SplitMix64`](super::SplitMix64) (the state word is the
+    /// seed).
     pub struct Rng(pub u64);
 
     impl Rng {
         pub fn next_u64(&mut self) -> u64 {
-            let mut g = super::SplitMix64(self.0);
-            let v = g.next_u64();
-            self.0 = g.0;
-            v
+            crate::rng::step(&mut self.0)
         }
         /// Uniform in [0, 1).
         pub fn uniform(&mut self) -> f64 {

@@ -1,26 +1,21 @@
 //! Synthetic surfaces with analytic normals, for tests (seeded, deterministic).
 
 use nalgebra::{Point3, Vector3};
+use seamflow_core::PointCloud;
 
-/// SplitMix64: a tiny seeded generator, enough for test noise.
-pub struct Rng(u64);
+use crate::rng::SplitMix64;
+
+/// Test noise over [`SplitMix64`].
+pub struct Rng(SplitMix64);
 
 impl Rng {
     pub fn new(seed: u64) -> Self {
-        Self(seed)
-    }
-
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        Self(SplitMix64::new(seed))
     }
 
     /// Uniform in [0, 1).
     pub fn uniform(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+        self.0.f64()
     }
 
     /// Standard normal (Box–Muller).
@@ -115,4 +110,21 @@ pub fn mean_angle_deg(est: &[Vector3<f32>], truth: &[Vector3<f64>]) -> f64 {
         })
         .sum();
     sum / est.len() as f64
+}
+
+/// Points on the cylinder of radius `rho` around z, `h` apart along z and along the arc, with
+/// exact (radial) normals and no noise: the detectors' closed-form curvature fixture.
+pub fn grid_cylinder_z(rho: f64, len: f64, h: f64) -> PointCloud {
+    let n_arc = (std::f64::consts::TAU * rho / h).round() as usize;
+    let n_z = (len / h).round() as usize;
+    let mut pts = Vec::new();
+    let mut nrm = Vec::new();
+    for i in 0..n_arc {
+        let a = std::f64::consts::TAU * i as f64 / n_arc as f64;
+        for k in 0..=n_z {
+            pts.push(Point3::new(rho * a.cos(), rho * a.sin(), k as f64 * h).cast::<f32>());
+            nrm.push(Vector3::new(a.cos(), a.sin(), 0.0).cast::<f32>());
+        }
+    }
+    PointCloud::from_points(pts).with_normals(nrm).unwrap()
 }

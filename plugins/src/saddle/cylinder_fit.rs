@@ -33,7 +33,7 @@ use seamflow_core::value::{Cylinder, Metrics, PipeModel, PortType, Value};
 use seamflow_core::{PointCloud, stage_params};
 
 use super::geometry::{axis_angle_deg, axis_distance, closest_params, perp_basis};
-use super::rng::SplitMix64;
+use crate::rng::SplitMix64;
 
 /// Axes closer than this are "parallel": two parallel pipes do not make a saddle joint.
 const MIN_AXIS_ANGLE_DEG: f64 = 5.0;
@@ -939,9 +939,9 @@ impl Stage for CylinderFit {
 mod tests {
     use seamflow_core::registry::Registry;
 
-    use super::super::rng::SplitMix64;
     use super::super::testutil::{Joint, axis_err_deg, scan};
     use super::*;
+    use crate::rng::SplitMix64;
 
     fn check(j: &Joint, sigma: f64, seed: u64) -> PipeFit {
         let s = scan(j, 1.5, sigma, 0.01, seed);

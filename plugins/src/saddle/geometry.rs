@@ -162,18 +162,11 @@ pub fn surface_angle_deg(pipes: &PipeModel, p: &Point3<f64>) -> Option<f64> {
 
 #[cfg(test)]
 mod tests {
-    use nalgebra::Unit;
 
     use super::*;
 
     fn cyl(point: Point3<f64>, axis: Vector3<f64>, radius: f64) -> Cylinder {
-        Cylinder {
-            point,
-            axis: Unit::new_normalize(axis),
-            radius,
-            rmse: 0.0,
-            inliers: 0,
-        }
+        Cylinder::exact(point, axis, radius)
     }
 
     #[test]

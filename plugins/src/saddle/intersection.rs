@@ -218,20 +218,13 @@ impl Stage for CylinderIntersection {
 
 #[cfg(test)]
 mod tests {
-    use nalgebra::Unit;
     use seamflow_core::registry::Registry;
     use seamflow_core::value::Cylinder;
 
     use super::*;
 
     fn cyl(point: Point3<f64>, axis: Vector3<f64>, radius: f64) -> Cylinder {
-        Cylinder {
-            point,
-            axis: Unit::new_normalize(axis),
-            radius,
-            rmse: 0.0,
-            inliers: 0,
-        }
+        Cylinder::exact(point, axis, radius)
     }
 
     fn tee(big_r: f64, r: f64) -> PipeModel {

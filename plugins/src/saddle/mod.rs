@@ -9,14 +9,13 @@
 //! - [`refine`]: `SeamRefine`, the hybrid: the model as prior, local surface offsets measured
 //!   on both sides of the seam as the refinement, with a consistency check along the loop.
 //!
-//! Shared pieces: [`geometry`] (f64 cylinder helpers, the two-surface Newton solve) and
-//! [`rng`] (a small deterministic PRNG, so that a `seed` reproduces a run on every platform).
+//! Shared pieces: [`geometry`] (f64 cylinder helpers, the two-surface Newton solve); random
+//! draws come from [`crate::rng`], so that a `seed` reproduces a run on every platform.
 
 pub mod cylinder_fit;
 pub mod geometry;
 pub mod intersection;
 pub mod refine;
-pub mod rng;
 
 #[cfg(test)]
 pub(crate) mod testutil;

@@ -2,13 +2,13 @@
 //! sampled uniformly, Gaussian noise along the surface normal, uniform outliers, a random rigid
 //! pose, PCA normals over 2 mm, and the exact seam (the main pipe may be elliptical).
 
-use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rayon::prelude::*;
 use seamflow_core::PointCloud;
 use seamflow_core::geom::{Covariance, Pca};
 use seamflow_core::value::{Cylinder, PipeModel};
 
-use super::rng::SplitMix64;
+use crate::rng::SplitMix64;
 
 /// Part geometry. Part frame: main axis = x through the origin; the main cross-section is an
 /// ellipse with semi-axes R(1 + ovality) along y and R(1 − ovality) along z; the branch axis
@@ -224,12 +224,8 @@ pub fn scan(j: &Joint, density: f64, sigma: f64, outliers: f64, seed: u64) -> Sc
         .filter_map(|k| j.seam_point(k as f64 / 4096.0 * std::f64::consts::TAU))
         .map(|p| pose * p)
         .collect();
-    let cyl = |point: Point3<f64>, axis: Vector3<f64>, radius: f64| Cylinder {
-        point: pose * point,
-        axis: Unit::new_normalize(pose.rotation * axis),
-        radius,
-        rmse: 0.0,
-        inliers: 0,
+    let cyl = |point: Point3<f64>, axis: Vector3<f64>, radius: f64| {
+        Cylinder::exact(pose * point, pose.rotation * axis, radius)
     };
     let exact = PipeModel {
         main: cyl(Point3::origin(), Vector3::x(), j.big_r),

@@ -8,27 +8,7 @@
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
-/// SplitMix64: a 64-bit counter passed through a strong mixing function.
-#[derive(Debug, Clone)]
-pub struct SplitMix64(u64);
-
-impl SplitMix64 {
-    pub fn new(seed: u64) -> Self {
-        Self(seed)
-    }
-
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        mix64(self.0)
-    }
-}
-
-/// The SplitMix64 finaliser: a bijective avalanche mix of one word.
-pub fn mix64(mut z: u64) -> u64 {
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
+pub use crate::rng::{SplitMix64, mix64};
 
 /// Hash a seed and two counters into one well-mixed word.
 pub fn hash3(seed: u64, a: u64, b: u64) -> u64 {

@@ -1,9 +1,11 @@
-//! A tiny deterministic PRNG (SplitMix64, Steele, Lea & Flood 2014): the same `seed` gives
-//! the same RANSAC samples on every platform and every build, with no dependency.
+//! The one small deterministic PRNG every stage and test draws from (SplitMix64, Steele, Lea &
+//! Flood 2014): the same `seed` gives the same RANSAC samples, evaluation points and test
+//! noise on every platform and every build, with no dependency whose stream could change.
+//! `synth` builds its xoshiro256++ streams on top of it.
 
 /// SplitMix64: 64-bit state, passes BigCrush, one multiply-xorshift chain per output.
 #[derive(Debug, Clone)]
-pub struct SplitMix64(u64);
+pub struct SplitMix64(pub u64);
 
 impl SplitMix64 {
     pub fn new(seed: u64) -> Self {
@@ -11,11 +13,7 @@ impl SplitMix64 {
     }
 
     pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        step(&mut self.0)
     }
 
     /// Uniform in [0, 1) with 53 random bits.
@@ -23,7 +21,8 @@ impl SplitMix64 {
         (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
     }
 
-    /// Uniform integer in [0, n) (Lemire's multiply-shift; n > 0).
+    /// Uniform integer in [0, n) (Lemire's multiply-shift; n > 0; bias below 2⁻³² for
+    /// n < 2³²).
     pub fn below(&mut self, n: usize) -> usize {
         ((self.next_u64() as u128 * n as u128) >> 64) as usize
     }
@@ -55,6 +54,19 @@ impl SplitMix64 {
         }
         out
     }
+}
+
+/// One SplitMix64 step on a bare state word (for test generators that keep their own state).
+pub fn step(state: &mut u64) -> u64 {
+    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    mix64(*state)
+}
+
+/// The SplitMix64 finaliser: a bijective avalanche mix of one word.
+pub fn mix64(mut z: u64) -> u64 {
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
 }
 
 #[cfg(test)]
