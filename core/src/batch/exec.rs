@@ -18,7 +18,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use super::merge::MergedPlan;
-use crate::run::{NodeReport, RunOptions, RunReport};
+use crate::run::{NodeReport, RunOptions, RunReport, missing_output, panic_message};
 use crate::stage::{Inputs, Outputs, StageContext};
 use crate::value::Value;
 
@@ -135,7 +135,7 @@ pub fn execute_merged(m: &MergedPlan, opts: &ExecOptions) -> MergedRun {
                 Ok(Err(e)) => Err(e.to_string()),
                 Err(panic) => Err(format!(
                     "panicked: {} (this is a bug in the stage; please report it)",
-                    panic_message(&panic)
+                    panic_message(&*panic)
                 )),
             };
             tracing::info!(
@@ -348,28 +348,11 @@ fn commit_files(
 }
 
 fn check_outputs(node: &crate::graph::plan::PlanNode, out: Outputs) -> Result<Outputs, String> {
-    for spec in &node.outputs {
-        match out.get(&spec.name) {
-            Some(v) if v.port_type() == spec.ty => {}
-            _ if spec.optional => {}
-            _ => {
-                return Err(format!(
-                    "did not produce its output `{}` (a bug in the stage)",
-                    spec.name
-                ));
-            }
-        }
-    }
-    Ok(out)
-}
-
-fn panic_message(p: &Box<dyn std::any::Any + Send>) -> String {
-    if let Some(s) = p.downcast_ref::<&str>() {
-        s.to_string()
-    } else if let Some(s) = p.downcast_ref::<String>() {
-        s.clone()
-    } else {
-        "unknown panic".into()
+    match missing_output(node, &out) {
+        Some(port) => Err(format!(
+            "did not produce its output `{port}` (a bug in the stage)"
+        )),
+        None => Ok(out),
     }
 }
 

@@ -276,12 +276,7 @@ unsafe fn report(err: *const SfError, msg: &str) {
 }
 
 fn panic_message(p: &(dyn Any + Send)) -> String {
-    let msg = p
-        .downcast_ref::<&str>()
-        .map(|s| s.to_string())
-        .or_else(|| p.downcast_ref::<String>().cloned())
-        .unwrap_or_else(|| "(a non-string panic payload)".into());
-    format!("the plugin panicked: {msg}")
+    format!("the plugin panicked: {}", crate::run::panic_message(p))
 }
 
 /// Run `f` without letting a panic escape: a panic becomes an error message.

@@ -211,7 +211,7 @@ impl<'a> Env<'a> {
             Err(panic) => Err(RunError::Panic {
                 node: node.id.clone(),
                 stage: stage_name.clone(),
-                msg: panic_message(&panic),
+                msg: panic_message(&*panic),
             }),
         };
         let report = NodeReport::new(node, &stage_name, wall, outcome.as_ref().ok(), ctx.log());
@@ -287,31 +287,35 @@ impl<'a> Env<'a> {
 
     fn check_outputs(&self, i: usize, out: Outputs) -> Result<Outputs, RunError> {
         let node = &self.plan.nodes[i];
-        for spec in &node.outputs {
-            match out.get(&spec.name) {
-                Some(v) if v.port_type() == spec.ty => {}
-                _ if spec.optional => {}
-                _ => {
-                    return Err(RunError::MissingOutput {
-                        node: node.id.clone(),
-                        stage: node.stage.stage_name().to_string(),
-                        port: spec.name.clone(),
-                    });
-                }
-            }
+        match missing_output(node, &out) {
+            Some(port) => Err(RunError::MissingOutput {
+                node: node.id.clone(),
+                stage: node.stage.stage_name().to_string(),
+                port: port.to_string(),
+            }),
+            None => Ok(out),
         }
-        Ok(out)
     }
 }
 
-fn panic_message(p: &Box<dyn std::any::Any + Send>) -> String {
-    if let Some(s) = p.downcast_ref::<&str>() {
-        s.to_string()
-    } else if let Some(s) = p.downcast_ref::<String>() {
-        s.clone()
-    } else {
-        "unknown panic".into()
-    }
+/// The first non-optional output `node` declares that `out` lacks or holds with another
+/// type: a bug in the stage, never the user's.
+pub(crate) fn missing_output<'a>(
+    node: &'a crate::graph::plan::PlanNode,
+    out: &Outputs,
+) -> Option<&'a str> {
+    node.outputs
+        .iter()
+        .find(|spec| !spec.optional && out.get(&spec.name).is_none_or(|v| v.port_type() != spec.ty))
+        .map(|spec| spec.name.as_str())
+}
+
+/// The text of a caught panic (`panic!` payloads are `&str` or `String`).
+pub(crate) fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
+    p.downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| p.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "a panic without a message".into())
 }
 
 #[cfg(test)]

@@ -24,7 +24,8 @@ pub mod voxel;
 use std::sync::Arc;
 
 use seamflow_core::PointCloud;
-use seamflow_core::stage::{Inputs, StageContext, StageError};
+use seamflow_core::Value;
+use seamflow_core::stage::{Inputs, Outputs, PortSpec, StageContext, StageError};
 
 /// Why a filter could not produce its output.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -95,6 +96,32 @@ pub(crate) fn report_non_finite(
         });
     }
     Ok(())
+}
+
+/// The two output ports of an outlier filter.
+pub(crate) fn outlier_ports() -> Vec<PortSpec> {
+    vec![
+        PortSpec::cloud("cloud", "inliers, in input order"),
+        PortSpec::cloud("outliers", "removed points, in input order (may be empty)"),
+    ]
+}
+
+/// An outlier filter's outputs (see [`outlier_ports`]), counted into `ctx`; when nothing was
+/// removed the input cloud is passed on without a copy of its index.
+pub(crate) fn outlier_outputs(
+    cloud: &Arc<PointCloud>,
+    inliers: &[u32],
+    outliers: &[u32],
+    ctx: &mut StageContext,
+) -> Outputs {
+    ctx.count("inliers", inliers.len() as u64);
+    ctx.count("outliers", outliers.len() as u64);
+    let kept = if outliers.is_empty() {
+        cloud.as_ref().clone()
+    } else {
+        cloud.select(inliers)
+    };
+    Outputs::cloud(kept).with("outliers", Value::Cloud(Arc::new(cloud.select(outliers))))
 }
 
 /// Check that a parameter is a finite number > 0.

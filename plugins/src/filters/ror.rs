@@ -14,13 +14,14 @@
 //! the cloud) and by the radius (an isolated point costs almost nothing; an unbounded k-NN
 //! search for it would grow until it reached the rest of the cloud).
 
-use std::sync::Arc;
-
 use rayon::prelude::*;
 use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
-use seamflow_core::{PointCloud, Value, stage_params};
+use seamflow_core::{PointCloud, stage_params};
 
-use super::{FilterError, finite_input, positive, scatter, spatial_order, typical_spacing};
+use super::{
+    FilterError, finite_input, outlier_outputs, outlier_ports, positive, scatter, spatial_order,
+    typical_spacing,
+};
 
 stage_params! {
     /// Radius outlier removal as PCL's `RadiusOutlierRemoval` and Open3D's
@@ -40,10 +41,7 @@ impl Stage for RadiusOutlierRemoval {
         vec![PortSpec::cloud("cloud", "cloud to clean")]
     }
     fn outputs(&self) -> Vec<PortSpec> {
-        vec![
-            PortSpec::cloud("cloud", "inliers, in input order"),
-            PortSpec::cloud("outliers", "removed points, in input order (may be empty)"),
-        ]
+        outlier_ports()
     }
     fn validate(&self) -> Result<(), String> {
         check_params(self.radius, self.min_neighbors).map_err(|e| e.to_string())
@@ -51,14 +49,7 @@ impl Stage for RadiusOutlierRemoval {
     fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
         let cloud = finite_input(inputs, "cloud", ctx)?;
         let (inl, outl) = radius_outliers(&cloud, self.radius, self.min_neighbors)?;
-        ctx.count("inliers", inl.len() as u64);
-        ctx.count("outliers", outl.len() as u64);
-        let inliers = if outl.is_empty() {
-            cloud.as_ref().clone()
-        } else {
-            cloud.select(&inl)
-        };
-        Ok(Outputs::cloud(inliers).with("outliers", Value::Cloud(Arc::new(cloud.select(&outl)))))
+        Ok(outlier_outputs(&cloud, &inl, &outl, ctx))
     }
 }
 

@@ -16,14 +16,12 @@
 //! the sample standard deviation. So Open3D's `nb_neighbors = 21` equals our `mean_k = 20`,
 //! up to exact ties and fully duplicated points (tested below).
 
-use std::sync::Arc;
-
 use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
-use seamflow_core::{PointCloud, Value, stage_params};
+use seamflow_core::{PointCloud, stage_params};
 
 use seamflow_core::knn::KnnGrid;
 
-use super::{FilterError, finite_input};
+use super::{FilterError, finite_input, outlier_outputs, outlier_ports};
 
 stage_params! {
     /// Statistical outlier removal as PCL's `StatisticalOutlierRemoval`: mean distance to the
@@ -44,10 +42,7 @@ impl Stage for StatisticalOutlierRemoval {
         vec![PortSpec::cloud("cloud", "cloud to clean")]
     }
     fn outputs(&self) -> Vec<PortSpec> {
-        vec![
-            PortSpec::cloud("cloud", "inliers, in input order"),
-            PortSpec::cloud("outliers", "removed points, in input order (may be empty)"),
-        ]
+        outlier_ports()
     }
     fn validate(&self) -> Result<(), String> {
         check_params(self.mean_k, self.std_ratio).map_err(|e| e.to_string())
@@ -55,20 +50,10 @@ impl Stage for StatisticalOutlierRemoval {
     fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
         let cloud = finite_input(inputs, "cloud", ctx)?;
         let r = statistical_outliers(&cloud, self.mean_k, self.std_ratio)?;
-        ctx.count("inliers", r.inliers.len() as u64);
-        ctx.count("outliers", r.outliers.len() as u64);
         ctx.metric("mean_knn_distance", r.mean, "mm");
         ctx.metric("std_knn_distance", r.std, "mm");
         ctx.metric("distance_threshold", r.threshold, "mm");
-        let inliers = if r.outliers.is_empty() {
-            cloud.as_ref().clone()
-        } else {
-            cloud.select(&r.inliers)
-        };
-        Ok(Outputs::cloud(inliers).with(
-            "outliers",
-            Value::Cloud(Arc::new(cloud.select(&r.outliers))),
-        ))
+        Ok(outlier_outputs(&cloud, &r.inliers, &r.outliers, ctx))
     }
 }
 
