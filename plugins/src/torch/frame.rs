@@ -151,6 +151,9 @@ pub struct PoseStats {
     pub max_jump_deg: f64,
     /// The pair `(i, i + 1 mod n)` of that jump.
     pub max_jump_at: usize,
+    /// Largest jump in excess of the local turn rate (deg; [`max_excess_jump`]) and its pair.
+    pub max_excess_jump_deg: f64,
+    pub max_excess_jump_at: usize,
     /// det of every rotation matrix as built (before conversion to a quaternion).
     pub min_det: f64,
     pub max_det: f64,
@@ -270,6 +273,7 @@ pub fn torch_poses(path: &Polyline, opts: &PoseOptions) -> Result<PoseResult, To
         poses.push(Isometry3::from_parts(Translation3::from(origin.coords), q));
     }
     let (max_jump, max_jump_at) = max_jump(&poses, closed);
+    let (max_excess, max_excess_at) = max_excess_jump(&poses, closed);
     Ok(PoseResult {
         trajectory: Trajectory { poses, closed },
         order,
@@ -277,6 +281,8 @@ pub fn torch_poses(path: &Polyline, opts: &PoseOptions) -> Result<PoseResult, To
             poses: n,
             max_jump_deg: max_jump.to_degrees(),
             max_jump_at,
+            max_excess_jump_deg: max_excess.to_degrees(),
+            max_excess_jump_at: max_excess_at,
             min_det,
             max_det,
             max_conversion_error: conv,
@@ -311,6 +317,57 @@ pub fn max_jump(poses: &[Isometry3<f64>], closed: bool) -> (f64, usize) {
             )
         })
         .fold((0.0, 0), |best, c| if c.0 > best.0 { c } else { best })
+}
+
+/// Neighbouring pairs on each side that set the local turn rate in [`max_excess_jump`].
+pub const EXCESS_WINDOW: usize = 4;
+
+/// The largest rotation between neighbouring poses in excess of the local turn rate: each
+/// pair's rotation minus the median of the [`EXCESS_WINDOW`] pairs on either side (rad), and
+/// the index of its first pose. A frame that turns steadily is geometry (on a branch of
+/// radius r it turns by about 57.3°/r per mm: 5° per 1 mm pose at r = 11 mm); a pose that
+/// turns more than its neighbours is a glitch of the path or the bisector. With fewer than
+/// three pairs the excess is the rotation itself.
+pub fn max_excess_jump(poses: &[Isometry3<f64>], closed: bool) -> (f64, usize) {
+    let n = poses.len();
+    let pairs = if closed && n > 2 {
+        n
+    } else {
+        n.saturating_sub(1)
+    };
+    let jump: Vec<f64> = (0..pairs)
+        .map(|i| rotation_angle(&poses[i].rotation, &poses[(i + 1) % n].rotation))
+        .collect();
+    let mut around = Vec::with_capacity(2 * EXCESS_WINDOW);
+    let mut best = (0.0, 0);
+    for (i, &j) in jump.iter().enumerate() {
+        around.clear();
+        for d in 1..=EXCESS_WINDOW.min(pairs / 2) {
+            for k in [i as isize - d as isize, (i + d) as isize] {
+                if closed && n > 2 {
+                    around.push(jump[k.rem_euclid(pairs as isize) as usize]);
+                } else if (0..pairs as isize).contains(&k) {
+                    around.push(jump[k as usize]);
+                }
+            }
+        }
+        let local = if around.is_empty() {
+            0.0
+        } else {
+            around.sort_by(f64::total_cmp);
+            let m = around.len() / 2;
+            if around.len() % 2 == 0 {
+                0.5 * (around[m - 1] + around[m])
+            } else {
+                around[m]
+            }
+        };
+        let excess = (j - local).max(0.0);
+        if excess > best.0 {
+            best = (excess, i);
+        }
+    }
+    best
 }
 
 /// `q` or `−q` (the same rotation), whichever is nearer `prev` (or has `w ≥ 0`).

@@ -29,7 +29,9 @@ stage_params! {
         /// Where n1 and n2 are further apart than this, the bisector is interpolated from the
         /// neighbouring poses.
         max_normal_angle: f64 = 160.0, unit "deg",
-        /// Warn when neighbouring poses differ by more than this rotation.
+        /// Warn when neighbouring poses differ by more than this rotation beyond the local
+        /// turn rate (the median of the 4 pairs on either side): a steady turn is the
+        /// geometry's (57.3°/r per mm on a branch of radius r), a sudden one a glitch.
         warn_jump: f64 = 5.0, unit "deg",
         /// Travel direction from the chord between the path points ±window/2 away by arc
         /// length, instead of the 1-point central difference: exact on a circle, and it damps
@@ -106,6 +108,8 @@ impl Stage for TorchPoses {
         m.insert("poses", s.poses as f64, "");
         m.insert("max_jump_deg", s.max_jump_deg, "deg");
         m.insert("max_jump_at", s.max_jump_at as f64, "");
+        m.insert("max_excess_jump_deg", s.max_excess_jump_deg, "deg");
+        m.insert("max_excess_jump_at", s.max_excess_jump_at as f64, "");
         m.insert("min_det", s.min_det, "");
         m.insert("max_det", s.max_det, "");
         m.insert(
@@ -122,12 +126,13 @@ impl Stage for TorchPoses {
         for (name, v) in &m.values {
             ctx.metric(name, v.value, &v.unit);
         }
-        if s.max_jump_deg > self.warn_jump {
+        if s.max_excess_jump_deg > self.warn_jump {
             ctx.warn(format!(
-                "the torch turns by {:.2}° between poses {} and {} (more than warn_jump = {}°)",
-                s.max_jump_deg,
-                s.max_jump_at,
-                (s.max_jump_at + 1) % s.poses,
+                "the torch turns {:.2}° more between poses {} and {} than between their \
+                 neighbours (more than warn_jump = {}°)",
+                s.max_excess_jump_deg,
+                s.max_excess_jump_at,
+                (s.max_excess_jump_at + 1) % s.poses,
                 self.warn_jump
             ));
         }

@@ -750,3 +750,37 @@ fn tangent_window_keeps_exact_poses_and_damps_a_wobble() {
         assert!(a < 3.0, "pose {i}: {a}°");
     }
 }
+
+#[test]
+fn a_steady_turn_is_no_excess_jump_and_a_glitch_is() {
+    use super::frame::{max_excess_jump, max_jump};
+    use nalgebra::UnitQuaternion;
+    // 60 poses turning 6° each about z (a closed loop): every pair turns 6°, none more than
+    // its neighbours
+    let ring: Vec<Isometry3<f64>> = (0..60)
+        .map(|i| {
+            let q =
+                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), (6.0 * i as f64).to_radians());
+            Isometry3::from_parts(Vector3::zeros().into(), q)
+        })
+        .collect();
+    let (raw, _) = max_jump(&ring, true);
+    let (excess, _) = max_excess_jump(&ring, true);
+    assert!((raw.to_degrees() - 6.0).abs() < 1e-9);
+    assert!(excess.to_degrees() < 1e-9, "{}", excess.to_degrees());
+    // one pose tilted 10° about x: the pairs on either side of it turn ~11.7° against 6°
+    let mut glitch = ring.clone();
+    glitch[20].rotation *= UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 10f64.to_radians());
+    let (excess, at) = max_excess_jump(&glitch, true);
+    assert!(
+        (5.0..7.0).contains(&excess.to_degrees()),
+        "{}",
+        excess.to_degrees()
+    );
+    assert!(at == 19 || at == 20, "{at}");
+    // open, the first and last pairs have neighbours on one side only; two poses: the jump
+    let (open, _) = max_excess_jump(&ring[..30], false);
+    assert!(open.to_degrees() < 1e-9);
+    let (two, _) = max_excess_jump(&glitch[19..21], false);
+    assert!((two - rotation_angle(&glitch[19].rotation, &glitch[20].rotation)).abs() < 1e-12);
+}
