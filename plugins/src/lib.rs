@@ -15,6 +15,7 @@
 //! - [`mls`]: `MlsSmooth`, moving-least-squares smoothing (PCL `MovingLeastSquares`).
 //! - [`normals`]: `PcaNormals`, covariance normals, surface variation and orientation.
 //! - [`rng`]: the one seeded generator (SplitMix64) behind every random draw.
+//! - [`stats`]: shared order statistics (medians).
 //! - [`saddle`]: the saddle joint as a model: `CylinderFit`, `CylinderIntersection`, `SeamRefine`.
 //! - [`stitch`]: `Transform` (robot pose × hand-eye) and `Icp` (point-to-plane / point-to-point).
 //! - [`synth`]: synthetic scans with analytic ground truth (`seamflow synth`, `SynthScan`).
@@ -34,6 +35,7 @@ pub mod mls;
 pub mod normals;
 pub mod rng;
 pub mod saddle;
+pub mod stats;
 pub mod stitch;
 pub mod synth;
 pub mod torch;

@@ -128,13 +128,7 @@ pub fn bridge_gaps(
 
 /// Median of a non-empty slice (mean of the middle two for an even length).
 fn median_of(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let m = v.len() / 2;
-    if v.len() % 2 == 1 {
-        v[m]
-    } else {
-        0.5 * (v[m - 1] + v[m])
-    }
+    crate::stats::median_mean(v).unwrap_or(f64::NAN)
 }
 
 #[cfg(test)]

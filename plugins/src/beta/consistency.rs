@@ -68,10 +68,8 @@ pub fn leave_one_out(phis: &[f64], points: &[Point3<f64>], s: &LooSettings) -> L
             .filter_map(|pos| judge(pos, &order, phis, points, &plain))
             .filter(|d| d.is_finite())
             .collect();
-        if !first.is_empty() {
-            let mid = first.len() / 2;
-            let (_, m, _) = first.select_nth_unstable_by(mid, f64::total_cmp);
-            s.tolerance = s.tolerance.max(s.median_factor * *m);
+        if let Some(m) = crate::stats::median(&mut first) {
+            s.tolerance = s.tolerance.max(s.median_factor * m);
         }
     }
     let s = &s;

@@ -57,6 +57,7 @@ use super::consistency::{LooSettings, leave_one_out};
 use super::frame::AxisFrame;
 use super::lines::{Line2, RansacLine, SectorPoint, closest_midpoint, ransac_line};
 use crate::filters::SplitMix64;
+use crate::stats::median;
 
 /// Everything [`slice_keypoints`] needs; lengths in mm, angles in radians.
 #[derive(Debug, Clone, PartialEq)]
@@ -766,15 +767,6 @@ pub fn median_spacing(cloud: &PointCloud) -> f64 {
         })
         .collect();
     median(&mut d).unwrap_or(0.0)
-}
-
-fn median(v: &mut [f64]) -> Option<f64> {
-    if v.is_empty() {
-        return None;
-    }
-    let mid = v.len() / 2;
-    let (_, m, _) = v.select_nth_unstable_by(mid, f64::total_cmp);
-    Some(*m)
 }
 
 fn sector_seed(seed: u64, k: usize) -> u64 {

@@ -206,12 +206,7 @@ pub(crate) fn typical_spacing(cloud: &PointCloud) -> Option<f64> {
             buf.get(1).map(|&(_, d2)| f64::from(d2).sqrt())
         })
         .collect();
-    if d.is_empty() {
-        return None;
-    }
-    let mid = d.len() / 2;
-    d.select_nth_unstable_by(mid, f64::total_cmp);
-    Some(d[mid])
+    crate::stats::median(&mut d)
 }
 
 /// RANSAC draws its samples from one sequential stream, so results depend on the seed only,

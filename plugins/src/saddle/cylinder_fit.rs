@@ -447,9 +447,8 @@ fn refine(
             return None;
         }
         // new robust scale and gate for the next iteration
-        let mid = abs.len() / 2;
-        let (_, med, _) = abs.select_nth_unstable_by(mid, f64::total_cmp);
-        sigma = (1.4826 * *med).max(min_sigma);
+        let med = crate::stats::median(&mut abs).unwrap_or(0.0);
+        sigma = (1.4826 * med).max(min_sigma);
         let new_gate = (4.0 * sigma).clamp(0.05, 2.0 * opts.eps);
         // Levenberg damping, tiny: the problem is well-posed once a few hundred points agree
         let mut h = acc.h;

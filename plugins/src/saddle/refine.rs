@@ -161,10 +161,9 @@ impl SideData {
     }
 }
 
+/// The upper median; the callers never pass an empty slice (NaN if one did).
 fn median(v: &mut [f64]) -> f64 {
-    let mid = v.len() / 2;
-    let (_, m, _) = v.select_nth_unstable_by(mid, f64::total_cmp);
-    *m
+    crate::stats::median(v).unwrap_or(f64::NAN)
 }
 
 /// Robust plane fit d ≈ a + gx·x + gy·y (Tukey IRLS from the median, scale from the MAD).
