@@ -19,7 +19,7 @@ use seamflow_core::value::{Metrics, Polyline, Trajectory};
 use serde::Serialize;
 
 use super::TorchError;
-use super::frame::{max_jump, rotation_angle};
+use super::frame::{max_jump, pair_count, rotation_angle};
 
 /// How a trajectory compares with the truth.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -204,11 +204,7 @@ pub fn check_trajectory(traj: &Trajectory, truth: &Polyline) -> Result<PoseRepor
         .zip(&truth_frames)
         .map(|(p, t)| t.inverse() * unit(&p.rotation))
         .collect();
-    let pairs = if traj.closed && n > 2 {
-        n
-    } else {
-        n.saturating_sub(1)
-    };
+    let pairs = pair_count(n, traj.closed);
     let (mut true_jump, mut excess, mut excess_at, mut change) =
         (0.0f64, f64::NEG_INFINITY, 0usize, 0.0f64);
     for i in 0..pairs {

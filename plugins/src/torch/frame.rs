@@ -37,6 +37,7 @@ use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaterni
 use seamflow_core::value::{Polyline, Trajectory};
 
 use super::TorchError;
+use crate::stats::median_mean;
 
 /// Travel direction of the poses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -272,8 +273,9 @@ pub fn torch_poses(path: &Polyline, opts: &PoseOptions) -> Result<PoseResult, To
         let origin = pts[i] - m.column(2) * opts.standoff_mm;
         poses.push(Isometry3::from_parts(Translation3::from(origin.coords), q));
     }
-    let (max_jump, max_jump_at) = max_jump(&poses, closed);
-    let (max_excess, max_excess_at) = max_excess_jump(&poses, closed);
+    let jumps = pair_jumps(&poses, closed);
+    let (max_excess, max_excess_at) = max_excess_jump(&jumps, closed);
+    let (max_jump, max_jump_at) = largest(jumps);
     Ok(PoseResult {
         trajectory: Trajectory { poses, closed },
         order,
@@ -301,73 +303,63 @@ pub fn rotation_angle(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>) -> f64 {
     2.0 * rel.imag().norm().atan2(rel.w.abs())
 }
 
-/// The largest rotation between neighbouring poses (rad) and the index of its first pose.
-pub fn max_jump(poses: &[Isometry3<f64>], closed: bool) -> (f64, usize) {
-    let n = poses.len();
-    let pairs = if closed && n > 2 {
+/// The neighbouring pairs `(i, i + 1 mod n)` of `n` poses: the closing pair counts on a loop
+/// of more than two.
+pub fn pair_count(n: usize, closed: bool) -> usize {
+    if closed && n > 2 {
         n
     } else {
         n.saturating_sub(1)
-    };
-    (0..pairs)
-        .map(|i| {
-            (
-                rotation_angle(&poses[i].rotation, &poses[(i + 1) % n].rotation),
-                i,
-            )
-        })
-        .fold((0.0, 0), |best, c| if c.0 > best.0 { c } else { best })
+    }
+}
+
+/// The rotation of each neighbouring pair (rad), in pair order.
+pub fn pair_jumps(poses: &[Isometry3<f64>], closed: bool) -> Vec<f64> {
+    let n = poses.len();
+    (0..pair_count(n, closed))
+        .map(|i| rotation_angle(&poses[i].rotation, &poses[(i + 1) % n].rotation))
+        .collect()
+}
+
+/// The largest of `jumps` and its index (the first pose of the pair); (0, 0) when empty.
+fn largest(jumps: impl IntoIterator<Item = f64>) -> (f64, usize) {
+    jumps.into_iter().enumerate().fold(
+        (0.0, 0),
+        |best, (i, j)| if j > best.0 { (j, i) } else { best },
+    )
+}
+
+/// The largest rotation between neighbouring poses (rad) and the index of its first pose.
+pub fn max_jump(poses: &[Isometry3<f64>], closed: bool) -> (f64, usize) {
+    largest(pair_jumps(poses, closed))
 }
 
 /// Neighbouring pairs on each side that set the local turn rate in [`max_excess_jump`].
 pub const EXCESS_WINDOW: usize = 4;
 
-/// The largest rotation between neighbouring poses in excess of the local turn rate: each
-/// pair's rotation minus the median of the [`EXCESS_WINDOW`] pairs on either side (rad), and
-/// the index of its first pose. A frame that turns steadily is geometry (on a branch of
-/// radius r it turns by about 57.3°/r per mm: 5° per 1 mm pose at r = 11 mm); a pose that
-/// turns more than its neighbours is a glitch of the path or the bisector. With fewer than
-/// three pairs the excess is the rotation itself.
-pub fn max_excess_jump(poses: &[Isometry3<f64>], closed: bool) -> (f64, usize) {
-    let n = poses.len();
-    let pairs = if closed && n > 2 {
-        n
-    } else {
-        n.saturating_sub(1)
-    };
-    let jump: Vec<f64> = (0..pairs)
-        .map(|i| rotation_angle(&poses[i].rotation, &poses[(i + 1) % n].rotation))
-        .collect();
+/// The largest of the pair rotations `jumps` ([`pair_jumps`]; a loop's when `closed`) in
+/// excess of the local turn rate: each minus the median of the [`EXCESS_WINDOW`] pairs on
+/// either side (rad), and the index of its first pose. A frame that turns steadily is geometry
+/// (on a branch of radius r it turns by about 57.3°/r per mm: 5° per 1 mm pose at r = 11 mm);
+/// a pose that turns more than its neighbours is a glitch of the path or the bisector. With
+/// fewer than three pairs the excess is the rotation itself.
+pub fn max_excess_jump(jumps: &[f64], closed: bool) -> (f64, usize) {
+    let pairs = jumps.len();
+    let wrap = closed && pairs > 2;
     let mut around = Vec::with_capacity(2 * EXCESS_WINDOW);
-    let mut best = (0.0, 0);
-    for (i, &j) in jump.iter().enumerate() {
+    largest(jumps.iter().enumerate().map(|(i, &j)| {
         around.clear();
         for d in 1..=EXCESS_WINDOW.min(pairs / 2) {
             for k in [i as isize - d as isize, (i + d) as isize] {
-                if closed && n > 2 {
-                    around.push(jump[k.rem_euclid(pairs as isize) as usize]);
+                if wrap {
+                    around.push(jumps[k.rem_euclid(pairs as isize) as usize]);
                 } else if (0..pairs as isize).contains(&k) {
-                    around.push(jump[k as usize]);
+                    around.push(jumps[k as usize]);
                 }
             }
         }
-        let local = if around.is_empty() {
-            0.0
-        } else {
-            around.sort_by(f64::total_cmp);
-            let m = around.len() / 2;
-            if around.len() % 2 == 0 {
-                0.5 * (around[m - 1] + around[m])
-            } else {
-                around[m]
-            }
-        };
-        let excess = (j - local).max(0.0);
-        if excess > best.0 {
-            best = (excess, i);
-        }
-    }
-    best
+        (j - median_mean(&mut around).unwrap_or(0.0)).max(0.0)
+    }))
 }
 
 /// `q` or `−q` (the same rotation), whichever is nearer `prev` (or has `w ≥ 0`).

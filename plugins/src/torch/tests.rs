@@ -753,7 +753,7 @@ fn tangent_window_keeps_exact_poses_and_damps_a_wobble() {
 
 #[test]
 fn a_steady_turn_is_no_excess_jump_and_a_glitch_is() {
-    use super::frame::{max_excess_jump, max_jump};
+    use super::frame::{max_excess_jump, max_jump, pair_jumps};
     use nalgebra::UnitQuaternion;
     // 60 poses turning 6° each about z (a closed loop): every pair turns 6°, none more than
     // its neighbours
@@ -765,13 +765,13 @@ fn a_steady_turn_is_no_excess_jump_and_a_glitch_is() {
         })
         .collect();
     let (raw, _) = max_jump(&ring, true);
-    let (excess, _) = max_excess_jump(&ring, true);
+    let (excess, _) = max_excess_jump(&pair_jumps(&ring, true), true);
     assert!((raw.to_degrees() - 6.0).abs() < 1e-9);
     assert!(excess.to_degrees() < 1e-9, "{}", excess.to_degrees());
     // one pose tilted 10° about x: the pairs on either side of it turn ~11.7° against 6°
     let mut glitch = ring.clone();
     glitch[20].rotation *= UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 10f64.to_radians());
-    let (excess, at) = max_excess_jump(&glitch, true);
+    let (excess, at) = max_excess_jump(&pair_jumps(&glitch, true), true);
     assert!(
         (5.0..7.0).contains(&excess.to_degrees()),
         "{}",
@@ -779,8 +779,8 @@ fn a_steady_turn_is_no_excess_jump_and_a_glitch_is() {
     );
     assert!(at == 19 || at == 20, "{at}");
     // open, the first and last pairs have neighbours on one side only; two poses: the jump
-    let (open, _) = max_excess_jump(&ring[..30], false);
+    let (open, _) = max_excess_jump(&pair_jumps(&ring[..30], false), false);
     assert!(open.to_degrees() < 1e-9);
-    let (two, _) = max_excess_jump(&glitch[19..21], false);
+    let (two, _) = max_excess_jump(&pair_jumps(&glitch[19..21], false), false);
     assert!((two - rotation_angle(&glitch[19].rotation, &glitch[20].rotation)).abs() < 1e-12);
 }
