@@ -459,25 +459,20 @@ fn decode(
         .enumerate()
         .map(|(c, mut view)| {
             let lo = c * CHUNK;
+            let truncated = |k: usize| {
+                Fault::new(
+                    At::Record(format!("point {}", lo + k)),
+                    "point data",
+                    "the end of the data",
+                )
+            };
             if let Some(off) = xyz {
                 view.positions_f32(data, off + lo * step0, step0, false)
-                    .map_err(|k| {
-                        Fault::new(
-                            At::Record(format!("point {}", lo + k)),
-                            "point data",
-                            "the end of the data",
-                        )
-                    })?;
+                    .map_err(truncated)?;
             }
             for &(off, step, num, role) in &ops {
                 view.column(data, off + lo * step, step, num, role, false)
-                    .map_err(|k| {
-                        Fault::new(
-                            At::Record(format!("point {}", lo + k)),
-                            "point data",
-                            "the end of the data",
-                        )
-                    })?;
+                    .map_err(truncated)?;
             }
             if fail && let Some(k) = view.first_non_finite() {
                 let record = format!("point {}", lo + k);

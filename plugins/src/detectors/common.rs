@@ -227,35 +227,37 @@ fn finish_with(
     let candidates: Vec<u32> = (0..n as u32)
         .filter(|&i| !edge[i as usize] && f64::from(score[i as usize]) >= threshold)
         .collect();
-    let mut clusters = vec![0u32; n];
-    let test = match (counted, s.clusters) {
+    // `None`: no cluster test, the band is the candidates
+    let counts: Option<Vec<u32>> = match (counted, s.clusters) {
         (Some(mut counts), _) => {
             for (c, &e) in counts.iter_mut().zip(&edge) {
                 if e {
                     *c = 0;
                 }
             }
-            clusters = counts;
-            true
+            Some(counts)
         }
         (None, Some(ct)) => {
-            let counts = cluster_counts(cloud, &candidates, s.radius, ct);
-            for (&i, &c) in candidates.iter().zip(&counts) {
-                clusters[i as usize] = c;
+            let mut counts = vec![0u32; n];
+            for (&i, c) in candidates
+                .iter()
+                .zip(cluster_counts(cloud, &candidates, s.radius, ct))
+            {
+                counts[i as usize] = c;
             }
-            true
+            Some(counts)
         }
-        (None, None) => false,
+        (None, None) => None,
     };
-    let band = if test {
-        candidates
+    let band = match &counts {
+        Some(c) => candidates
             .iter()
             .copied()
-            .filter(|&i| clusters[i as usize] >= 2)
-            .collect()
-    } else {
-        candidates.clone()
+            .filter(|&i| c[i as usize] >= 2)
+            .collect(),
+        None => candidates.clone(),
     };
+    let clusters = counts.unwrap_or_else(|| vec![0u32; n]);
     Ok(Detection {
         score,
         clusters,
