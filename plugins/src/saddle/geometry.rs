@@ -2,7 +2,7 @@
 //! and the point where two (locally offset) surfaces cross in a given plane — the kernel of
 //! both the model seam and its refinement.
 
-use crate::saddle::{JointModel, PipeModel};
+use crate::saddle::{JointModel, PipeModel, SurfacePair};
 use nalgebra::{Matrix2, Point3, Vector2, Vector3};
 use seamflow_core::value::{Cylinder, Primitive};
 
@@ -84,20 +84,32 @@ fn check_cylinder(name: &str, c: &Cylinder) -> Result<(), String> {
 
 /// [`check_pipes`] for a joint whose main member may be a plane.
 pub fn check_joint(m: &JointModel) -> Result<(), String> {
-    match &m.main {
-        Primitive::Cylinder(c) => check_cylinder("main", c)?,
+    check_surface("main", &m.main)?;
+    check_cylinder("branch", &m.branch)
+}
+
+/// [`check_pipes`] for any two surfaces (planes or cylinders).
+pub fn check_pair(m: &SurfacePair) -> Result<(), String> {
+    check_surface("main", &m.main)?;
+    check_surface("branch", &m.branch)
+}
+
+fn check_surface(name: &str, s: &Primitive) -> Result<(), String> {
+    match s {
+        Primitive::Cylinder(c) => check_cylinder(name, c),
         Primitive::Plane(p) => {
-            if !p.point.iter().chain(p.normal.iter()).all(|x| x.is_finite()) {
-                return Err(format!(
-                    "the main plane is invalid (point {:?}, normal {:?})",
+            if p.point.iter().chain(p.normal.iter()).all(|x| x.is_finite()) {
+                Ok(())
+            } else {
+                Err(format!(
+                    "the {name} plane is invalid (point {:?}, normal {:?})",
                     p.point.coords.as_slice(),
                     p.normal.as_slice()
-                ));
+                ))
             }
         }
-        other => return Err(format!("a {} main surface is not supported", other.kind())),
+        other => Err(format!("a {} {name} surface is not supported", other.kind())),
     }
-    check_cylinder("branch", &m.branch)
 }
 
 /// Signed distance from the surface of `c` (positive outside) and the outward radial unit
@@ -146,7 +158,7 @@ impl LocalOffset {
 /// iterations). `None` when the surfaces are (nearly) parallel there or Newton leaves a
 /// `max_step` neighbourhood of `origin`.
 pub fn solve_two_surfaces(
-    pipes: &JointModel,
+    pipes: &SurfacePair,
     origin: &Point3<f64>,
     tangent: &Vector3<f64>,
     main: &LocalOffset,
@@ -157,7 +169,7 @@ pub fn solve_two_surfaces(
     let mut x = *origin;
     for _ in 0..40 {
         let (d1, n1) = surface_radial(&pipes.main, &x)?;
-        let (d2, n2) = radial(&pipes.branch, &x)?;
+        let (d2, n2) = surface_radial(&pipes.branch, &x)?;
         let dx = x - origin;
         let f = Vector2::new(
             d1 - main.offset - main.tilt.dot(&dx),
@@ -181,7 +193,7 @@ pub fn solve_two_surfaces(
     }
     // Newton did not settle to 1e-13 mm in 40 steps: accept only a tiny residual.
     let (d1, _) = surface_radial(&pipes.main, &x)?;
-    let (d2, _) = radial(&pipes.branch, &x)?;
+    let (d2, _) = surface_radial(&pipes.branch, &x)?;
     let dx = x - origin;
     let r1 = d1 - main.offset - main.tilt.dot(&dx);
     let r2 = d2 - branch.offset - branch.tilt.dot(&dx);
@@ -190,9 +202,9 @@ pub fn solve_two_surfaces(
 
 /// Angle between the two outward surface normals at `p` (degrees): 90° at a tee's crotch,
 /// under 20° at the flanks when r → R (METHOD §11); the seam is ill-conditioned as it → 0.
-pub fn surface_angle_deg(pipes: &JointModel, p: &Point3<f64>) -> Option<f64> {
+pub fn surface_angle_deg(pipes: &SurfacePair, p: &Point3<f64>) -> Option<f64> {
     let (_, n1) = surface_radial(&pipes.main, p)?;
-    let (_, n2) = radial(&pipes.branch, p)?;
+    let (_, n2) = surface_radial(&pipes.branch, p)?;
     Some(n1.dot(&n2).clamp(-1.0, 1.0).acos().to_degrees())
 }
 
@@ -248,7 +260,7 @@ mod tests {
         };
         // the seam point at φ = 0 is (rb, 0, rm); its tangent is y
         let start = Point3::new(rb + 0.3, 0.0, rm - 0.2);
-        let j = JointModel::from(m.clone());
+        let j = SurfacePair::from(m.clone());
         let p = solve_two_surfaces(
             &j,
             &start,

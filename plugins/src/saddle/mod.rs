@@ -19,6 +19,7 @@ pub mod cylinder_fit;
 pub mod geometry;
 pub mod intersection;
 pub mod pipes;
+pub mod planes;
 pub mod plate_fit;
 pub mod refine;
 
@@ -27,6 +28,6 @@ pub(crate) mod testutil;
 
 pub use cylinder_fit::{CylinderFit, FitOptions, PipeFit, fit_pipes};
 pub use intersection::{CylinderIntersection, intersect_pipes};
-pub use pipes::{JointModel, PipeModel};
+pub use pipes::{JointModel, PipeModel, SurfacePair};
 pub use plate_fit::{PipeOnPlateFit, PlateFit, PlateFitOptions, fit_pipe_on_plate};
 pub use refine::{RefineOptions, RefineResult, SeamRefine, refine_seam};

@@ -111,44 +111,19 @@ impl JointModel {
 
     /// RMS residual of the main surface's fit (mm; 0 for an exact model).
     pub fn main_rmse(&self) -> f64 {
-        match &self.main {
-            Primitive::Plane(p) => p.rmse,
-            Primitive::Cylinder(c) => c.rmse,
-            Primitive::Cone(c) => c.rmse,
-        }
+        rmse_of(&self.main)
     }
 
     /// The main member in words, for messages: "main R 57.0 mm" or "plate".
     pub fn describe(&self) -> String {
-        match &self.main {
-            Primitive::Cylinder(c) => {
-                format!(
-                    "main R {:.1} mm, branch r {:.1} mm",
-                    c.radius, self.branch.radius
-                )
-            }
-            other => format!(
-                "main {}, branch r {:.1} mm",
-                other.kind(),
-                self.branch.radius
-            ),
-        }
+        SurfacePair::from(self).describe()
     }
 
     /// The `branch` cylinder and a `main` plane or cylinder of a surface set, or what is
     /// missing.
     pub fn from_surfaces(s: &Surfaces) -> Result<Self, String> {
         let branch = s.cylinder(BRANCH)?.clone();
-        let main = match s.get(MAIN) {
-            Some(p @ (Primitive::Plane(_) | Primitive::Cylinder(_))) => p.clone(),
-            Some(other) => {
-                return Err(format!(
-                    "the `{MAIN}` surface is a {}: a plane or a cylinder is needed",
-                    other.kind()
-                ));
-            }
-            None => return Err(format!("no `{MAIN}` surface (roles: {:?})", s.roles())),
-        };
+        let main = SurfacePair::from_surfaces(s)?.main;
         Ok(JointModel { main, branch })
     }
 
@@ -159,6 +134,122 @@ impl JointModel {
             msg: format!(
                 "{msg}; a branch joint needs a main plane or cylinder and a branch cylinder"
             ),
+        })
+    }
+}
+
+/// Two surfaces that meet along a seam, each a plane or a cylinder: the view of the geometry
+/// kernel ([`super::geometry::solve_two_surfaces`]) and of `SeamRefine`, which need no more
+/// than each surface's signed distance and outward normal. A branch joint ([`JointModel`]) is
+/// one; two plates (a fillet, corner or lap joint) are another.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SurfacePair {
+    /// The surface in the role [`MAIN`] (the run pipe, the base plate).
+    pub main: Primitive,
+    /// The surface in the role [`BRANCH`] (the nozzle, the web or the upper plate).
+    pub branch: Primitive,
+}
+
+impl From<JointModel> for SurfacePair {
+    fn from(m: JointModel) -> Self {
+        SurfacePair {
+            main: m.main,
+            branch: Primitive::Cylinder(m.branch),
+        }
+    }
+}
+
+impl From<&JointModel> for SurfacePair {
+    fn from(m: &JointModel) -> Self {
+        m.clone().into()
+    }
+}
+
+impl From<PipeModel> for SurfacePair {
+    fn from(m: PipeModel) -> Self {
+        JointModel::from(m).into()
+    }
+}
+
+impl From<&PipeModel> for SurfacePair {
+    fn from(m: &PipeModel) -> Self {
+        m.clone().into()
+    }
+}
+
+impl From<&SurfacePair> for SurfacePair {
+    fn from(m: &SurfacePair) -> Self {
+        m.clone()
+    }
+}
+
+fn rmse_of(p: &Primitive) -> f64 {
+    match p {
+        Primitive::Plane(p) => p.rmse,
+        Primitive::Cylinder(c) => c.rmse,
+        Primitive::Cone(c) => c.rmse,
+    }
+}
+
+impl SurfacePair {
+    /// RMS residual of the main surface's fit (mm; 0 for an exact model).
+    pub fn main_rmse(&self) -> f64 {
+        rmse_of(&self.main)
+    }
+
+    /// The pair in words, for messages: "main R 57.0 mm, branch r 30.1 mm", "main plane,
+    /// branch plane".
+    pub fn describe(&self) -> String {
+        let main = match &self.main {
+            Primitive::Cylinder(c) => format!("main R {:.1} mm", c.radius),
+            other => format!("main {}", other.kind()),
+        };
+        let branch = match &self.branch {
+            Primitive::Cylinder(c) => format!("branch r {:.1} mm", c.radius),
+            other => format!("branch {}", other.kind()),
+        };
+        format!("{main}, {branch}")
+    }
+
+    /// RMS residual of the branch surface's fit (mm).
+    pub fn branch_rmse(&self) -> f64 {
+        rmse_of(&self.branch)
+    }
+
+    /// As generic surfaces: `main` then `branch`.
+    pub fn to_surfaces(&self) -> Surfaces {
+        Surfaces::default()
+            .with(MAIN, self.main.clone())
+            .with(BRANCH, self.branch.clone())
+    }
+
+    /// As a graph value.
+    pub fn to_value(&self) -> Value {
+        Value::Surfaces(Arc::new(self.to_surfaces()))
+    }
+
+    /// The `main` and `branch` surfaces (each a plane or a cylinder) of a set, or what is
+    /// missing.
+    pub fn from_surfaces(s: &Surfaces) -> Result<Self, String> {
+        let pick = |role: &str| match s.get(role) {
+            Some(p @ (Primitive::Plane(_) | Primitive::Cylinder(_))) => Ok(p.clone()),
+            Some(other) => Err(format!(
+                "the `{role}` surface is a {}: a plane or a cylinder is needed",
+                other.kind()
+            )),
+            None => Err(format!("no `{role}` surface (roles: {:?})", s.roles())),
+        };
+        Ok(SurfacePair {
+            main: pick(MAIN)?,
+            branch: pick(BRANCH)?,
+        })
+    }
+
+    /// The pair on input `port`, with an error naming the port when it is not there.
+    pub fn from_input(inputs: &Inputs, port: &str) -> Result<Self, StageError> {
+        Self::from_surfaces(inputs.surfaces(port)?).map_err(|msg| StageError::Input {
+            port: port.to_string(),
+            msg: format!("{msg}; a seam needs a main and a branch surface (plane or cylinder)"),
         })
     }
 }

@@ -1,8 +1,8 @@
 //! `PipeOnPlateFit`: a set-on tube standing on a plate — the saddle with R → ∞ (issue 11,
 //! item 1) — as a branch cylinder on a main plane.
 //!
-//! 1. Planes first: up to `max_planes` RANSAC planes ([`ransac_plane`]), largest first, each
-//!    keeping only inliers whose normal agrees with the plane's (so a strip along the tube's
+//! 1. Planes first: up to `max_planes` RANSAC planes, largest first, each
+//!    keeping only inliers whose normal agrees with the plane's ([`super::planes`]) (so a strip along the tube's
 //!    side is not taken for a plane) and each holding at least `min_plane_fraction` of the
 //!    points. They are the plate, the table under it, fixture faces.
 //! 2. The tube: one cylinder ([`fit_tube`]) on what no plane explains, its axis within 60° of
@@ -25,27 +25,12 @@ use seamflow_core::{PointCloud, stage_params};
 
 use super::cylinder_fit::{CylinderFit, FitError, FitOptions, fit_tube};
 use super::pipes::JointModel;
-use crate::filters::ransac_plane::{RansacParams, ransac_plane};
+use super::planes::{PlaneSearch, find_planes};
 
 /// The tube axis must cross the plate at least this steeply (deg from the plate's plane).
 const MIN_AXIS_TO_PLATE_DEG: f64 = 30.0;
 /// At least this fraction of the tube's inliers lie on the tube's side of the plate.
 const ONE_SIDED: f64 = 0.95;
-
-/// A plane found in step 1: the fit and its (normal-consistent) inliers in the input cloud.
-#[derive(Debug, Clone)]
-struct Candidate {
-    normal: Vector3<f64>,
-    offset: f64,
-    rmse: f64,
-    inliers: Vec<u32>,
-}
-
-impl Candidate {
-    fn distance(&self, p: &nalgebra::Point3<f64>) -> f64 {
-        self.normal.dot(&p.coords) + self.offset
-    }
-}
 
 /// The result of [`fit_pipe_on_plate`].
 #[derive(Debug, Clone)]
@@ -104,56 +89,17 @@ pub fn fit_pipe_on_plate(
     let nrm = cloud.normals().ok_or(PlateFitError::NoNormals)?;
     let pts = cloud.points();
     let n = cloud.len();
-    let cos_tol = opts.tube.normal_tolerance_deg.to_radians().cos();
     let need = ((opts.min_plane_fraction * n as f64).ceil() as usize)
         .max(3 * opts.tube.min_inliers)
         .max(3);
-    let mut remaining: Vec<u32> = (0..n as u32)
-        .filter(|&i| {
-            pts[i as usize].iter().all(|c| c.is_finite())
-                && nrm[i as usize].iter().all(|c| c.is_finite())
-        })
-        .collect();
-    let mut planes: Vec<Candidate> = Vec::new();
-    for k in 0..opts.max_planes {
-        if remaining.len() < need {
-            break;
-        }
-        let sub = cloud.select(&remaining);
-        let params = RansacParams {
-            distance: opts.plane_distance,
-            max_iterations: 1000,
-            probability: 0.999,
-            seed: opts.tube.seed.wrapping_add(k as u64),
-            hint: None,
-        };
-        let Ok(fit) = ransac_plane(&sub, &params) else {
-            break;
-        };
-        let normal = fit.normal.into_inner();
-        // keep the inliers whose own normal agrees with the plane's
-        let agree: Vec<u32> = fit
-            .inliers
-            .iter()
-            .filter(|&&j| {
-                let nv = nrm[remaining[j as usize] as usize].cast::<f64>();
-                nv.dot(&normal).abs() >= cos_tol * nv.norm()
-            })
-            .map(|&j| remaining[j as usize])
-            .collect();
-        if agree.len() < need {
-            break;
-        }
-        let mut taken = agree.clone();
-        taken.sort_unstable();
-        remaining.retain(|i| taken.binary_search(i).is_err());
-        planes.push(Candidate {
-            normal,
-            offset: fit.offset,
-            rmse: fit.rmse,
-            inliers: agree,
-        });
-    }
+    let search = PlaneSearch {
+        distance: opts.plane_distance,
+        normal_tolerance_deg: opts.tube.normal_tolerance_deg,
+        max_planes: opts.max_planes,
+        min_inliers: need,
+        seed: opts.tube.seed,
+    };
+    let (planes, remaining) = find_planes(cloud, nrm, &search);
     if planes.is_empty() {
         return Err(PlateFitError::NoPlate { need, points: n });
     }

@@ -36,7 +36,7 @@
 
 use std::sync::Arc;
 
-use crate::saddle::JointModel;
+use crate::saddle::SurfacePair;
 use nalgebra::{Matrix3, Point3, Vector3};
 use rayon::prelude::*;
 use seamflow_core::spacing::{Length, median_spacing};
@@ -46,7 +46,7 @@ use seamflow_core::value::{Metrics, Polyline, PortType, Value};
 use seamflow_core::{PointCloud, stage_params};
 
 use super::geometry::{
-    LocalOffset, check_joint, radial, solve_two_surfaces, surface_angle_deg, surface_radial,
+    LocalOffset, check_pair, solve_two_surfaces, surface_angle_deg, surface_radial,
 };
 
 const TUKEY_C: f64 = 4.685;
@@ -470,12 +470,12 @@ fn neighbours(i: usize, n: usize, w: usize, closed: bool, ok: &[bool], out: &mut
 /// plate (module doc for the method).
 pub fn refine_seam(
     cloud: &PointCloud,
-    pipes: impl Into<JointModel>,
+    pipes: impl Into<SurfacePair>,
     prior: &Polyline,
     opts: &RefineOptions,
 ) -> Result<RefineResult, RefineError> {
     let pipes = &pipes.into();
-    check_joint(pipes).map_err(RefineError::BadModel)?;
+    check_pair(pipes).map_err(RefineError::BadModel)?;
     let mut notes = Vec::new();
     let pts: Vec<Point3<f64>> = prior
         .points
@@ -508,7 +508,7 @@ pub fn refine_seam(
         total / (ns - 1) as f64
     };
 
-    let noise = pipes.main_rmse().min(pipes.branch.rmse);
+    let noise = pipes.main_rmse().min(pipes.branch_rmse());
     let corner = opts.corner.max(3.0 * noise.min(0.5));
     let cos_tol = if opts.normal_tolerance_deg >= 90.0 {
         None
@@ -551,7 +551,7 @@ pub fn refine_seam(
                     return st;
                 };
                 let (Some((_, n1)), Some((_, n2))) =
-                    (surface_radial(&pipes.main, &p), radial(&pipes.branch, &p))
+                    (surface_radial(&pipes.main, &p), surface_radial(&pipes.branch, &p))
                 else {
                     return st;
                 };
@@ -583,7 +583,7 @@ pub fn refine_seam(
                     for &j in &sc.idx {
                         let q = cpts[j as usize].cast::<f64>();
                         let (Some((d1, e1)), Some((d2, e2))) =
-                            (surface_radial(&pipes.main, &q), radial(&pipes.branch, &q))
+                            (surface_radial(&pipes.main, &q), surface_radial(&pipes.branch, &q))
                         else {
                             continue;
                         };
@@ -767,7 +767,7 @@ pub fn refine_seam(
         .collect();
     let n2 = points
         .iter()
-        .map(|p| radial(&pipes.branch, p).map_or_else(Vector3::zeros, |(_, e)| e))
+        .map(|p| surface_radial(&pipes.branch, p).map_or_else(Vector3::zeros, |(_, e)| e))
         .collect();
     let mut keypoints = Polyline::new(points, closed).with_normals(n1, n2);
     // a station is observed when it was refined from data on both surfaces; the others
@@ -938,7 +938,7 @@ impl Stage for SeamRefine {
     }
     fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
         let cloud = inputs.nonempty_cloud("cloud")?;
-        let pipes = &JointModel::from_input(inputs, "pipes")?;
+        let pipes = &SurfacePair::from_input(inputs, "pipes")?;
         let prior = inputs.polyline("prior")?;
         let (clean, bad) = cloud.drop_non_finite();
         if bad > 0 {
