@@ -12,10 +12,18 @@ pub fn graphs_dir() -> PathBuf {
 
 /// Load and plan a graph file with variables set.
 pub fn plan_file(path: &Path, vars: &[(&str, &str)]) -> Result<Plan, GraphError> {
+    plan_file_with(path, vars, Overrides::default())
+}
+
+/// [`plan_file`] with further overrides (`--set`s).
+fn plan_file_with(
+    path: &Path,
+    vars: &[(&str, &str)],
+    mut o: Overrides,
+) -> Result<Plan, GraphError> {
     seamflow_plugins::link();
     seamflow_robot::link();
     let mut g = LoadedGraph::load(path)?;
-    let mut o = Overrides::default();
     for (k, v) in vars {
         o.vars.insert(k.to_string(), v.to_string());
     }
@@ -56,9 +64,21 @@ pub fn run_graph_file(
     scan: &Path,
     out: &Path,
 ) -> Result<seamflow_core::run::RunResult, String> {
-    let plan = plan_file(
+    run_graph_file_with(graph, scan, out, &[])
+}
+
+/// [`run_graph_file`] with `--set NODE.PARAM=VALUE` overrides, as on the command line.
+pub fn run_graph_file_with(
+    graph: &str,
+    scan: &Path,
+    out: &Path,
+    set: &[String],
+) -> Result<seamflow_core::run::RunResult, String> {
+    let o = Overrides::from_args(set, &[])?;
+    let plan = plan_file_with(
         &graphs_dir().join(graph),
         &[("input", scan.to_str().expect("utf-8 path"))],
+        o,
     )
     .map_err(|e| e.to_string())?;
     seamflow_core::run::execute(

@@ -181,7 +181,7 @@ fn radius_moments(index: &KdIndex, q: &Point3<f32>, r: f32) -> Covariance {
     c
 }
 
-const ORIENT_MODES: [&str; 4] = ["viewpoint", "none", "mst", "outward"];
+const ORIENT_MODES: [&str; 5] = ["viewpoint", "input", "none", "mst", "outward"];
 const SPARSE_MODES: [&str; 3] = ["knn", "drop", "fail"];
 
 stage_params! {
@@ -206,8 +206,9 @@ stage_params! {
         /// Orientation: "viewpoint" (toward `viewpoint`, PCL flipNormalTowardsViewpoint),
         /// "mst" (consistent propagation along a minimum spanning tree of the k-NN graph,
         /// Hoppe et al. 1992; one sign per connected part, outward by Σ (p − c)·n > 0),
-        /// "outward" (away from the centroid; closed convex parts only), or "none" (sign as
-        /// computed).
+        /// "outward" (away from the centroid; closed convex parts only), "input" (the side of
+        /// the input's own normals: a fused multi-view scan whose views were each oriented to
+        /// their sensor), or "none" (sign as computed).
         orient: String = "viewpoint", unit "",
         /// The sensor position for `orient = "viewpoint"`, [x, y, z].
         viewpoint: Vec<f64> = vec![0.0, 0.0, 0.0], unit "mm",
@@ -366,6 +367,15 @@ impl PcaNormals {
                 orient::toward_viewpoint(cloud.points(), &mut normals, &v)
             }
             "outward" => orient::outward(cloud.points(), &mut normals),
+            "input" => {
+                let given = cloud.normals().ok_or_else(|| {
+                    StageError::failed(
+                        "orient = \"input\" needs normals in the input cloud (the scan has none: \
+                         orient toward the sensor with orient = \"viewpoint\" instead)",
+                    )
+                })?;
+                orient::like(&mut normals, given)
+            }
             "mst" => {
                 let r = orient::minimum_spanning_tree(
                     cloud.points(),

@@ -24,6 +24,16 @@ pub fn toward_viewpoint(
         .sum()
 }
 
+/// Flip every normal to the side of `given` (the same points' normals from elsewhere, e.g.
+/// the scanner's): `n · g ≥ 0`. A zero or non-finite `g` leaves `n` as it is.
+pub fn like(normals: &mut [Vector3<f32>], given: &[Vector3<f32>]) -> usize {
+    normals
+        .par_iter_mut()
+        .zip(given.par_iter())
+        .map(|(n, g)| usize::from(flip_if(n, n.dot(g) < 0.0)))
+        .sum()
+}
+
 /// Flip every normal so that it points away from the cloud's centroid: `n · (p − c) ≥ 0`.
 ///
 /// Correct for convex closed parts (a sphere, a capped pipe seen whole). On non-convex parts it

@@ -8,6 +8,8 @@
 //!   per angle around the branch axis.
 //! - [`plate_fit`]: `PipeOnPlateFit`, a set-on tube and the plate it stands on (the saddle
 //!   with R → ∞): planes by RANSAC, the tube as one cylinder on the rest.
+//! - [`plate_pair`]: `PlatePairFit`, the two plates of a fillet, corner or lap joint (the
+//!   concave pairs of oriented planes) and the line where they meet.
 //! - [`refine`]: `SeamRefine`, the hybrid: the model as prior, local surface offsets measured
 //!   on both sides of the seam as the refinement, with a consistency check along the loop.
 //!
@@ -21,6 +23,7 @@ pub mod intersection;
 pub mod pipes;
 pub mod planes;
 pub mod plate_fit;
+pub mod plate_pair;
 pub mod refine;
 
 #[cfg(test)]
@@ -30,4 +33,5 @@ pub use cylinder_fit::{CylinderFit, FitOptions, PipeFit, fit_pipes};
 pub use intersection::{CylinderIntersection, intersect_pipes};
 pub use pipes::{JointModel, PipeModel, SurfacePair};
 pub use plate_fit::{PipeOnPlateFit, PlateFit, PlateFitOptions, fit_pipe_on_plate};
+pub use plate_pair::{PlatePairFit, PlateSeam, fit_plate_pair, plate_seam_line};
 pub use refine::{RefineOptions, RefineResult, SeamRefine, refine_seam};

@@ -38,6 +38,13 @@ pub struct PlaneSearch {
     /// Fewest inliers a plane must keep.
     pub min_inliers: usize,
     pub seed: u64,
+    /// RANSAC draws that may fall short of `min_inliers` (their band is set aside and the
+    /// search goes on) before the search stops; 0 = stop at the first.
+    pub misses: usize,
+    /// An accepted plane also takes the points within `absorb` × `distance` whose normals
+    /// agree (a plate's bowed margin, which would come back as a second, parallel plane);
+    /// 1 = its band only.
+    pub absorb: f64,
 }
 
 /// The planes (largest first) and the finite points none of them took.
@@ -56,36 +63,52 @@ pub fn find_planes(
         })
         .collect();
     let mut planes = Vec::new();
-    for k in 0..opts.max_planes {
-        if remaining.len() < need {
-            break;
-        }
+    let mut misses = 0;
+    let mut draw = 0u64;
+    while planes.len() < opts.max_planes && remaining.len() >= need {
         let sub = cloud.select(&remaining);
         let params = RansacParams {
             distance: opts.distance,
             max_iterations: 1000,
             probability: 0.999,
-            seed: opts.seed.wrapping_add(k as u64),
+            seed: opts.seed.wrapping_add(draw),
             hint: None,
         };
+        draw += 1;
         let Ok(fit) = ransac_plane(&sub, &params) else {
             break;
         };
         let normal = fit.normal.into_inner();
+        let agrees = |i: u32| {
+            let nv = normals[i as usize].cast::<f64>();
+            nv.dot(&normal).abs() >= cos_tol * nv.norm()
+        };
         let agree: Vec<u32> = fit
             .inliers
             .iter()
-            .filter(|&&j| {
-                let nv = normals[remaining[j as usize] as usize].cast::<f64>();
-                nv.dot(&normal).abs() >= cos_tol * nv.norm()
-            })
             .map(|&j| remaining[j as usize])
+            .filter(|&i| agrees(i))
             .collect();
         if agree.len() < need {
-            break;
+            if misses >= opts.misses {
+                break;
+            }
+            misses += 1;
+            let mut band: Vec<u32> = fit.inliers.iter().map(|&j| remaining[j as usize]).collect();
+            band.sort_unstable();
+            remaining.retain(|i| band.binary_search(i).is_err());
+            continue;
         }
         let mut taken = agree.clone();
+        if opts.absorb > 1.0 {
+            let wide = opts.absorb * opts.distance;
+            taken.extend(remaining.iter().copied().filter(|&i| {
+                let d = normal.dot(&pts[i as usize].cast::<f64>().coords) + fit.offset;
+                d.abs() <= wide && agrees(i)
+            }));
+        }
         taken.sort_unstable();
+        taken.dedup();
         remaining.retain(|i| taken.binary_search(i).is_err());
         planes.push(PlaneCandidate {
             normal,

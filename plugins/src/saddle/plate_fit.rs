@@ -18,7 +18,6 @@
 
 use std::sync::Arc;
 
-use nalgebra::Vector3;
 use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
 use seamflow_core::value::{Cylinder, Metrics, Plane, PortType, Primitive, Value};
 use seamflow_core::{PointCloud, stage_params};
@@ -98,6 +97,8 @@ pub fn fit_pipe_on_plate(
         max_planes: opts.max_planes,
         min_inliers: need,
         seed: opts.tube.seed,
+        misses: 0,
+        absorb: 1.0,
     };
     let (planes, remaining) = find_planes(cloud, nrm, &search);
     if planes.is_empty() {

@@ -550,9 +550,10 @@ pub fn refine_seam(
                 let Some(p) = solve_two_surfaces(pipes, &p0, &dir, &zero, &zero, 10.0) else {
                     return st;
                 };
-                let (Some((_, n1)), Some((_, n2))) =
-                    (surface_radial(&pipes.main, &p), surface_radial(&pipes.branch, &p))
-                else {
+                let (Some((_, n1)), Some((_, n2))) = (
+                    surface_radial(&pipes.main, &p),
+                    surface_radial(&pipes.branch, &p),
+                ) else {
                     return st;
                 };
                 let Some(mut t) = n1.cross(&n2).try_normalize(1e-9) else {
@@ -582,9 +583,10 @@ pub fn refine_seam(
                     sc.branch.clear();
                     for &j in &sc.idx {
                         let q = cpts[j as usize].cast::<f64>();
-                        let (Some((d1, e1)), Some((d2, e2))) =
-                            (surface_radial(&pipes.main, &q), surface_radial(&pipes.branch, &q))
-                        else {
+                        let (Some((d1, e1)), Some((d2, e2))) = (
+                            surface_radial(&pipes.main, &q),
+                            surface_radial(&pipes.branch, &q),
+                        ) else {
                             continue;
                         };
                         let normal_ok = |e: &Vector3<f64>| match (cos_tol, cnrm) {
@@ -719,7 +721,7 @@ pub fn refine_seam(
     };
     if smoothing == Smoothing::Model && !good.is_empty() {
         notes.push(
-            "the scan agrees with the cylinder model within its noise (cross-validation): \
+            "the scan agrees with the fitted surfaces within its noise (cross-validation): \
              the output is the model seam"
                 .to_string(),
         );
