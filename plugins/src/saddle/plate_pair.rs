@@ -13,9 +13,11 @@
 //!    a plate) has each plane's data on the inward side of the other and is not a seam. Each
 //!    plane must reach the line (its nearest points within `max_gap`) and stand `min_leg` off
 //!    it, over at least `min_length` of line where both have data.
-//! 4. The seams found, ranked by (common length × shorter leg), those on a support plane (a
-//!    table or fixture plate with all the data on its outward side: the part rests on it)
-//!    last; `seam` picks one (0 = the best). Its planes are the `main` (the one with more points: the base) and the `branch`
+//! 4. The seams found, ranked by (common length × shorter leg); `seam` picks one (0 = the
+//!    best). A corner on a support plane (a table or fixture plate with all the data on its
+//!    outward side: the part rests on it, e.g. a plate's end on the table) is no weld and is
+//!    left out unless `support` is set (then ranked last) — so that a view that misses the
+//!    joint fails instead of returning the table's corner. Its planes are the `main` (the one with more points: the base) and the `branch`
 //!    surfaces, and the model seam is the line over the common length — open, its ends where
 //!    the data of either plate end, every point unobserved until `SeamRefine` measures it.
 
@@ -132,6 +134,8 @@ pub struct PlatePairOptions {
     pub max_gap: f64,
     pub min_leg: f64,
     pub min_length: f64,
+    /// Keep the corners on a support plane (module doc, step 4).
+    pub allow_support: bool,
 }
 
 /// A plane with its outward sign applied.
@@ -438,6 +442,14 @@ pub fn fit_plate_pair(
                 (o, d, span)
             };
             let legs = if swap { [legs[1], legs[0]] } else { legs };
+            let on_support = support[i] || support[j];
+            if on_support && !opts.allow_support {
+                rejected.push(format!(
+                    "{name}: a corner on the support plane (everything else lies above it: a \
+                     part resting on a table or fixture; set `support: true` if it is the weld)"
+                ));
+                continue;
+            }
             seams.push(PlateSeam {
                 planes: if swap { [j, i] } else { [i, j] },
                 surfaces: SurfacePair {
@@ -451,7 +463,7 @@ pub fn fit_plate_pair(
                 reach: [lm.reach, lbr.reach],
                 angle_deg: angle,
                 normals: [m.normal, br.normal],
-                on_support: support[i] || support[j],
+                on_support,
             });
         }
     }
@@ -527,6 +539,10 @@ stage_params! {
         min_leg: f64 = 3.0, unit "mm",
         /// The plates share at least this much line.
         min_length: f64 = 10.0, unit "mm",
+        /// Also weld corners on a support plane (one with all the data on its outward
+        /// side): off, a plate's end on the table is not a weld; on for a lone L or T with
+        /// nothing below its base in view.
+        support: bool = false, unit "",
         /// Which seam (0 = the longest, best supported; the metrics list them all).
         seam: usize = 0, unit "",
         /// Spacing of the model seam's points.
@@ -554,6 +570,7 @@ impl PlatePairFit {
             max_gap,
             min_leg: self.min_leg,
             min_length: self.min_length,
+            allow_support: self.support,
         }
     }
 }
@@ -733,7 +750,11 @@ mod tests {
     }
 
     fn opts() -> PlatePairOptions {
-        PlatePairFit::default().options(10.0, 10_000)
+        // a lone L: its base carries everything, so it is a support plane
+        PlatePairOptions {
+            allow_support: true,
+            ..PlatePairFit::default().options(10.0, 10_000)
+        }
     }
 
     #[test]
@@ -758,8 +779,11 @@ mod tests {
         );
         assert!((s.normals[1] + Vector3::x()).norm() < 1e-6);
         assert!((s.legs[0] - 57.0).abs() <= 1.0 && (s.legs[1] - 38.0).abs() <= 1.0);
-        // the base carries everything else: a support as well, and still the one seam
+        // the base carries everything else: a support plane, refused by default
         assert!(s.on_support);
+        let strict = PlatePairFit::default().options(10.0, 10_000);
+        let e = fit_plate_pair(&l_joint(100, 1.0), &strict).unwrap_err();
+        assert!(e.to_string().contains("support: true"), "{e}");
         assert!(
             line.attrs
                 .scalars(OBSERVED)
