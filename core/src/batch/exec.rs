@@ -1,4 +1,5 @@
-//! Running a [`MergedPlan`]: each merged node once, for every plan that contains it.
+//! Running a [`MergedPlan`]: each merged node once, for every plan that contains it — the
+//! batch face of the one executor ([`crate::run::engine`], which `seamflow run` uses too).
 //!
 //! Nodes run one at a time in the merged topological order (each stage is itself parallel on
 //! the rayon pool; a batch runs several cases at once instead of several nodes), so every
@@ -11,16 +12,16 @@
 //! the node. As in [`crate::run::execute`], files appear only for plans that succeed, and
 //! every plan with a folder gets a `report.json` — the same report a lone run writes.
 
-use std::panic::{AssertUnwindSafe, catch_unwind};
-use std::path::{Path, PathBuf};
-use std::time::Instant;
+use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 
 use super::merge::MergedPlan;
-use crate::run::{NodeReport, RunOptions, RunReport, output_problem, panic_message};
-use crate::stage::{Inputs, Outputs, StageContext};
+use crate::run::RunReport;
+use crate::run::engine::{EngineOptions, Mode, run_merged};
 use crate::value::Value;
+
+pub use crate::run::NodeTiming;
 
 /// Per-plan settings of a merged run.
 #[derive(Debug, Clone, Default)]
@@ -47,16 +48,6 @@ impl std::fmt::Display for NodeFailure {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "node `{}` ({}): {}", self.node, self.stage, self.message)
     }
-}
-
-/// One node's time in one plan.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct NodeTiming {
-    pub id: String,
-    pub stage: String,
-    pub wall_s: f64,
-    /// Run once for this plan and at least one other.
-    pub shared: bool,
 }
 
 /// The outcome for one plan.
@@ -89,273 +80,50 @@ pub struct MergedRun {
 
 /// Run `m` (see the module doc).
 pub fn execute_merged(m: &MergedPlan, opts: &ExecOptions) -> MergedRun {
-    let np = m.plans.len();
-    let out_dir = |p: usize| opts.out_dirs.get(p).cloned().flatten();
-    let consumers = m.consumers();
-    let mut pending: Vec<usize> = consumers.iter().map(Vec::len).collect();
-    let mut values: Vec<Option<Outputs>> = vec![None; m.nodes.len()];
-    let mut errors: Vec<Option<NodeFailure>> = vec![None; np];
-    let mut reports: Vec<Vec<NodeReport>> = vec![Vec::new(); np];
-    let mut timings: Vec<Vec<NodeTiming>> = vec![Vec::new(); np];
-    let mut probes: Vec<Option<Value>> = vec![None; np];
-    // (merged node, owner plan, context) for nodes that staged files
-    let mut staged: Vec<(usize, usize, StageContext)> = Vec::new();
-    let (mut node_runs, mut separate_runs) = (0usize, 0usize);
-    let (mut saved_s, mut spent_s) = (0.0f64, 0.0f64);
-
-    for (k, mn) in m.nodes.iter().enumerate() {
-        let live: Vec<(usize, usize)> = mn
-            .users
-            .iter()
-            .copied()
-            .filter(|&(p, _)| errors[p].is_none())
-            .collect();
-        if let Some(&(owner, owner_node)) = live.first() {
-            let rep = &m.plans[mn.plan].nodes[mn.node];
-            let stage_name = rep.stage.stage_name().to_string();
-            let owner_id = &m.plans[owner].nodes[owner_node].id;
-            let mut inputs = Inputs::new();
-            for (port, edges) in &mn.inputs {
-                for e in edges {
-                    if let Some(v) = values[e.src].as_ref().and_then(|o| o.get(&e.port)) {
-                        inputs.push(port, v.clone());
-                    }
-                }
-            }
-            release_inputs(mn, &mut pending, &mut values);
-            let span = tracing::info_span!("stage", node = %owner_id, stage = %stage_name);
-            let _guard = span.enter();
-            let mut ctx = StageContext::new(owner_id, out_dir(owner));
-            let t0 = Instant::now();
-            let result = catch_unwind(AssertUnwindSafe(|| rep.stage.run(&inputs, &mut ctx)));
-            let wall = t0.elapsed().as_secs_f64();
-            drop(inputs);
-            let outcome: Result<Outputs, String> = match result {
-                Ok(Ok(out)) => check_outputs(rep, out),
-                Ok(Err(e)) => Err(e.to_string()),
-                Err(panic) => Err(format!(
-                    "panicked: {} (this is a bug in the stage; please report it)",
-                    panic_message(&*panic)
-                )),
-            };
-            tracing::info!(
-                seconds = wall,
-                "{owner_id} ({stage_name}) finished in {wall:.3} s"
-            );
-            node_runs += 1;
-            separate_runs += live.len();
-            spent_s += wall;
-            saved_s += wall * (live.len() - 1) as f64;
-            let shared = live.len() > 1;
-            for &(p, i) in &live {
+    let run = run_merged(
+        m,
+        &EngineOptions {
+            out_dirs: opts.out_dirs.clone(),
+            graph_files: opts.graph_files.clone(),
+            probes: opts.probes.clone(),
+            mode: Mode::Batch,
+        },
+    );
+    let plans = run
+        .plans
+        .into_iter()
+        .enumerate()
+        .map(|(p, o)| {
+            let error = o.error.map(|(i, e)| {
                 let node = &m.plans[p].nodes[i];
-                let mut r =
-                    NodeReport::new(node, &stage_name, wall, outcome.as_ref().ok(), ctx.log());
-                if p != owner {
-                    r.files = r
-                        .files
-                        .iter()
-                        .map(|f| {
-                            remap(
-                                Path::new(f),
-                                out_dir(owner).as_deref(),
-                                out_dir(p).as_deref(),
-                            )
-                            .display()
-                            .to_string()
-                        })
-                        .collect();
+                NodeFailure {
+                    node: node.id.clone(),
+                    stage: node.stage.stage_name().to_string(),
+                    message: e.reason(),
                 }
-                reports[p].push(r);
-                timings[p].push(NodeTiming {
-                    id: node.id.clone(),
-                    stage: stage_name.clone(),
-                    wall_s: wall,
-                    shared,
-                });
-                match &outcome {
-                    Err(msg) => {
-                        errors[p] = Some(NodeFailure {
-                            node: node.id.clone(),
-                            stage: stage_name.clone(),
-                            message: msg.clone(),
-                        });
-                    }
-                    Ok(out) => {
-                        if let Some(Some((pi, port))) = opts.probes.get(p)
-                            && *pi == i
-                        {
-                            probes[p] = out.get(port).cloned();
-                        }
-                    }
-                }
-            }
-            if let Err(msg) = &outcome {
-                tracing::warn!("node `{owner_id}` ({stage_name}) failed: {msg}");
-            }
-            if !ctx.staged.is_empty() {
-                staged.push((k, owner, ctx));
-            }
-            if let Ok(out) = outcome
-                && pending[k] > 0
-            {
-                values[k] = Some(out);
-            }
-        } else {
-            // every plan with this node has failed upstream
-            release_inputs(mn, &mut pending, &mut values);
-        }
-    }
-    drop(values);
-
-    commit_files(m, &mut staged, &mut errors, &out_dir);
-
-    let plans = (0..np)
-        .map(|p| {
-            let plan = m.plans[p];
-            let stage_time_s: f64 = timings[p].iter().map(|t| t.wall_s).sum();
-            let run_opts = RunOptions {
-                out_dir: out_dir(p),
-                keep_outputs: false,
-                graph_file: opts.graph_files.get(p).cloned().flatten(),
-            };
-            let mut nodes = std::mem::take(&mut reports[p]);
-            if errors[p].is_some() {
-                for n in &mut nodes {
-                    n.files.clear();
-                }
-            }
-            let mut report = RunReport::new(plan, &run_opts, nodes, stage_time_s);
-            if let Some(e) = &errors[p] {
-                report.status = "failed".into();
-                report.error = Some(e.to_string());
-            }
-            if let Some(d) = &run_opts.out_dir {
-                let write =
-                    std::fs::create_dir_all(d).and_then(|()| report.write(&d.join("report.json")));
-                if let Err(e) = write {
-                    tracing::error!("cannot write {}: {e}", d.join("report.json").display());
-                }
-            }
+            });
             PlanRun {
-                error: errors[p].take(),
-                nodes: std::mem::take(&mut timings[p]),
-                stage_time_s,
-                report,
-                probe: probes[p].take(),
+                error,
+                stage_time_s: o.timings.iter().map(|t| t.wall_s).sum(),
+                nodes: o.timings,
+                report: o.report,
+                probe: o.probe,
             }
         })
         .collect();
     MergedRun {
         plans,
-        node_runs,
-        separate_runs,
-        saved_s,
-        stage_time_s: spent_s,
-    }
-}
-
-/// Count one read of each of `mn`'s inputs; drop values nobody else will read.
-fn release_inputs(
-    mn: &super::merge::MergedNode,
-    pending: &mut [usize],
-    values: &mut [Option<Outputs>],
-) {
-    let mut seen: Vec<usize> = mn.inputs.values().flatten().map(|e| e.src).collect();
-    seen.sort_unstable();
-    seen.dedup();
-    for s in seen {
-        pending[s] = pending[s].saturating_sub(1);
-        if pending[s] == 0 {
-            values[s] = None;
-        }
-    }
-}
-
-/// `path` under `from` moved under `to` (unchanged if it is not under `from`: an absolute
-/// output path is the same file for every plan).
-fn remap(path: &Path, from: Option<&Path>, to: Option<&Path>) -> PathBuf {
-    match (from, to) {
-        (Some(f), Some(t)) => match path.strip_prefix(f) {
-            Ok(rel) => t.join(rel),
-            Err(_) => path.to_path_buf(),
-        },
-        _ => path.to_path_buf(),
-    }
-}
-
-/// All-or-nothing files per plan: copy every shared node's staged files for the other plans
-/// that succeeded (a failed copy fails that plan), then move into place the files of plans
-/// that succeeded and delete the rest.
-fn commit_files(
-    m: &MergedPlan,
-    staged: &mut [(usize, usize, StageContext)],
-    errors: &mut [Option<NodeFailure>],
-    out_dir: &dyn Fn(usize) -> Option<PathBuf>,
-) {
-    // (plan, temporary, target, merged node)
-    let mut moves: Vec<(usize, PathBuf, PathBuf, usize)> = Vec::new();
-    for (k, owner, ctx) in staged.iter_mut() {
-        let mn = &m.nodes[*k];
-        for (tmp, target) in ctx.staged.drain(..) {
-            for &(p, i) in &mn.users {
-                if p == *owner || errors[p].is_some() || !tmp.exists() {
-                    continue;
-                }
-                let t = remap(&target, out_dir(*owner).as_deref(), out_dir(p).as_deref());
-                if t == target {
-                    continue;
-                }
-                let copy = crate::fsutil::temp_beside(&t);
-                let done = t
-                    .parent()
-                    .map_or(Ok(()), std::fs::create_dir_all)
-                    .and_then(|()| std::fs::copy(&tmp, &copy).map(|_| ()));
-                match done {
-                    Ok(()) => moves.push((p, copy, t, *k)),
-                    Err(e) => {
-                        let _ = std::fs::remove_file(&copy);
-                        let node = &m.plans[p].nodes[i];
-                        errors[p] = Some(NodeFailure {
-                            node: node.id.clone(),
-                            stage: node.stage.stage_name().to_string(),
-                            message: format!("cannot write {}: {e}", t.display()),
-                        });
-                    }
-                }
-            }
-            moves.push((*owner, tmp, target, *k));
-        }
-    }
-    for (p, tmp, target, k) in moves {
-        if errors[p].is_some() || !tmp.exists() {
-            let _ = std::fs::remove_file(&tmp);
-            continue;
-        }
-        if let Err(e) = std::fs::rename(&tmp, &target) {
-            let _ = std::fs::remove_file(&tmp);
-            let mn = &m.nodes[k];
-            if let Some(&(_, i)) = mn.users.iter().find(|(q, _)| *q == p) {
-                let node = &m.plans[p].nodes[i];
-                errors[p] = Some(NodeFailure {
-                    node: node.id.clone(),
-                    stage: node.stage.stage_name().to_string(),
-                    message: format!("cannot write {}: {e}", target.display()),
-                });
-            }
-        }
-    }
-}
-
-fn check_outputs(node: &crate::graph::plan::PlanNode, out: Outputs) -> Result<Outputs, String> {
-    match output_problem(node, &out) {
-        Some((port, why)) => Err(format!("output `{port}` {why} (a bug in the stage)")),
-        None => Ok(out),
+        node_runs: run.node_runs,
+        separate_runs: run.separate_runs,
+        saved_s: run.saved_s,
+        stage_time_s: run.stage_time_s,
     }
 }
 
 #[cfg(test)]
 mod tests {
+    use std::path::Path;
+
     use super::*;
     use crate::batch::merge::MergeOptions;
     use crate::graph::{LoadedGraph, Overrides, Plan};

@@ -118,6 +118,41 @@ impl<'a> MergedPlan<'a> {
         }
     }
 
+    /// One plan as a merged plan of one, node for node (nothing merged within the plan), in
+    /// its topological order: what [`crate::run::execute`] runs.
+    pub fn single(plan: &'a Plan) -> Self {
+        let mut map: Vec<Option<usize>> = vec![None; plan.nodes.len()];
+        let mut nodes = Vec::with_capacity(plan.nodes.len());
+        for (k, &i) in plan.order.iter().enumerate() {
+            let inputs = plan.nodes[i]
+                .inputs
+                .iter()
+                .map(|(port, edges)| {
+                    let edges = edges
+                        .iter()
+                        .map(|e| MergedEdge {
+                            src: map[e.src].expect("the order puts inputs first"),
+                            port: e.src_port.clone(),
+                        })
+                        .collect();
+                    (port.clone(), edges)
+                })
+                .collect();
+            nodes.push(MergedNode {
+                plan: 0,
+                node: i,
+                inputs,
+                users: vec![(0, i)],
+            });
+            map[i] = Some(k);
+        }
+        Self {
+            plans: vec![plan],
+            nodes,
+            map: vec![map],
+        }
+    }
+
     /// Node runs if every plan ran on its own.
     pub fn separate_runs(&self) -> usize {
         self.nodes.iter().map(|n| n.users.len()).sum()

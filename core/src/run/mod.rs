@@ -1,6 +1,8 @@
 //! Executing a plan: dependency-driven scheduling on the rayon pool (independent branches run
 //! concurrently), one `tracing` span per stage, all-or-nothing file output, and the report.
 //!
+//! - [`engine`]: the one executor, shared with the batch runs (a lone plan is a merged plan
+//!   of one).
 //! - [`report`]: `report.json` — the effective graph, per-stage times, output sizes, metrics.
 //! - [`lock`]: one run per output folder at a time.
 //! - [`apply`]: one cloud → cloud stage on a file, outside a graph (`seamflow apply`).
@@ -9,20 +11,19 @@
 //! failed node, so a report can show the data up to the failure.
 
 pub mod apply;
+pub(crate) mod engine;
 pub mod lock;
 pub mod report;
 
-use std::panic::{AssertUnwindSafe, catch_unwind};
-use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex};
-use std::time::Instant;
+use std::path::PathBuf;
 
-use crate::cloud::PointCloud;
+use crate::batch::merge::MergedPlan;
 use crate::graph::Plan;
-use crate::stage::{Inputs, Outputs, StageContext, StageError};
+use crate::stage::{Outputs, StageError};
 use crate::value::Value;
 
+pub use engine::NodeTiming;
+pub(crate) use engine::panic_message;
 pub use report::{NodeReport, OutputSize, RunReport};
 
 /// The file a failed run writes into its output folder: the failed node's first cloud input
@@ -88,41 +89,10 @@ impl RunResult {
     }
 }
 
-struct NodeState {
-    outputs: Mutex<Option<Outputs>>,
-    ctx: Mutex<Option<StageContext>>,
-    report: Mutex<Option<NodeReport>>,
-    pending_inputs: AtomicUsize,
-    pending_consumers: AtomicUsize,
-}
-
 /// Run `plan`. On failure every file the run staged is deleted and the error names the node;
-/// `report.json` (when there is an output folder) records the failure too.
+/// `report.json` (when there is an output folder) records the failure too. This is the one
+/// executor ([`engine`]) over a merged plan of one, with independent branches at once.
 pub fn execute(plan: &Plan, opts: &RunOptions) -> Result<RunResult, RunError> {
-    let started = Instant::now();
-    let consumers = plan.consumers();
-    let preds: Vec<usize> = plan
-        .nodes
-        .iter()
-        .map(|n| {
-            let mut p: Vec<usize> = n.inputs.values().flatten().map(|e| e.src).collect();
-            p.sort_unstable();
-            p.dedup();
-            p.len()
-        })
-        .collect();
-    let states: Vec<NodeState> = (0..plan.nodes.len())
-        .map(|i| NodeState {
-            outputs: Mutex::new(None),
-            ctx: Mutex::new(None),
-            report: Mutex::new(None),
-            pending_inputs: AtomicUsize::new(preds[i]),
-            pending_consumers: AtomicUsize::new(consumers[i].len()),
-        })
-        .collect();
-    let failed = AtomicBool::new(false);
-    let error: Mutex<Option<RunError>> = Mutex::new(None);
-    let failed_input: Mutex<Option<Arc<PointCloud>>> = Mutex::new(None);
     if let Some(d) = &opts.out_dir
         && let Err(e) = std::fs::create_dir_all(d)
     {
@@ -136,249 +106,48 @@ pub fn execute(plan: &Plan, opts: &RunOptions) -> Result<RunResult, RunError> {
         Some(d) => Some(lock::FolderLock::acquire(d)?),
         None => None,
     };
-
-    let env = Env {
-        plan,
-        opts,
-        states: &states,
-        consumers: &consumers,
-        failed: &failed,
-        error: &error,
-        failed_input: &failed_input,
-    };
-    rayon::in_place_scope(|scope| {
-        for (i, &n) in preds.iter().enumerate() {
-            if n == 0 {
-                let env = &env;
-                scope.spawn(move |s| env.run_node(s, i));
-            }
-        }
-    });
-
-    let mut contexts: Vec<StageContext> = states
-        .iter()
-        .filter_map(|s| s.ctx.lock().ok()?.take())
-        .collect();
-    let nodes: Vec<NodeReport> = plan
-        .order
-        .iter()
-        .filter_map(|&i| states[i].report.lock().ok()?.take())
-        .collect();
-    let mut report = RunReport::new(plan, opts, nodes, started.elapsed().as_secs_f64());
-    let err = error.into_inner().ok().flatten();
-    // An interrupt (SIGINT/SIGTERM) waits for this: every output lands, or none.
-    let _commit = crate::fsutil::commit_lock();
-    let err = match err {
-        Some(e) => Some(e),
-        None => contexts.iter_mut().find_map(|c| {
-            c.commit_files().err().map(|e| RunError::Output {
-                path: PathBuf::from(c.node()),
-                msg: e.to_string(),
-            })
+    let merged = MergedPlan::single(plan);
+    let run = engine::run_merged(
+        &merged,
+        &engine::EngineOptions {
+            out_dirs: vec![opts.out_dir.clone()],
+            graph_files: vec![opts.graph_file.clone()],
+            probes: Vec::new(),
+            mode: engine::Mode::Lone {
+                keep_outputs: opts.keep_outputs,
+            },
+        },
+    );
+    let p = run.plans.into_iter().next().expect("one plan");
+    match p.error {
+        Some((_, e)) => Err(e),
+        None => Ok(RunResult {
+            report: p.report,
+            outputs: p.outputs,
         }),
-    };
-    if let Some(e) = err {
-        for c in &mut contexts {
-            c.discard_files();
-        }
-        report.fail(&e);
-        if let Some(d) = &opts.out_dir
-            && let Some(cloud) = failed_input.into_inner().ok().flatten()
-        {
-            let path = d.join(FAILED_INPUT);
-            match crate::io::write_cloud(&path, &cloud, crate::io::WriteFormat::Ply) {
-                Ok(()) => report.failed_input = Some(FAILED_INPUT.into()),
-                Err(e) => tracing::error!("cannot write {}: {e}", path.display()),
-            }
-        }
-        write_report(opts.out_dir.as_deref(), &report);
-        return Err(e);
-    }
-    write_report(opts.out_dir.as_deref(), &report);
-    let outputs = states
-        .into_iter()
-        .map(|s| s.outputs.into_inner().ok().flatten())
-        .collect();
-    Ok(RunResult { report, outputs })
-}
-
-fn write_report(dir: Option<&Path>, report: &RunReport) {
-    if let Some(d) = dir
-        && let Err(e) = report.write(&d.join("report.json"))
-    {
-        tracing::error!("cannot write report.json: {e}");
     }
 }
 
-struct Env<'a> {
-    plan: &'a Plan,
-    opts: &'a RunOptions,
-    states: &'a [NodeState],
-    consumers: &'a [Vec<usize>],
-    failed: &'a AtomicBool,
-    error: &'a Mutex<Option<RunError>>,
-    /// The first cloud input of the node whose error is in `error`.
-    failed_input: &'a Mutex<Option<Arc<PointCloud>>>,
-}
-
-impl<'a> Env<'a> {
-    fn run_node<'s>(&'s self, scope: &rayon::Scope<'s>, i: usize) {
-        if self.failed.load(Ordering::SeqCst) {
-            return;
-        }
-        let node = &self.plan.nodes[i];
-        let stage_name = node.stage.stage_name().to_string();
-        let inputs = self.gather(i);
-        let span = tracing::info_span!("stage", node = %node.id, stage = %stage_name);
-        let _guard = span.enter();
-        let mut ctx = StageContext::new(&node.id, self.opts.out_dir.clone());
-        let t0 = Instant::now();
-        let result = catch_unwind(AssertUnwindSafe(|| node.stage.run(&inputs, &mut ctx)));
-        let wall = t0.elapsed().as_secs_f64();
-        let outcome = match result {
-            Ok(Ok(out)) => self.check_outputs(i, out),
-            Ok(Err(source)) => Err(RunError::Stage {
-                node: node.id.clone(),
-                stage: stage_name.clone(),
-                source,
-            }),
-            Err(panic) => Err(RunError::Panic {
-                node: node.id.clone(),
-                stage: stage_name.clone(),
-                msg: panic_message(&*panic),
-            }),
-        };
-        let kept = outcome
-            .is_err()
-            .then(|| first_cloud(node, &inputs))
-            .flatten();
-        drop(inputs);
-        let report = NodeReport::new(node, &stage_name, wall, outcome.as_ref().ok(), ctx.log());
-        tracing::info!(
-            seconds = wall,
-            "{} ({stage_name}) finished in {wall:.3} s",
-            node.id
-        );
-        *self.states[i]
-            .report
-            .lock()
-            .unwrap_or_else(|p| p.into_inner()) = Some(report);
-        *self.states[i].ctx.lock().unwrap_or_else(|p| p.into_inner()) = Some(ctx);
-        match outcome {
-            Err(e) => {
-                tracing::error!("{e}");
-                self.failed.store(true, Ordering::SeqCst);
-                let mut slot = self.error.lock().unwrap_or_else(|p| p.into_inner());
-                if slot.is_none() {
-                    *slot = Some(e);
-                    *self.failed_input.lock().unwrap_or_else(|p| p.into_inner()) = kept;
-                }
+impl RunError {
+    /// What went wrong, without the node (for a batch, which names the node beside it).
+    pub fn reason(&self) -> String {
+        match self {
+            RunError::Stage { source, .. } => source.to_string(),
+            RunError::Panic { msg, .. } => {
+                format!("panicked: {msg} (this is a bug in the stage; please report it)")
             }
-            Ok(out) => {
-                *self.states[i]
-                    .outputs
-                    .lock()
-                    .unwrap_or_else(|p| p.into_inner()) = Some(out);
-                for &c in &self.consumers[i] {
-                    if self.states[c].pending_inputs.fetch_sub(1, Ordering::SeqCst) == 1 {
-                        scope.spawn(move |s| self.run_node(s, c));
-                    }
-                }
+            RunError::BadOutput { port, why, .. } => {
+                format!("output `{port}` {why} (a bug in the stage)")
             }
+            RunError::Output { .. } | RunError::Locked(_) => self.to_string(),
         }
     }
-
-    /// Collect node `i`'s inputs; release upstream outputs nobody else needs.
-    fn gather(&self, i: usize) -> Inputs {
-        let node = &self.plan.nodes[i];
-        let mut inputs = Inputs::new();
-        let mut seen = Vec::new();
-        for (port, edges) in &node.inputs {
-            for e in edges {
-                let guard = self.states[e.src]
-                    .outputs
-                    .lock()
-                    .unwrap_or_else(|p| p.into_inner());
-                if let Some(v) = guard.as_ref().and_then(|o| o.get(&e.src_port)) {
-                    inputs.push(port, v.clone());
-                }
-                if !seen.contains(&e.src) {
-                    seen.push(e.src);
-                }
-            }
-        }
-        if !self.opts.keep_outputs {
-            for src in seen {
-                if self.states[src]
-                    .pending_consumers
-                    .fetch_sub(1, Ordering::SeqCst)
-                    == 1
-                {
-                    self.states[src]
-                        .outputs
-                        .lock()
-                        .unwrap_or_else(|p| p.into_inner())
-                        .take();
-                }
-            }
-        }
-        inputs
-    }
-
-    fn check_outputs(&self, i: usize, out: Outputs) -> Result<Outputs, RunError> {
-        let node = &self.plan.nodes[i];
-        match output_problem(node, &out) {
-            Some((port, why)) => Err(RunError::BadOutput {
-                node: node.id.clone(),
-                stage: node.stage.stage_name().to_string(),
-                port: port.to_string(),
-                why,
-            }),
-            None => Ok(out),
-        }
-    }
-}
-
-/// The first cloud among `node`'s inputs (ports in name order).
-fn first_cloud(node: &crate::graph::plan::PlanNode, inputs: &Inputs) -> Option<Arc<PointCloud>> {
-    node.inputs.keys().find_map(|port| {
-        inputs.all(port).iter().find_map(|v| match v {
-            Value::Cloud(c) => Some(c.clone()),
-            _ => None,
-        })
-    })
-}
-
-/// The first output of `node` that is missing (when not optional), of another type than
-/// declared, or broken inside ([`crate::Value::check`]: attributes as long as the points), with
-/// what is wrong: a bug in the stage, never the user's.
-pub(crate) fn output_problem<'a>(
-    node: &'a crate::graph::plan::PlanNode,
-    out: &Outputs,
-) -> Option<(&'a str, String)> {
-    node.outputs.iter().find_map(|spec| {
-        let why = match out.get(&spec.name) {
-            None if spec.optional => return None,
-            None => "was not produced".to_string(),
-            Some(v) if v.port_type() != spec.ty => {
-                format!("is a {}, not the declared {}", v.port_type(), spec.ty)
-            }
-            Some(v) => v.check().err()?,
-        };
-        Some((spec.name.as_str(), why))
-    })
-}
-
-/// The text of a caught panic (`panic!` payloads are `&str` or `String`).
-pub(crate) fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
-    p.downcast_ref::<&str>()
-        .map(|s| s.to_string())
-        .or_else(|| p.downcast_ref::<String>().cloned())
-        .unwrap_or_else(|| "a panic without a message".into())
 }
 
 #[cfg(test)]
 mod tests {
+    use std::path::Path;
+
     use super::*;
     use crate::graph::LoadedGraph;
     use crate::registry::Registry;
