@@ -10,7 +10,7 @@ use std::hash::{DefaultHasher, Hash, Hasher};
 use petgraph::algo::{tarjan_scc, toposort};
 use petgraph::graph::{DiGraph, NodeIndex};
 
-use super::file::{GraphDef, NodeDef, StageSpec};
+use super::file::{GraphDef, NodeDef, SourceRef, StageSpec};
 use super::load::LoadedGraph;
 use super::{GraphError, Problem};
 use crate::registry::{Registry, nearest};
@@ -45,242 +45,25 @@ pub struct Plan {
 }
 
 impl Plan {
-    /// Validate `g` against `registry` and build the plan.
+    /// Validate `g` against `registry` and build the plan, in the module doc's steps: node
+    /// ids, stages (with their parameters), edges, cycles; every problem of every step is
+    /// collected before the verdict.
     pub fn build(g: &LoadedGraph, registry: &Registry) -> Result<Self, GraphError> {
-        let mut problems = Vec::new();
         let def = &g.def;
-        let at = |id: &str| g.node_location(id);
-        let problem = |problems: &mut Vec<Problem>, id: &str, msg: String| {
-            problems.push(Problem {
-                loc: at(id),
-                node: Some(id.to_string()),
-                msg,
-            });
+        let mut check = Check {
+            g,
+            problems: Vec::new(),
         };
-
-        // ids
-        let mut index: HashMap<&str, usize> = HashMap::new();
-        for (i, n) in def.nodes.iter().enumerate() {
-            if n.id.is_empty() || n.id.contains('.') || n.id.contains(char::is_whitespace) {
-                problem(
-                    &mut problems,
-                    &n.id,
-                    "a node id must be non-empty, without `.` or spaces".into(),
-                );
-            }
-            if index.insert(&n.id, i).is_some() {
-                problem(&mut problems, &n.id, "two nodes have this id".into());
-            }
-        }
-        if def.nodes.is_empty() {
-            problems.push(Problem {
-                loc: None,
-                node: None,
-                msg: "the graph has no nodes".into(),
-            });
-        }
-
-        // stages
-        let stages: Vec<Option<Box<dyn Stage>>> = def
-            .nodes
-            .iter()
-            .map(
-                |n| match registry.instantiate(&n.stage.name, &n.stage.params) {
-                    Ok(s) => Some(s),
-                    Err(e) => {
-                        // a parameter's problem points at the parameter, where it is in a file
-                        let (loc, from_args) = match e.param() {
-                            Some(p) => {
-                                let key = format!("{}.{p}", n.id);
-                                let by_args = g.set_by_args.contains(&key);
-                                (g.param_location(&n.id, p), by_args.then_some(key))
-                            }
-                            None => (at(&n.id), None),
-                        };
-                        problems.push(Problem {
-                            loc,
-                            node: Some(n.id.clone()),
-                            msg: match from_args {
-                                Some(k) => format!("{e} (set by --set {k})"),
-                                None => e.to_string(),
-                            },
-                        });
-                        None
-                    }
-                },
-            )
-            .collect();
+        let index = check.ids();
+        let stages = check.stages(registry);
         let outputs: Vec<Option<Vec<PortSpec>>> = stages
             .iter()
             .map(|s| s.as_ref().map(|s| s.outputs()))
             .collect();
-
-        // edges
-        let mut inputs: Vec<BTreeMap<String, Vec<Edge>>> = vec![BTreeMap::new(); def.nodes.len()];
-        for (i, n) in def.nodes.iter().enumerate() {
-            let Some(stage) = &stages[i] else { continue };
-            let in_specs = stage.inputs();
-            for (port, sources) in &n.inputs {
-                let Some(spec) = in_specs.iter().find(|p| &p.name == port) else {
-                    let names: Vec<&str> = in_specs.iter().map(|p| p.name.as_str()).collect();
-                    problem(
-                        &mut problems,
-                        &n.id,
-                        format!(
-                            "{} has no input port `{port}`{}; its inputs are: {}",
-                            n.stage.name,
-                            suggest(port, &names),
-                            list(&names)
-                        ),
-                    );
-                    continue;
-                };
-                if sources.0.len() > 1 && !spec.many {
-                    problem(
-                        &mut problems,
-                        &n.id,
-                        format!(
-                            "input `{port}` takes one edge, but {} are wired to it",
-                            sources.0.len()
-                        ),
-                    );
-                }
-                for src in &sources.0 {
-                    let Some(&j) = index.get(src.node.as_str()) else {
-                        let ids: Vec<&str> = def.nodes.iter().map(|n| n.id.as_str()).collect();
-                        problem(
-                            &mut problems,
-                            &n.id,
-                            format!(
-                                "input `{port}` comes from `{src}`, but there is no node `{}`{}",
-                                src.node,
-                                suggest(&src.node, &ids)
-                            ),
-                        );
-                        continue;
-                    };
-                    let Some(outs) = &outputs[j] else { continue };
-                    let out = match &src.port {
-                        Some(p) => outs.iter().find(|o| &o.name == p),
-                        None if outs.len() == 1 => outs.first(),
-                        None => {
-                            let names: Vec<&str> = outs.iter().map(|p| p.name.as_str()).collect();
-                            problem(
-                                &mut problems,
-                                &n.id,
-                                format!(
-                                    "input `{port}` comes from `{src}`, which has several outputs ({}): name one, as `{}.{}`",
-                                    list(&names),
-                                    src.node,
-                                    names.first().unwrap_or(&"")
-                                ),
-                            );
-                            continue;
-                        }
-                    };
-                    let Some(out) = out else {
-                        let names: Vec<&str> = outs.iter().map(|p| p.name.as_str()).collect();
-                        problem(
-                            &mut problems,
-                            &n.id,
-                            format!(
-                                "input `{port}` comes from `{src}`, but {} has no output `{}`{}; its outputs are: {}",
-                                def.nodes[j].stage.name,
-                                src.port.as_deref().unwrap_or(""),
-                                suggest(src.port.as_deref().unwrap_or(""), &names),
-                                list(&names)
-                            ),
-                        );
-                        continue;
-                    };
-                    if out.ty != spec.ty {
-                        problem(
-                            &mut problems,
-                            &n.id,
-                            format!(
-                                "input `{port}` expects {}, but `{src}` gives {}",
-                                spec.ty, out.ty
-                            ),
-                        );
-                        continue;
-                    }
-                    inputs[i].entry(port.clone()).or_default().push(Edge {
-                        src: j,
-                        src_port: out.name.clone(),
-                    });
-                }
-                // A source listed twice on a fan-in port is its value twice (a Merge listing
-                // one cloud 100,000 times grows without bound): always a mistake.
-                if let Some(edges) = inputs[i].get(port) {
-                    let mut seen = HashSet::new();
-                    let repeats: Vec<&Edge> = edges
-                        .iter()
-                        .filter(|e| !seen.insert((e.src, e.src_port.as_str())))
-                        .collect();
-                    if let Some(e) = repeats.first() {
-                        problem(
-                            &mut problems,
-                            &n.id,
-                            format!(
-                                "input `{port}` lists `{}.{}` {} times: list each source once",
-                                def.nodes[e.src].id,
-                                e.src_port,
-                                edges
-                                    .iter()
-                                    .filter(|x| x.src == e.src && x.src_port == e.src_port)
-                                    .count()
-                            ),
-                        );
-                    }
-                }
-            }
-            for spec in &in_specs {
-                if !spec.optional && !n.inputs.contains_key(&spec.name) {
-                    problem(
-                        &mut problems,
-                        &n.id,
-                        format!("input `{}` ({}) is not connected", spec.name, spec.ty),
-                    );
-                }
-            }
-        }
-
-        // cycles
-        let mut dag: DiGraph<usize, ()> = DiGraph::new();
-        let ix: Vec<NodeIndex> = (0..def.nodes.len()).map(|i| dag.add_node(i)).collect();
-        for (i, ins) in inputs.iter().enumerate() {
-            for e in ins.values().flatten() {
-                dag.add_edge(ix[e.src], ix[i], ());
-            }
-        }
-        let order = match toposort(&dag, None) {
-            Ok(o) => o.into_iter().map(|n| dag[n]).collect(),
-            Err(_) => {
-                for scc in tarjan_scc(&dag) {
-                    let looped = scc.len() > 1 || dag.contains_edge(scc[0], scc[0]);
-                    if looped {
-                        let mut ids: Vec<&str> =
-                            scc.iter().map(|&n| def.nodes[dag[n]].id.as_str()).collect();
-                        ids.reverse();
-                        problems.push(Problem {
-                            loc: at(ids[0]),
-                            node: None,
-                            msg: format!(
-                                "the graph has a cycle through {}",
-                                ids.iter()
-                                    .map(|s| format!("`{s}`"))
-                                    .collect::<Vec<_>>()
-                                    .join(" -> ")
-                            ),
-                        });
-                    }
-                }
-                Vec::new()
-            }
-        };
-
-        if !problems.is_empty() {
-            return Err(GraphError::Invalid(problems));
+        let inputs = check.edges(&index, &stages, &outputs);
+        let order = check.order(&inputs);
+        if !check.problems.is_empty() {
+            return Err(GraphError::Invalid(check.problems));
         }
         let nodes: Vec<PlanNode> = def
             .nodes
@@ -295,28 +78,7 @@ impl Plan {
                 outputs: outs.expect("checked above"),
             })
             .collect();
-        let effective = GraphDef {
-            name: def.name.clone(),
-            doc: def.doc.clone(),
-            plugins: def.plugins.clone(),
-            vars: def.vars.clone(),
-            nodes: def
-                .nodes
-                .iter()
-                .zip(&nodes)
-                .map(|(n, p)| NodeDef {
-                    id: n.id.clone(),
-                    stage: StageSpec {
-                        name: n.stage.name.clone(),
-                        params: match p.stage.params_json() {
-                            serde_json::Value::Object(m) => m,
-                            _ => n.stage.params.clone(),
-                        },
-                    },
-                    inputs: n.inputs.clone(),
-                })
-                .collect(),
-        };
+        let effective = effective_graph(def, &nodes);
         Ok(Plan {
             name: def.name.clone(),
             nodes,
@@ -430,6 +192,298 @@ impl Plan {
         }
         s.push_str("}\n");
         s
+    }
+}
+
+/// The graph with every parameter spelled out as the stages read them (defaults included).
+fn effective_graph(def: &GraphDef, nodes: &[PlanNode]) -> GraphDef {
+    GraphDef {
+        name: def.name.clone(),
+        doc: def.doc.clone(),
+        plugins: def.plugins.clone(),
+        vars: def.vars.clone(),
+        nodes: def
+            .nodes
+            .iter()
+            .zip(nodes)
+            .map(|(n, p)| NodeDef {
+                id: n.id.clone(),
+                stage: StageSpec {
+                    name: n.stage.name.clone(),
+                    params: match p.stage.params_json() {
+                        serde_json::Value::Object(m) => m,
+                        _ => n.stage.params.clone(),
+                    },
+                },
+                inputs: n.inputs.clone(),
+            })
+            .collect(),
+    }
+}
+
+/// One validation of a graph: the steps of [`Plan::build`], each adding what it finds to
+/// one problem list.
+struct Check<'g> {
+    g: &'g LoadedGraph,
+    problems: Vec<Problem>,
+}
+
+impl<'g> Check<'g> {
+    /// A problem of node `id`, pointed at the node.
+    fn problem(&mut self, id: &str, msg: String) {
+        self.problems.push(Problem {
+            loc: self.g.node_location(id),
+            node: Some(id.to_string()),
+            msg,
+        });
+    }
+
+    /// Node ids: well-formed and unique; id → node index.
+    fn ids(&mut self) -> HashMap<&'g str, usize> {
+        let def = &self.g.def;
+        let mut index: HashMap<&str, usize> = HashMap::new();
+        for (i, n) in def.nodes.iter().enumerate() {
+            if n.id.is_empty() || n.id.contains('.') || n.id.contains(char::is_whitespace) {
+                self.problem(
+                    &n.id,
+                    "a node id must be non-empty, without `.` or spaces".into(),
+                );
+            }
+            if index.insert(&n.id, i).is_some() {
+                self.problem(&n.id, "two nodes have this id".into());
+            }
+        }
+        if def.nodes.is_empty() {
+            self.problems.push(Problem {
+                loc: None,
+                node: None,
+                msg: "the graph has no nodes".into(),
+            });
+        }
+        index
+    }
+
+    /// Each node's stage, made from its name and parameters (`None` where that failed).
+    fn stages(&mut self, registry: &Registry) -> Vec<Option<Box<dyn Stage>>> {
+        let g = self.g;
+        g.def
+            .nodes
+            .iter()
+            .map(
+                |n| match registry.instantiate(&n.stage.name, &n.stage.params) {
+                    Ok(s) => Some(s),
+                    Err(e) => {
+                        // a parameter's problem points at the parameter, where it is in a file
+                        let (loc, from_args) = match e.param() {
+                            Some(p) => {
+                                let key = format!("{}.{p}", n.id);
+                                let by_args = g.set_by_args.contains(&key);
+                                (g.param_location(&n.id, p), by_args.then_some(key))
+                            }
+                            None => (g.node_location(&n.id), None),
+                        };
+                        self.problems.push(Problem {
+                            loc,
+                            node: Some(n.id.clone()),
+                            msg: match from_args {
+                                Some(k) => format!("{e} (set by --set {k})"),
+                                None => e.to_string(),
+                            },
+                        });
+                        None
+                    }
+                },
+            )
+            .collect()
+    }
+
+    /// Each node's input edges: ports that exist, sources that exist and give the port's
+    /// type, one edge where the port takes one, each source once, every required input
+    /// connected.
+    fn edges(
+        &mut self,
+        index: &HashMap<&str, usize>,
+        stages: &[Option<Box<dyn Stage>>],
+        outputs: &[Option<Vec<PortSpec>>],
+    ) -> Vec<BTreeMap<String, Vec<Edge>>> {
+        let def = &self.g.def;
+        let mut inputs: Vec<BTreeMap<String, Vec<Edge>>> = vec![BTreeMap::new(); def.nodes.len()];
+        for (i, n) in def.nodes.iter().enumerate() {
+            let Some(stage) = &stages[i] else { continue };
+            let in_specs = stage.inputs();
+            for (port, sources) in &n.inputs {
+                let Some(spec) = in_specs.iter().find(|p| &p.name == port) else {
+                    let names: Vec<&str> = in_specs.iter().map(|p| p.name.as_str()).collect();
+                    self.problem(
+                        &n.id,
+                        format!(
+                            "{} has no input port `{port}`{}; its inputs are: {}",
+                            n.stage.name,
+                            suggest(port, &names),
+                            list(&names)
+                        ),
+                    );
+                    continue;
+                };
+                if sources.0.len() > 1 && !spec.many {
+                    self.problem(
+                        &n.id,
+                        format!(
+                            "input `{port}` takes one edge, but {} are wired to it",
+                            sources.0.len()
+                        ),
+                    );
+                }
+                for src in &sources.0 {
+                    if let Some(e) = self.edge(n, port, spec, src, index, outputs) {
+                        inputs[i].entry(port.clone()).or_default().push(e);
+                    }
+                }
+                if let Some(edges) = inputs[i].get(port) {
+                    self.repeated_sources(n, port, edges);
+                }
+            }
+            for spec in &in_specs {
+                if !spec.optional && !n.inputs.contains_key(&spec.name) {
+                    self.problem(
+                        &n.id,
+                        format!("input `{}` ({}) is not connected", spec.name, spec.ty),
+                    );
+                }
+            }
+        }
+        inputs
+    }
+
+    /// The edge from `src` into `n`'s input `port` (`spec`), if `src` names an existing node
+    /// and output of the port's type.
+    fn edge(
+        &mut self,
+        n: &NodeDef,
+        port: &str,
+        spec: &PortSpec,
+        src: &SourceRef,
+        index: &HashMap<&str, usize>,
+        outputs: &[Option<Vec<PortSpec>>],
+    ) -> Option<Edge> {
+        let def = &self.g.def;
+        let Some(&j) = index.get(src.node.as_str()) else {
+            let ids: Vec<&str> = def.nodes.iter().map(|n| n.id.as_str()).collect();
+            self.problem(
+                &n.id,
+                format!(
+                    "input `{port}` comes from `{src}`, but there is no node `{}`{}",
+                    src.node,
+                    suggest(&src.node, &ids)
+                ),
+            );
+            return None;
+        };
+        let outs = outputs[j].as_ref()?;
+        let out = match &src.port {
+            Some(p) => outs.iter().find(|o| &o.name == p),
+            None if outs.len() == 1 => outs.first(),
+            None => {
+                let names: Vec<&str> = outs.iter().map(|p| p.name.as_str()).collect();
+                self.problem(
+                    &n.id,
+                    format!(
+                        "input `{port}` comes from `{src}`, which has several outputs ({}): name one, as `{}.{}`",
+                        list(&names),
+                        src.node,
+                        names.first().unwrap_or(&"")
+                    ),
+                );
+                return None;
+            }
+        };
+        let Some(out) = out else {
+            let names: Vec<&str> = outs.iter().map(|p| p.name.as_str()).collect();
+            self.problem(
+                &n.id,
+                format!(
+                    "input `{port}` comes from `{src}`, but {} has no output `{}`{}; its outputs are: {}",
+                    def.nodes[j].stage.name,
+                    src.port.as_deref().unwrap_or(""),
+                    suggest(src.port.as_deref().unwrap_or(""), &names),
+                    list(&names)
+                ),
+            );
+            return None;
+        };
+        if out.ty != spec.ty {
+            self.problem(
+                &n.id,
+                format!(
+                    "input `{port}` expects {}, but `{src}` gives {}",
+                    spec.ty, out.ty
+                ),
+            );
+            return None;
+        }
+        Some(Edge {
+            src: j,
+            src_port: out.name.clone(),
+        })
+    }
+
+    /// A source listed twice on a fan-in port is its value twice (a Merge listing one cloud
+    /// 100,000 times grows without bound): always a mistake.
+    fn repeated_sources(&mut self, n: &NodeDef, port: &str, edges: &[Edge]) {
+        let mut seen = HashSet::new();
+        let repeats: Vec<&Edge> = edges
+            .iter()
+            .filter(|e| !seen.insert((e.src, e.src_port.as_str())))
+            .collect();
+        if let Some(e) = repeats.first() {
+            let msg = format!(
+                "input `{port}` lists `{}.{}` {} times: list each source once",
+                self.g.def.nodes[e.src].id,
+                e.src_port,
+                edges
+                    .iter()
+                    .filter(|x| x.src == e.src && x.src_port == e.src_port)
+                    .count()
+            );
+            self.problem(&n.id, msg);
+        }
+    }
+
+    /// A topological order of the nodes, or (empty) a problem per cycle.
+    fn order(&mut self, inputs: &[BTreeMap<String, Vec<Edge>>]) -> Vec<usize> {
+        let def = &self.g.def;
+        let mut dag: DiGraph<usize, ()> = DiGraph::new();
+        let ix: Vec<NodeIndex> = (0..def.nodes.len()).map(|i| dag.add_node(i)).collect();
+        for (i, ins) in inputs.iter().enumerate() {
+            for e in ins.values().flatten() {
+                dag.add_edge(ix[e.src], ix[i], ());
+            }
+        }
+        match toposort(&dag, None) {
+            Ok(o) => o.into_iter().map(|n| dag[n]).collect(),
+            Err(_) => {
+                for scc in tarjan_scc(&dag) {
+                    let looped = scc.len() > 1 || dag.contains_edge(scc[0], scc[0]);
+                    if looped {
+                        let mut ids: Vec<&str> =
+                            scc.iter().map(|&n| def.nodes[dag[n]].id.as_str()).collect();
+                        ids.reverse();
+                        self.problems.push(Problem {
+                            loc: self.g.node_location(ids[0]),
+                            node: None,
+                            msg: format!(
+                                "the graph has a cycle through {}",
+                                ids.iter()
+                                    .map(|s| format!("`{s}`"))
+                                    .collect::<Vec<_>>()
+                                    .join(" -> ")
+                            ),
+                        });
+                    }
+                }
+                Vec::new()
+            }
+        }
     }
 }
 
