@@ -661,110 +661,196 @@ fn start<'a>(
     })
 }
 
-/// Fit the main and the branch pipe to `cloud` (module doc for the method).
+/// Fit the main and the branch pipe to `cloud` (module doc for the method), in its steps:
+/// the first cylinder, the second on what the first does not explain, the final fits on all
+/// points, which one is the main pipe, and the orientation of the axes.
 pub fn fit_pipes(cloud: &PointCloud, opts: &FitOptions) -> Result<PipeFit, FitError> {
     let all: Vec<u32> = (0..cloud.len() as u32).collect();
-    let Start {
-        data,
-        valid,
-        mut rng,
-        sample,
-        need_sample,
-    } = start(cloud, &all, opts, (2 * opts.min_inliers).max(20))?;
+    let mut st = start(cloud, &all, opts, (2 * opts.min_inliers).max(20))?;
+    let hints = Hints::of(opts);
+    let f1 = first_pipe(&mut st, opts, &hints)?;
+    let f2 = second_pipe(&mut st, opts, &hints, &f1)?;
+    let (p1, p2) = final_fits(&st, opts, f1, f2)?;
     let mut notes = Vec::new();
-    let refine_set = stride(&valid, opts.refine_points);
+    let (main, branch) = if first_is_main(&st.data, &hints, &p1, &p2, &mut notes) {
+        (p1, p2)
+    } else {
+        (p2, p1)
+    };
+    for (name, h, r) in [
+        ("main", hints.main, main.fit.cyl.r),
+        ("branch", hints.branch, branch.fit.cyl.r),
+    ] {
+        if let Some(h) = h
+            && (r - h).abs() > hints.tol
+        {
+            notes.push(format!(
+                "{name} radius {r:.3} mm is outside the hint {h:.3} ± {:.3} mm",
+                hints.tol
+            ));
+        }
+    }
+    let model = oriented_model(&st.data, &main, &branch);
+    Ok(PipeFit {
+        model,
+        main_inliers: main.inliers,
+        branch_inliers: branch.inliers,
+        notes,
+    })
+}
 
-    let hint = |h: Option<f64>| h.filter(|&r| r > 0.0);
-    let (hm, hb) = (hint(opts.main_radius), hint(opts.branch_radius));
-    let tol = opts.radius_tolerance;
-    let any = (opts.min_radius, opts.max_radius);
-    let window = |r: f64| {
+/// The radius hints of [`FitOptions`] (a hint ≤ 0 is none) and the RANSAC radius windows
+/// they give.
+struct Hints {
+    main: Option<f64>,
+    branch: Option<f64>,
+    tol: f64,
+    min_r: f64,
+    max_r: f64,
+}
+
+impl Hints {
+    fn of(opts: &FitOptions) -> Self {
+        let hint = |h: Option<f64>| h.filter(|&r| r > 0.0);
+        Self {
+            main: hint(opts.main_radius),
+            branch: hint(opts.branch_radius),
+            tol: opts.radius_tolerance,
+            min_r: opts.min_radius,
+            max_r: opts.max_radius,
+        }
+    }
+
+    /// Radii within the tolerance of `r`, inside the allowed range.
+    fn window(&self, r: f64) -> (f64, f64) {
         (
-            (r - tol).max(opts.min_radius),
-            (r + tol).min(opts.max_radius),
+            (r - self.tol).max(self.min_r),
+            (r + self.tol).min(self.max_r),
         )
-    };
-    let first_windows = match (hm, hb) {
-        (Some(a), Some(b)) => vec![window(a), window(b)],
-        _ => vec![any],
-    };
+    }
 
-    // --- first cylinder
-    let accept1 = Accept {
-        windows: first_windows,
+    /// The first cylinder: near either hint when both are given, else any allowed radius.
+    fn first_windows(&self) -> Vec<(f64, f64)> {
+        match (self.main, self.branch) {
+            (Some(a), Some(b)) => vec![self.window(a), self.window(b)],
+            _ => vec![(self.min_r, self.max_r)],
+        }
+    }
+
+    /// The second cylinder, after a first of radius `r1`: near the hint the first did not
+    /// take, else any allowed radius.
+    fn second_windows(&self, r1: f64) -> Vec<(f64, f64)> {
+        let near = |r: f64, h: f64| (r - h).abs() <= self.tol;
+        match (self.main, self.branch) {
+            (Some(a), Some(b)) => {
+                if (r1 - a).abs() <= (r1 - b).abs() {
+                    vec![self.window(b)]
+                } else {
+                    vec![self.window(a)]
+                }
+            }
+            (Some(h), None) | (None, Some(h)) if !near(r1, h) => vec![self.window(h)],
+            _ => vec![(self.min_r, self.max_r)],
+        }
+    }
+}
+
+/// Step 1: the cylinder with most support in the sample, refined on the sample.
+fn first_pipe(st: &mut Start, opts: &FitOptions, hints: &Hints) -> Result<Refined, FitError> {
+    let accept = Accept {
+        windows: hints.first_windows(),
         avoid_axis: None,
         near_axis: None,
     };
-    let (c1, n1) =
-        ransac(&data, &sample, opts, &mut rng, &accept1).ok_or(FitError::NoCylinder {
-            points: valid.len(),
-            best: 0,
-            need: need_sample,
-            min_r: opts.min_radius,
-            max_r: opts.max_radius,
-        })?;
-    if n1 < need_sample {
-        return Err(FitError::NoCylinder {
-            points: valid.len(),
-            best: n1,
-            need: need_sample,
-            min_r: opts.min_radius,
-            max_r: opts.max_radius,
-        });
+    let no_cylinder = |best: usize| FitError::NoCylinder {
+        points: st.valid.len(),
+        best,
+        need: st.need_sample,
+        min_r: opts.min_radius,
+        max_r: opts.max_radius,
+    };
+    let found = ransac(&st.data, &st.sample, opts, &mut st.rng, &accept);
+    let Some((c1, n1)) = found else {
+        return Err(no_cylinder(0));
+    };
+    if n1 < st.need_sample {
+        return Err(no_cylinder(n1));
     }
-    let f1 = refine(&data, &sample, Refined::start(c1, opts), opts, None, 20)
-        .unwrap_or(Refined::start(c1, opts));
+    Ok(refine(
+        &st.data,
+        &st.sample,
+        Refined::start(c1, opts),
+        opts,
+        None,
+        20,
+    )
+    .unwrap_or(Refined::start(c1, opts)))
+}
 
-    // --- second cylinder, on what the first does not explain
+/// Step 2: the second cylinder, on the sample points the first does not explain, with an
+/// axis away from the first's; refined on the sample, each pipe on the points closer to it.
+fn second_pipe(
+    st: &mut Start,
+    opts: &FitOptions,
+    hints: &Hints,
+    f1: &Refined,
+) -> Result<Refined, FitError> {
     let band = (5.0 * f1.sigma).max(opts.eps);
-    let remaining: Vec<u32> = sample
+    let remaining: Vec<u32> = st
+        .sample
         .iter()
         .copied()
-        .filter(|&i| f1.cyl.dist(&data.p(i)).abs() >= band)
+        .filter(|&i| f1.cyl.dist(&st.data.p(i)).abs() >= band)
         .collect();
-    let near = |r: f64, h: f64| (r - h).abs() <= tol;
-    let second_windows = match (hm, hb) {
-        (Some(a), Some(b)) => {
-            if (f1.cyl.r - a).abs() <= (f1.cyl.r - b).abs() {
-                vec![window(b)]
-            } else {
-                vec![window(a)]
-            }
-        }
-        (Some(h), None) | (None, Some(h)) if !near(f1.cyl.r, h) => vec![window(h)],
-        _ => vec![any],
-    };
-    let accept2 = Accept {
-        windows: second_windows,
+    let accept = Accept {
+        windows: hints.second_windows(f1.cyl.r),
         avoid_axis: Some(f1.cyl.a),
         near_axis: None,
     };
-    let main_count = || count_inliers(&data, &valid, &f1.cyl, f1.gate);
-    let only_one = |remaining: usize| FitError::OnlyOnePipe {
+    let only_one = || FitError::OnlyOnePipe {
         radius: f1.cyl.r,
-        inliers: main_count(),
-        remaining,
+        inliers: count_inliers(&st.data, &st.valid, &f1.cyl, f1.gate),
+        remaining: remaining.len(),
         need: opts.min_inliers,
     };
-    let Some((c2, n2)) = ransac(&data, &remaining, opts, &mut rng, &accept2) else {
-        return Err(only_one(remaining.len()));
+    let found = ransac(&st.data, &remaining, opts, &mut st.rng, &accept);
+    let Some((c2, n2)) = found else {
+        return Err(only_one());
     };
-    if n2 < need_sample {
-        return Err(only_one(remaining.len()));
+    if n2 < st.need_sample {
+        return Err(only_one());
     }
-    let f2 = refine(
-        &data,
-        &sample,
+    Ok(refine(
+        &st.data,
+        &st.sample,
         Refined::start(c2, opts),
         opts,
         Some(&f1.cyl),
         20,
     )
-    .unwrap_or(Refined::start(c2, opts));
-    // --- final fits on (up to `refine_points` of) all points, each pipe on the points closer
-    // to it than to the other
-    let f1 = refine(&data, &refine_set, f1, opts, Some(&f2.cyl), 20).unwrap_or(f1);
-    let f2 = refine(&data, &refine_set, f2, opts, Some(&f1.cyl), 20).unwrap_or(f2);
+    .unwrap_or(Refined::start(c2, opts)))
+}
+
+/// One pipe after the final fit: the fit, its inliers among all points, their RMS residual.
+struct FinalPipe {
+    fit: Refined,
+    inliers: Vec<u32>,
+    rmse: f64,
+}
+
+/// Step 3: the final fits on (up to `refine_points` of) all points, each pipe on the points
+/// closer to it than to the other; axes at least [`MIN_AXIS_ANGLE_DEG`] apart and each pipe
+/// with `min_inliers`.
+fn final_fits(
+    st: &Start,
+    opts: &FitOptions,
+    f1: Refined,
+    f2: Refined,
+) -> Result<(FinalPipe, FinalPipe), FitError> {
+    let (data, valid) = (&st.data, &st.valid);
+    let refine_set = stride(valid, opts.refine_points);
+    let f1 = refine(data, &refine_set, f1, opts, Some(&f2.cyl), 20).unwrap_or(f1);
+    let f2 = refine(data, &refine_set, f2, opts, Some(&f1.cyl), 20).unwrap_or(f2);
     let angle = axis_angle_deg(&f1.cyl.a, &f2.cyl.a);
     if angle < MIN_AXIS_ANGLE_DEG {
         return Err(FitError::Parallel {
@@ -773,8 +859,8 @@ pub fn fit_pipes(cloud: &PointCloud, opts: &FitOptions) -> Result<PipeFit, FitEr
             r2: f2.cyl.r,
         });
     }
-    let (in1, rmse1) = final_inliers(&data, &valid, &f1.cyl, f1.gate, Some(&f2.cyl));
-    let (in2, rmse2) = final_inliers(&data, &valid, &f2.cyl, f2.gate, Some(&f1.cyl));
+    let (in1, rmse1) = final_inliers(data, valid, &f1.cyl, f1.gate, Some(&f2.cyl));
+    let (in2, rmse2) = final_inliers(data, valid, &f2.cyl, f2.gate, Some(&f1.cyl));
     if in1.len().min(in2.len()) < opts.min_inliers {
         let (big, small) = if in1.len() >= in2.len() {
             (&f1, in2.len())
@@ -788,21 +874,43 @@ pub fn fit_pipes(cloud: &PointCloud, opts: &FitOptions) -> Result<PipeFit, FitEr
             need: opts.min_inliers,
         });
     }
+    Ok((
+        FinalPipe {
+            fit: f1,
+            inliers: in1,
+            rmse: rmse1,
+        },
+        FinalPipe {
+            fit: f2,
+            inliers: in2,
+            rmse: rmse2,
+        },
+    ))
+}
 
-    // --- which is the main pipe
-    let first_is_main = match (hm, hb) {
+/// Step 4: whether `p1` is the main pipe. With hints, the assignment closer to them; without,
+/// the larger radius, or for radii within [`RADIUS_TIE`] the pipe the other ends on (noted).
+fn first_is_main(
+    data: &Data,
+    hints: &Hints,
+    p1: &FinalPipe,
+    p2: &FinalPipe,
+    notes: &mut Vec<String>,
+) -> bool {
+    let (c1, c2) = (&p1.fit.cyl, &p2.fit.cyl);
+    match (hints.main, hints.branch) {
         (None, None) => {
-            let rel = (f1.cyl.r - f2.cyl.r).abs() / f1.cyl.r.max(f2.cyl.r);
+            let rel = (c1.r - c2.r).abs() / c1.r.max(c2.r);
             if rel >= RADIUS_TIE {
-                f1.cyl.r > f2.cyl.r
+                c1.r > c2.r
             } else {
-                let (s1, _) = one_sidedness(&data, &stride(&in1, 20_000), &f1.cyl, &f2.cyl);
-                let (s2, _) = one_sidedness(&data, &stride(&in2, 20_000), &f2.cyl, &f1.cyl);
+                let (s1, _) = one_sidedness(data, &stride(&p1.inliers, 20_000), c1, c2);
+                let (s2, _) = one_sidedness(data, &stride(&p2.inliers, 20_000), c2, c1);
                 notes.push(format!(
                     "radii {:.2} and {:.2} mm within {:.0} %: main pipe chosen as the one the \
                      other ends on (one-sidedness {:.2} vs {:.2})",
-                    f1.cyl.r,
-                    f2.cyl.r,
+                    c1.r,
+                    c2.r,
                     RADIUS_TIE * 100.0,
                     s1,
                     s2
@@ -810,31 +918,21 @@ pub fn fit_pipes(cloud: &PointCloud, opts: &FitOptions) -> Result<PipeFit, FitEr
                 s1 <= s2
             }
         }
-        _ => {
+        (hm, hb) => {
             let cost = |m: f64, b: f64| {
                 hm.map_or(0.0, |h| (m - h).abs()) + hb.map_or(0.0, |h| (b - h).abs())
             };
-            cost(f1.cyl.r, f2.cyl.r) <= cost(f2.cyl.r, f1.cyl.r)
-        }
-    };
-    let ((fm, inm, rm), (fb, inb, rb)) = if first_is_main {
-        ((f1, in1, rmse1), (f2, in2, rmse2))
-    } else {
-        ((f2, in2, rmse2), (f1, in1, rmse1))
-    };
-    for (name, h, r) in [("main", hm, fm.cyl.r), ("branch", hb, fb.cyl.r)] {
-        if let Some(h) = h
-            && (r - h).abs() > tol
-        {
-            notes.push(format!(
-                "{name} radius {r:.3} mm is outside the hint {h:.3} ± {tol:.3} mm"
-            ));
+            cost(c1.r, c2.r) <= cost(c2.r, c1.r)
         }
     }
+}
 
-    // --- orientation and canonical axis points
-    let (mut cm, mut cb) = (fm.cyl, fb.cyl);
-    let (_, sign) = one_sidedness(&data, &stride(&inb, 20_000), &cb, &cm);
+/// Step 5: the branch axis pointing away from the main pipe, the main axis along it (or, for
+/// a right angle, with its largest component positive), and the axis points at the axes'
+/// closest approach.
+fn oriented_model(data: &Data, main: &FinalPipe, branch: &FinalPipe) -> PipeModel {
+    let (mut cm, mut cb) = (main.fit.cyl, branch.fit.cyl);
+    let (_, sign) = one_sidedness(data, &stride(&branch.inliers, 20_000), &cb, &cm);
     cb.a *= sign;
     let dot = cm.a.dot(&cb.a);
     if dot.abs() > 1f64.to_radians().sin() {
@@ -849,16 +947,10 @@ pub fn fit_pipes(cloud: &PointCloud, opts: &FitOptions) -> Result<PipeFit, FitEr
         cm.c += cm.a * s;
         cb.c += cb.a * t;
     }
-    let model = PipeModel {
-        main: cm.to_cylinder(rm, inm.len()),
-        branch: cb.to_cylinder(rb, inb.len()),
-    };
-    Ok(PipeFit {
-        model,
-        main_inliers: inm,
-        branch_inliers: inb,
-        notes,
-    })
+    PipeModel {
+        main: cm.to_cylinder(main.rmse, main.inliers.len()),
+        branch: cb.to_cylinder(branch.rmse, branch.inliers.len()),
+    }
 }
 
 /// One cylinder fitted by [`fit_tube`]: the cylinder (axis orientation arbitrary, axis point
