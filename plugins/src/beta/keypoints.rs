@@ -49,6 +49,7 @@ use crate::saddle::PipeModel;
 use nalgebra::{Point3, Vector2};
 use rayon::prelude::*;
 use seamflow_core::PointCloud;
+use seamflow_core::spatial::KdIndex;
 use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
 use seamflow_core::stage_params;
 use seamflow_core::value::attributes::OBSERVED;
@@ -268,27 +269,96 @@ struct Sample {
 /// sector where those give no key point, also to those near the model seam (`gather_radius`);
 /// otherwise to the band points themselves. Gaps without key points are bridged with the
 /// model (`bridge`).
+///
+/// The steps: the branch-axis frame oriented towards the branch, the samples of the region
+/// of interest, the two-line fit of each sector with its D_T loop, the tally of the sectors'
+/// outcomes, the leave-one-out check, the bridges over gaps, and the loop in φ order.
 pub fn slice_keypoints(
     band: &PointCloud,
     dense: Option<&PointCloud>,
     pipes: &PipeModel,
     s: &KeypointSettings,
 ) -> Result<Keypoints, KeypointError> {
-    let frame0 = AxisFrame::new(pipes).map_err(KeypointError::NoData)?;
-    let inside = |p: &Point3<f64>| {
-        p.iter().all(|v| v.is_finite())
-            && pipes.main.signed_distance(p).abs() <= s.gate
-            && pipes.branch.signed_distance(p).abs() <= s.gate
+    let (frame, band_used) = branch_frame(band, pipes, s)?;
+    let tree = band.kdtree();
+    let roi = region_samples(band, dense, pipes, &frame, &tree, s)?;
+    let sectors = split_sectors(&roi, s.sectors, s.by_density);
+    let d_t = s.d_t.unwrap_or_else(|| 2.0 * median_spacing(band));
+    let mut stats = KeypointStats {
+        sectors: sectors.len(),
+        band_used,
+        points_used: roi.len(),
+        d_t,
+        gathered_points: roi.iter().filter(|r| r.gathered).count(),
+        ..Default::default()
     };
+    let fits = SectorFits {
+        s,
+        frame: &frame,
+        tree: &tree,
+        d_t,
+    };
+    let results: Vec<SectorResult> = sectors
+        .par_iter()
+        .enumerate()
+        .map(|(k, sec)| fits.sector(k, sec))
+        .collect();
+    let mut found = tally(results, s, d_t, &mut stats);
+    found.offsets = found
+        .points
+        .iter()
+        .zip(&found.phis)
+        .map(|(q, &phi)| {
+            let (rho, t, _) = frame.coords(q);
+            frame
+                .model_seam(pipes, phi)
+                .map(|m| Vector2::new(rho, t) - m)
+        })
+        .collect();
+    if let Some(loo) = &s.loo {
+        found.drop_inconsistent(loo, s.loo_on_model, &mut stats);
+    }
+    stats.kept = found.points.len();
+    if found.points.len() < 4 {
+        return Err(KeypointError::TooFew {
+            kept: stats.kept,
+            sectors: stats.sectors,
+            sparse: stats.sparse,
+            one_line: stats.one_line,
+            parallel: stats.parallel,
+            beyond_d_t: stats.beyond_d_t,
+            uncertain: stats.uncertain,
+            inconsistent: stats.inconsistent,
+            d_t,
+        });
+    }
+    let bridges = bridges(&frame, pipes, &found, s, &mut stats)?;
+    Ok(assemble(found, bridges, pipes, stats))
+}
+
+/// Whether `p` is within `gate` of both cylinders.
+fn in_gate(pipes: &PipeModel, gate: f64, p: &Point3<f64>) -> bool {
+    p.iter().all(|v| v.is_finite())
+        && pipes.main.signed_distance(p).abs() <= gate
+        && pipes.branch.signed_distance(p).abs() <= gate
+}
+
+/// Step 1: the branch-axis frame, its axis oriented towards the branch (the seam ring is on
+/// the side where most gated band points lie), and the number of band points on that side.
+fn branch_frame(
+    band: &PointCloud,
+    pipes: &PipeModel,
+    s: &KeypointSettings,
+) -> Result<(AxisFrame, usize), KeypointError> {
+    let frame0 = AxisFrame::new(pipes).map_err(KeypointError::NoData)?;
     let band_roi: Vec<(f64, f64, f64)> = band
         .points()
         .par_iter()
         .filter_map(|p| {
             let p = p.cast::<f64>();
-            inside(&p).then(|| frame0.coords(&p))
+            in_gate(pipes, s.gate, &p).then(|| frame0.coords(&p))
         })
         .collect();
-    // orient d towards the branch: the seam ring is on the side where most gated points lie
     let mut ts: Vec<f64> = band_roi.iter().map(|r| r.1).collect();
     let flip = median(&mut ts).is_some_and(|m| m < 0.0);
     let frame = if flip { frame0.flipped() } else { frame0 };
@@ -304,7 +374,20 @@ pub fn slice_keypoints(
             s.gate
         )));
     }
-    let tree = band.kdtree();
+    Ok((frame, band_used))
+}
+
+/// Step 2: the samples the lines are fitted to: the source's points near both surfaces on the
+/// branch side that are near the band, and (with `gather_radius` and a dense cloud) those
+/// near the model seam.
+fn region_samples(
+    band: &PointCloud,
+    dense: Option<&PointCloud>,
+    pipes: &PipeModel,
+    frame: &AxisFrame,
+    tree: &KdIndex,
+    s: &KeypointSettings,
+) -> Result<Vec<Sample>, KeypointError> {
     let source = dense.unwrap_or(band);
     // (ρ, t, φ, near the band) of the source's points near both surfaces on the branch side
     let cand: Vec<(f64, f64, f64, bool)> = source
@@ -312,12 +395,12 @@ pub fn slice_keypoints(
         .par_iter()
         .filter_map(|p| {
             let p = p.cast::<f64>();
-            if !inside(&p) {
+            if !in_gate(pipes, s.gate, &p) {
                 return None;
             }
             let (rho, t, phi) = frame.coords(&p);
             (t > 0.0).then(|| {
-                let near = dense.is_none() || band_distance(&tree, &p) <= s.band_radius;
+                let near = dense.is_none() || band_distance(tree, &p) <= s.band_radius;
                 (rho, t, phi, near)
             })
         })
@@ -347,105 +430,142 @@ pub fn slice_keypoints(
             s.band_radius
         )));
     }
-    let sectors = split_sectors(&roi, s.sectors, s.by_density);
-    let d_t = s.d_t.unwrap_or_else(|| 2.0 * median_spacing(band));
-    let mut stats = KeypointStats {
-        sectors: sectors.len(),
-        band_used,
-        points_used: roi.len(),
-        d_t,
-        gathered_points: roi.iter().filter(|r| r.gathered).count(),
-        ..Default::default()
-    };
-    // D of §3.3: distance to the band, or for a fit with gathered samples to the nearest of
-    // those too
-    let distance = |q: &Point3<f64>, pts: &[SectorPoint], gathered: bool| {
-        let db = band_distance(&tree, q);
+    Ok(roi)
+}
+
+/// One sector's outcome after its D_T loop (and second try).
+struct SectorResult {
+    phi: f64,
+    out: SectorOutcome,
+    refits: usize,
+    /// D of the last key point.
+    dist: Option<f64>,
+    /// The key point came from the try with samples gathered around the model.
+    gathered: bool,
+}
+
+/// Step 3: the paper's two-line fit of a sector and its D_T loop (§3.3).
+struct SectorFits<'a> {
+    s: &'a KeypointSettings,
+    frame: &'a AxisFrame,
+    tree: &'a KdIndex,
+    d_t: f64,
+}
+
+impl SectorFits<'_> {
+    /// D of §3.3: distance to the band, or for a fit with gathered samples to the nearest of
+    /// those too.
+    fn distance(&self, q: &Point3<f64>, pts: &[SectorPoint], gathered: bool) -> f64 {
+        let db = band_distance(self.tree, q);
         if !gathered {
             return db;
         }
-        let (rho, t, _) = frame.coords(q);
+        let (rho, t, _) = self.frame.coords(q);
         let x = Vector2::new(rho, t);
         pts.iter().map(|p| (p.x - x).norm()).fold(db, f64::min)
-    };
-    // the paper's fit and D_T loop on `pts`: (outcome, refits, D of the last key point)
-    let fit_with = |pts: &[SectorPoint], gathered: bool, rng: &mut SplitMix64, phi_mid: f64| {
-        let mut out = fit_sector(pts, s, rng, &frame, phi_mid);
+    }
+
+    /// The fit and D_T loop on `pts`: (outcome, refits, D of the last key point).
+    fn fit(
+        &self,
+        pts: &[SectorPoint],
+        gathered: bool,
+        rng: &mut SplitMix64,
+        phi_mid: f64,
+    ) -> (SectorOutcome, usize, Option<f64>) {
+        let s = self.s;
+        let mut out = fit_sector(pts, s, rng, self.frame, phi_mid);
         let mut refits = 0;
         let mut dist = None;
         while let SectorOutcome::Point { q, lines, fit, .. } = &out {
-            let dq = distance(q, pts, gathered);
+            let dq = self.distance(q, pts, gathered);
             dist = Some(dq);
-            if dq <= d_t || refits >= s.max_refits {
+            if dq <= self.d_t || refits >= s.max_refits {
                 break;
             }
             refits += 1;
-            out = refit_trimmed(pts, lines, fit, s, &frame, phi_mid);
+            out = refit_trimmed(pts, lines, fit, s, self.frame, phi_mid);
         }
         (out, refits, dist)
-    };
-    let good = |out: &SectorOutcome, dist: Option<f64>| {
-        matches!(out, SectorOutcome::Point { .. }) && dist.is_some_and(|d| d <= d_t)
-    };
+    }
 
-    let outcomes: Vec<(f64, SectorOutcome, usize, Option<f64>, bool)> = sectors
-        .par_iter()
-        .enumerate()
-        .map(|(k, sec)| {
-            let mut rng = SplitMix64(sector_seed(s.seed, k));
-            let (out, refits, dist) = fit_with(&sec.pts, false, &mut rng, sec.phi_mid);
-            if good(&out, dist) || sec.extra.is_empty() {
-                return (sec.phi_mid, out, refits, dist, false);
-            }
-            // second try, with the samples around the model seam: the band was too thin here
-            let all: Vec<SectorPoint> = sec.pts.iter().chain(&sec.extra).copied().collect();
-            let (out2, refits2, dist2) = fit_with(&all, true, &mut rng, sec.phi_mid);
-            if good(&out2, dist2) {
-                (sec.phi_mid, out2, refits + refits2, dist2, true)
-            } else {
-                (sec.phi_mid, out, refits + refits2, dist, false)
-            }
-        })
-        .collect();
+    fn good(&self, out: &SectorOutcome, dist: Option<f64>) -> bool {
+        matches!(out, SectorOutcome::Point { .. }) && dist.is_some_and(|d| d <= self.d_t)
+    }
 
-    let mut phis = Vec::new();
-    let mut points = Vec::new();
-    let mut dists = Vec::new();
-    let mut sigmas = Vec::new();
-    for (phi, out, refits, dist, gathered) in outcomes {
-        stats.refits += refits;
-        stats.gathered += usize::from(gathered && matches!(out, SectorOutcome::Point { .. }));
-        match out {
+    /// Sector `k`: the fit on the samples near the band, and where that gives no good key
+    /// point a second try with the samples around the model seam (the band was too thin).
+    fn sector(&self, k: usize, sec: &Sector) -> SectorResult {
+        let mut rng = SplitMix64(sector_seed(self.s.seed, k));
+        let (out, refits, dist) = self.fit(&sec.pts, false, &mut rng, sec.phi_mid);
+        let result = |out, refits, dist, gathered| SectorResult {
+            phi: sec.phi_mid,
+            out,
+            refits,
+            dist,
+            gathered,
+        };
+        if self.good(&out, dist) || sec.extra.is_empty() {
+            return result(out, refits, dist, false);
+        }
+        let all: Vec<SectorPoint> = sec.pts.iter().chain(&sec.extra).copied().collect();
+        let (out2, refits2, dist2) = self.fit(&all, true, &mut rng, sec.phi_mid);
+        if self.good(&out2, dist2) {
+            result(out2, refits + refits2, dist2, true)
+        } else {
+            result(out, refits + refits2, dist, false)
+        }
+    }
+}
+
+/// The data key points that passed the tests, in sector order: φ, point, D, standard error,
+/// and (once known) the offset (Δρ, Δt) from the model seam in the sector's mid-plane.
+#[derive(Default)]
+struct Found {
+    phis: Vec<f64>,
+    points: Vec<Point3<f64>>,
+    dists: Vec<f64>,
+    sigmas: Vec<f64>,
+    offsets: Option<Vec<Vector2<f64>>>,
+}
+
+/// Step 4: count why sectors gave no key point; keep the key points within D_T and
+/// `max_sigma`.
+fn tally(
+    results: Vec<SectorResult>,
+    s: &KeypointSettings,
+    d_t: f64,
+    stats: &mut KeypointStats,
+) -> Found {
+    let mut f = Found::default();
+    for r in results {
+        stats.refits += r.refits;
+        stats.gathered += usize::from(r.gathered && matches!(r.out, SectorOutcome::Point { .. }));
+        match r.out {
             SectorOutcome::Sparse => stats.sparse += 1,
             SectorOutcome::OneLine => stats.one_line += 1,
             SectorOutcome::Parallel => stats.parallel += 1,
-            SectorOutcome::Point { q, sigma, .. } => match dist {
+            SectorOutcome::Point { q, sigma, .. } => match r.dist {
                 Some(d) if d > d_t => stats.beyond_d_t += 1,
                 Some(_) if s.max_sigma.is_some_and(|m| sigma > m) => stats.uncertain += 1,
                 Some(d) => {
-                    phis.push(phi);
-                    points.push(q);
-                    dists.push(d);
-                    sigmas.push(sigma);
+                    f.phis.push(r.phi);
+                    f.points.push(q);
+                    f.dists.push(d);
+                    f.sigmas.push(sigma);
                 }
                 None => stats.beyond_d_t += 1,
             },
         }
     }
-    // each key point's offset (Δρ, Δt) from the model seam in its sector's mid-plane
-    let offset_of = |q: &Point3<f64>, phi: f64| {
-        let (rho, t, _) = frame.coords(q);
-        frame
-            .model_seam(pipes, phi)
-            .map(|m| Vector2::new(rho, t) - m)
-    };
-    let mut offsets: Option<Vec<Vector2<f64>>> = points
-        .iter()
-        .zip(&phis)
-        .map(|(q, &p)| offset_of(q, p))
-        .collect();
-    if let Some(loo) = &s.loo {
-        let r = match (&offsets, s.loo_on_model) {
+    f
+}
+
+impl Found {
+    /// Step 5: drop the key points the leave-one-out check finds inconsistent with their
+    /// neighbours (on the model offsets with `on_model`, else on the points).
+    fn drop_inconsistent(&mut self, loo: &LooSettings, on_model: bool, stats: &mut KeypointStats) {
+        let r = match (&self.offsets, on_model) {
             (Some(o), true) => {
                 let as_points: Vec<Point3<f64>> =
                     o.iter().map(|e| Point3::new(e.x, e.y, 0.0)).collect();
@@ -453,14 +573,14 @@ pub fn slice_keypoints(
                     one_sided: true,
                     ..*loo
                 };
-                leave_one_out(&phis, &as_points, &one_sided)
+                leave_one_out(&self.phis, &as_points, &one_sided)
             }
             _ => {
                 let curve = LooSettings {
                     one_sided: false,
                     ..*loo
                 };
-                leave_one_out(&phis, &points, &curve)
+                leave_one_out(&self.phis, &self.points, &curve)
             }
         };
         fn keep<T>(v: Vec<T>, kept: &[bool]) -> Vec<T> {
@@ -471,29 +591,29 @@ pub fn slice_keypoints(
         }
         stats.inconsistent = r.kept.iter().filter(|&&k| !k).count();
         stats.loo_tolerance = r.tolerance;
-        points = keep(points, &r.kept);
-        phis = keep(phis, &r.kept);
-        dists = keep(dists, &r.kept);
-        sigmas = keep(sigmas, &r.kept);
-        offsets = offsets.map(|o| keep(o, &r.kept));
+        let f = std::mem::take(self);
+        *self = Found {
+            phis: keep(f.phis, &r.kept),
+            points: keep(f.points, &r.kept),
+            dists: keep(f.dists, &r.kept),
+            sigmas: keep(f.sigmas, &r.kept),
+            offsets: f.offsets.map(|o| keep(o, &r.kept)),
+        };
     }
-    stats.kept = points.len();
-    if points.len() < 4 {
-        return Err(KeypointError::TooFew {
-            kept: stats.kept,
-            sectors: stats.sectors,
-            sparse: stats.sparse,
-            one_line: stats.one_line,
-            parallel: stats.parallel,
-            beyond_d_t: stats.beyond_d_t,
-            uncertain: stats.uncertain,
-            inconsistent: stats.inconsistent,
-            d_t,
-        });
-    }
-    let mut gap = largest_gap(&phis);
+}
+
+/// Step 6: the model's points (φ, point) across the gaps between key points (`bridge`), and
+/// the statistics of the offsets and gaps; a gap wider than `max_gap` is refused.
+fn bridges(
+    frame: &AxisFrame,
+    pipes: &PipeModel,
+    found: &Found,
+    s: &KeypointSettings,
+    stats: &mut KeypointStats,
+) -> Result<Vec<(f64, Point3<f64>)>, KeypointError> {
+    let mut gap = largest_gap(&found.phis);
     let mut bridges = Vec::new();
-    if let Some(off) = offsets.as_ref() {
+    if let Some(off) = found.offsets.as_ref() {
         let mut norms: Vec<f64> = off.iter().map(|e| e.norm()).collect();
         let max = norms.iter().copied().fold(0.0, f64::max);
         stats.model_offset = (median(&mut norms).unwrap_or(0.0), max);
@@ -505,7 +625,14 @@ pub fn slice_keypoints(
                     max_deg: s.max_gap.to_degrees(),
                 });
             }
-            let b = bridge_gaps(&frame, pipes, &phis, off, TAU / stats.sectors as f64, 3);
+            let b = bridge_gaps(
+                frame,
+                pipes,
+                &found.phis,
+                off,
+                TAU / stats.sectors as f64,
+                3,
+            );
             stats.unbridgeable = b.unbridgeable;
             gap = b.largest_gap;
             bridges = b.points;
@@ -513,9 +640,28 @@ pub fn slice_keypoints(
     }
     stats.bridged = bridges.len();
     stats.largest_gap_deg = (gap.0.to_degrees(), gap.1.to_degrees());
-    // merge the data key points and the bridge points in loop order
-    let mut all: Vec<(f64, Point3<f64>, bool, f64, f64)> = (0..points.len())
-        .map(|i| (phis[i], points[i], false, dists[i], sigmas[i]))
+    Ok(bridges)
+}
+
+/// Step 7: the data key points and the bridge points in loop order, with both surfaces'
+/// normals and the `observed` flag (key points from the band are observed; the model's
+/// bridge points are not).
+fn assemble(
+    found: Found,
+    bridges: Vec<(f64, Point3<f64>)>,
+    pipes: &PipeModel,
+    stats: KeypointStats,
+) -> Keypoints {
+    let mut all: Vec<(f64, Point3<f64>, bool, f64, f64)> = (0..found.points.len())
+        .map(|i| {
+            (
+                found.phis[i],
+                found.points[i],
+                false,
+                found.dists[i],
+                found.sigmas[i],
+            )
+        })
         .chain(
             bridges
                 .into_iter()
@@ -527,19 +673,18 @@ pub fn slice_keypoints(
     let n1 = points.iter().map(|q| pipes.main.normal_at(q)).collect();
     let n2 = points.iter().map(|q| pipes.branch.normal_at(q)).collect();
     let mut polyline = Polyline::new(points, true).with_normals(n1, n2);
-    // key points from the band are observed; the model's bridge points are not
     polyline.attrs.set_scalars(
         OBSERVED,
         all.iter().map(|e| f64::from(u8::from(!e.2))).collect(),
     );
-    Ok(Keypoints {
+    Keypoints {
         polyline,
         phis: all.iter().map(|e| e.0).collect(),
         bridged: all.iter().map(|e| e.2).collect(),
         band_distance: all.iter().map(|e| e.3).collect(),
         sigma: all.iter().map(|e| e.4).collect(),
         stats,
-    })
+    }
 }
 
 /// Split samples into sectors (sorted by angle), each with its mid angle and its points in
@@ -750,7 +895,7 @@ fn refit_trimmed(
     finish(pts, refit[0], refit[1], kept, s, frame, phi_mid)
 }
 
-fn band_distance(tree: &seamflow_core::spatial::KdIndex, q: &Point3<f64>) -> f64 {
+fn band_distance(tree: &KdIndex, q: &Point3<f64>) -> f64 {
     tree.nearest(&q.cast::<f32>())
         .map_or(f64::INFINITY, |(_, d)| f64::from(d))
 }
