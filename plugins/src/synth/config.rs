@@ -81,6 +81,25 @@ pub struct SynthConfig {
     /// Direction of the ellipse's major axis, from +z (up) towards +y, around the main axis
     /// (deg). Default 0.
     pub ovality_angle_deg: f64,
+    /// Bend radius of the main pipe's axis (mm; see `super::warp`): 0 = straight, else the
+    /// axis is an arc of this radius in the table's plane (a torus section), ≥ 5 × main_radius,
+    /// and the pipe may not bend past 90° from the seam. Default 0.
+    pub main_bend_radius: f64,
+    /// Depth of a local dent in the main pipe (mm): a smooth radial depression (cos² profile)
+    /// centred on the (undented) seam point at `dent_phi_deg`. 0 = none; at most 0.1 × R and
+    /// 5 mm, and at most `dent_width` / 8 (a slope under 0.4). Default 0.
+    pub dent_depth: f64,
+    /// Diameter of the dent's footprint on the main pipe (mm), in [4, 2R]. Default 20.
+    pub dent_width: f64,
+    /// Where the dent sits: the branch angle φ of the seam point at its centre (deg; 0 = the
+    /// branch frame's u side, 90 = +y). Default 0.
+    pub dent_phi_deg: f64,
+    /// Branch ovality (a − b)/r, like the main pipe's: the branch's cross-section is an ellipse
+    /// with semi-axes r(1 ± o/2). In [0, 0.2). Default 0.
+    pub branch_ovality: f64,
+    /// Direction of the branch ellipse's major axis, from the branch frame's u towards v (+y)
+    /// (deg). Default 0.
+    pub branch_ovality_angle_deg: f64,
     /// Fit-up gap (mm): the branch's coped end stands off the main pipe by this much along the
     /// branch axis. The truth stays the root line: the branch's outer cylinder, extended through
     /// the gap, intersected with the main pipe's outer surface. Default 0.
@@ -202,6 +221,12 @@ impl Default for SynthConfig {
             branch_wall: 3.9,
             ovality: 0.0,
             ovality_angle_deg: 0.0,
+            main_bend_radius: 0.0,
+            dent_depth: 0.0,
+            dent_width: 20.0,
+            dent_phi_deg: 0.0,
+            branch_ovality: 0.0,
+            branch_ovality_angle_deg: 0.0,
             gap: 0.0,
             tacks: 0,
             tack_length: 4.0,
@@ -279,7 +304,13 @@ impl SynthConfig {
     /// Range checks that need no geometry (those that do — pipe lengths long enough, cameras
     /// outside the part — are made by [`super::generate`]).
     pub fn validate(&self) -> Result<(), SynthError> {
-        let finite: [(&'static str, f64); 26] = [
+        let finite: [(&'static str, f64); 32] = [
+            ("main_bend_radius", self.main_bend_radius),
+            ("dent_depth", self.dent_depth),
+            ("dent_width", self.dent_width),
+            ("dent_phi_deg", self.dent_phi_deg),
+            ("branch_ovality", self.branch_ovality),
+            ("branch_ovality_angle_deg", self.branch_ovality_angle_deg),
             ("main_radius", self.main_radius),
             ("branch_radius", self.branch_radius),
             ("axis_angle_deg", self.axis_angle_deg),
@@ -389,6 +420,7 @@ impl SynthConfig {
                 format!("must be in [0, 0.2), got {}", self.ovality),
             ));
         }
+        self.validate_shape()?;
         if self.gap > 0.5 * r {
             return Err(SynthError::config(
                 "gap",
@@ -484,6 +516,62 @@ impl SynthConfig {
                         "{} mm would cast {rays:.3e} rays (limit {MAX_RAYS:.0e}); use a larger \
                          spacing, a smaller fov_deg or fewer views",
                         self.point_spacing
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks of the out-of-shape fields (bend, dent, branch ovality; see `super::warp`).
+    fn validate_shape(&self) -> Result<(), SynthError> {
+        let r_main = self.main_radius;
+        let rb = self.main_bend_radius;
+        if rb != 0.0 && rb < 5.0 * r_main {
+            return Err(SynthError::config(
+                "main_bend_radius",
+                format!(
+                    "must be 0 (straight) or ≥ 5 × main_radius ({} mm), got {rb}",
+                    5.0 * r_main
+                ),
+            ));
+        }
+        if !(0.0..0.2).contains(&self.branch_ovality) {
+            return Err(SynthError::config(
+                "branch_ovality",
+                format!("must be in [0, 0.2), got {}", self.branch_ovality),
+            ));
+        }
+        if self.dent_depth != 0.0 {
+            let max_depth = (0.1 * r_main).min(5.0);
+            if !(self.dent_depth > 0.0 && self.dent_depth <= max_depth) {
+                return Err(SynthError::config(
+                    "dent_depth",
+                    format!(
+                        "must be 0 (none) or in (0, {max_depth}] mm (0.1 × main_radius, at most \
+                         5), got {}",
+                        self.dent_depth
+                    ),
+                ));
+            }
+            if !(4.0..=2.0 * r_main).contains(&self.dent_width) {
+                return Err(SynthError::config(
+                    "dent_width",
+                    format!(
+                        "must be in [4, {}] mm (2 × main_radius), got {}",
+                        2.0 * r_main,
+                        self.dent_width
+                    ),
+                ));
+            }
+            if self.dent_depth > self.dent_width / 8.0 {
+                return Err(SynthError::config(
+                    "dent_depth",
+                    format!(
+                        "{} mm is too steep for dent_width {} mm: at most dent_width / 8 ({} mm)",
+                        self.dent_depth,
+                        self.dent_width,
+                        self.dent_width / 8.0
                     ),
                 ));
             }

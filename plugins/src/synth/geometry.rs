@@ -13,6 +13,7 @@
 use nalgebra::{Point3, Vector3};
 
 use super::config::{SynthConfig, SynthError};
+use super::warp::{Dent, Tracer, Warp, gradient_normal, sphere_span};
 
 /// Roots of `a t² + b t + c = 0` in ascending order (numerically stable form), if real.
 /// A discriminant within rounding of zero counts as a double root (tangency).
@@ -137,6 +138,11 @@ pub struct Joint {
     pub(crate) tacks: Vec<Tack>,
     /// Precomputed `d·M·d` of the main-pipe quadratic form.
     dmd: f64,
+    /// A bent or dented main pipe or an oval branch ([`super::warp`]): then every surface
+    /// query is solved numerically on the actual surfaces; `None` keeps the closed forms.
+    pub warp: Option<Warp>,
+    /// Radius of a sphere about the origin holding both pipes (mm), for the ray tracer.
+    bound: f64,
 }
 
 /// A seam point with the outward normals of the main (n1) and branch (n2) surfaces.
@@ -184,13 +190,16 @@ impl Joint {
             table: None,
             tacks: Vec::new(),
             dmd: 0.0,
+            warp: None,
+            bound: f64::INFINITY,
         };
         j.dmd = j.form(&d, &d);
+        j.warp = warp_of(cfg, &j)?;
         // Every generator must meet the main pipe: its projection on the y–z plane is the line
         // y = offset + r sin φ, which meets the ellipse iff |y| ≤ the ellipse's half-width.
         let half_width = j.half_width_y();
         let reach = cfg.axis_offset.abs() + cfg.branch_radius;
-        if reach > half_width * (1.0 + 1e-12) {
+        if j.warp.is_none() && reach > half_width * (1.0 + 1e-12) {
             let field = if cfg.axis_offset == 0.0 {
                 "branch_radius"
             } else {
@@ -214,8 +223,9 @@ impl Joint {
                 .ok_or_else(|| {
                     SynthError::config("axis_offset", "a branch generator misses the main pipe")
                 })?;
-            x_min = x_min.min(s.p.x);
-            x_max = x_max.max(s.p.x);
+            let x = j.main_axial(&s.p);
+            x_min = x_min.min(x);
+            x_max = x_max.max(x);
             t_max = t_max.max(s.t);
         }
         let margin = 10.0;
@@ -234,6 +244,23 @@ impl Joint {
         let x_mid = 0.5 * (x_min + x_max);
         j.x_lo = x_mid - 0.5 * cfg.main_length;
         j.x_hi = x_mid + 0.5 * cfg.main_length;
+        if let Some(rb) = j.warp.as_ref().and_then(|w| w.bend)
+            && j.x_lo.abs().max(j.x_hi.abs()) > 0.5 * std::f64::consts::PI * rb
+        {
+            return Err(SynthError::config(
+                "main_length",
+                format!(
+                    "{} mm is too long for main_bend_radius {rb} mm: the bend would pass 90° \
+                     from the seam",
+                    cfg.main_length
+                ),
+            ));
+        }
+        // Every point of either pipe lies within this of the origin (an arc is no longer than
+        // its chord's bound: |axis point| ≤ |σ|).
+        j.bound = (j.x_lo.abs().max(j.x_hi.abs()) + a.max(b))
+            .max(j.c.coords.norm() + j.len + 2.0 * j.r)
+            + 1.0;
         if cfg.branch_length < t_max + cfg.gap + margin {
             return Err(SynthError::config(
                 "branch_length",
@@ -261,11 +288,38 @@ impl Joint {
 
     /// The main pipe's implicit function (negative inside).
     pub fn main_f(&self, p: &Point3<f64>) -> f64 {
-        self.form(&p.coords, &p.coords) - 1.0
+        match &self.warp {
+            Some(w) => w.main_f(p),
+            None => self.form(&p.coords, &p.coords) - 1.0,
+        }
+    }
+
+    /// Position of `p` along the main axis (mm): x, or the arc length on a bent main.
+    pub fn main_axial(&self, p: &Point3<f64>) -> f64 {
+        match &self.warp {
+            Some(w) => w.main_local(p).0,
+            None => p.x,
+        }
+    }
+
+    /// The branch's implicit function (negative inside; only with a warp).
+    fn branch_f(&self, w: &Warp, p: &Point3<f64>) -> f64 {
+        w.branch_f(p, &self.c, &self.d)
+    }
+
+    /// Outward unit normal of the branch's surface at `p`.
+    pub fn branch_normal(&self, p: &Point3<f64>) -> Vector3<f64> {
+        match &self.warp {
+            Some(w) => gradient_normal(|q| self.branch_f(w, q), p),
+            None => self.branch_radial(p) / self.r,
+        }
     }
 
     /// Outward unit normal of the main pipe's surface at `p` (∇F normalised).
     pub fn main_normal(&self, p: &Point3<f64>) -> Vector3<f64> {
+        if let Some(w) = &self.warp {
+            return gradient_normal(|q| w.main_f(q), p);
+        }
         let g = self.m * (p.coords.dot(&self.m) / (self.a * self.a))
             + self.k * (p.coords.dot(&self.k) / (self.b * self.b));
         g.normalize()
@@ -285,6 +339,18 @@ impl Joint {
     /// The seam point at angle φ around the branch axis (φ = 0 towards u, π/2 towards +y).
     pub fn seam(&self, phi: f64) -> Option<SeamPoint> {
         let radial = self.u * phi.cos() + self.v * phi.sin();
+        if let Some(w) = &self.warp {
+            let p0 = self.c + radial * w.branch_rho(&radial);
+            let t = self.generator_seam_t(w, &p0)?;
+            let p = p0 + self.d * t;
+            return Some(SeamPoint {
+                p,
+                n_main: self.main_normal(&p),
+                n_branch: self.branch_normal(&p),
+                phi,
+                t,
+            });
+        }
         let p0 = self.c + radial * self.r;
         let (_, t) = quadratic_roots(
             self.dmd,
@@ -362,6 +428,10 @@ impl Joint {
     /// The angles φ in [0, 2π) at which a branch generator only touches the main pipe: its
     /// y–z projection `y = offset + r sin φ` reaches the ellipse's half-width.
     fn corner_phis(&self) -> Vec<f64> {
+        if self.warp.is_some() {
+            // The warped shapes are checked to be solved all round instead (no tangency).
+            return Vec::new();
+        }
         let w = self.half_width_y();
         let e = self.c.y;
         [w, -w]
@@ -376,6 +446,10 @@ impl Joint {
     /// radius `hole` of the branch axis, on the branch's side (the crossing where the main
     /// pipe's normal has a positive component along d — the upper root of a generator).
     fn in_hole(&self, p: &Point3<f64>) -> bool {
+        if let Some(w) = &self.warp {
+            return self.branch_f(w, p) < -(self.r - self.hole)
+                && self.main_normal(p).dot(&self.d) > 0.0;
+        }
         self.branch_radial(p).norm_squared() < self.hole * self.hole
             && self.form(&p.coords, &self.d) > 0.0
     }
@@ -385,6 +459,13 @@ impl Joint {
         let t = self.branch_t(p);
         if t > self.len {
             return false;
+        }
+        if let Some(w) = &self.warp {
+            let foot = p - self.d * t;
+            return match self.generator_seam_t(w, &foot) {
+                Some(t_seam) => t >= t_seam + self.gap,
+                None => t >= 0.0,
+            };
         }
         // Main-pipe crossings of the generator through p, as offsets s along d from p.
         match quadratic_roots(
@@ -399,8 +480,13 @@ impl Joint {
 
     /// Whether `p` is inside the solid part (main pipe or branch; tacks and table excluded).
     pub fn inside_pipes(&self, p: &Point3<f64>) -> bool {
-        let in_main = p.x >= self.x_lo && p.x <= self.x_hi && self.main_f(p) < 0.0;
-        let in_branch = self.branch_radial(p).norm_squared() < self.r * self.r && {
+        let x = self.main_axial(p);
+        let in_main = x >= self.x_lo && x <= self.x_hi && self.main_f(p) < 0.0;
+        let in_radius = match &self.warp {
+            Some(w) => self.branch_f(w, p) < 0.0,
+            None => self.branch_radial(p).norm_squared() < self.r * self.r,
+        };
+        let in_branch = in_radius && {
             let t = self.branch_t(p);
             t <= self.len && self.main_f(p) > 0.0 && self.on_branch(p)
         };
@@ -417,6 +503,12 @@ impl Joint {
     ) -> Option<(f64, Label, Vector3<f64>)> {
         // (distance, Some(label, normal)) or (distance, None) for a blocking, data-less hit.
         let mut best: (f64, Option<(Label, Vector3<f64>)>) = (f64::INFINITY, None);
+        if let Some(w) = &self.warp {
+            if let Some(span) = sphere_span(o, dir, &Point3::origin(), self.bound) {
+                self.trace_pipes(w, o, dir, span, &mut best);
+            }
+            return self.finish_hit(o, dir, best);
+        }
         let mut offer = |s: f64, what: Option<(Label, Vector3<f64>)>| {
             if s > EPS && s < best.0 {
                 best = (s, what);
@@ -477,6 +569,21 @@ impl Joint {
                 offer(s, None);
             }
         }
+        self.finish_hit(o, dir, best)
+    }
+
+    /// The table and the tacks offered against `best`, then the hit if it returns data.
+    fn finish_hit(
+        &self,
+        o: &Point3<f64>,
+        dir: &Vector3<f64>,
+        mut best: (f64, Option<(Label, Vector3<f64>)>),
+    ) -> Option<(f64, Label, Vector3<f64>)> {
+        let mut offer = |s: f64, what: Option<(Label, Vector3<f64>)>| {
+            if s > EPS && s < best.0 {
+                best = (s, what);
+            }
+        };
         // Table.
         if let Some((z, centre, half)) = self.table
             && dir.z != 0.0
@@ -496,6 +603,145 @@ impl Joint {
         let (label, n) = what?;
         // A shell seen from inside (through a gap, into the bore) returns no data.
         (n.dot(dir) < 0.0).then_some((s, label, n))
+    }
+}
+
+/// The warp of `cfg`'s out-of-shape fields, if any is set (the dent is centred on the undented
+/// seam point at `dent_phi_deg`).
+fn warp_of(cfg: &SynthConfig, j: &Joint) -> Result<Option<Warp>, SynthError> {
+    let bent = cfg.main_bend_radius > 0.0;
+    if !bent && cfg.dent_depth == 0.0 && cfg.branch_ovality == 0.0 {
+        return Ok(None);
+    }
+    let chi = cfg.branch_ovality_angle_deg.to_radians();
+    let (bu, bv) = (
+        j.u * chi.cos() + j.v * chi.sin(),
+        j.v * chi.cos() - j.u * chi.sin(),
+    );
+    let r = cfg.branch_radius;
+    let rb = bent.then_some(cfg.main_bend_radius);
+    // Lipschitz bound: the ellipses' polar-radius slopes (≈ ovality), the dent's slope
+    // (π·depth/(2·radius)) scaled by the bend's metric, with a 25 % margin; at least 1.5 so
+    // a step from deep inside an oval section cannot cross the wall.
+    let dent_radius = 0.5 * cfg.dent_width;
+    let bend_scale = rb.map_or(1.0, |rb| rb / (rb - j.a.max(j.b)));
+    let slope = if cfg.dent_depth > 0.0 {
+        0.5 * std::f64::consts::PI * cfg.dent_depth / dent_radius * bend_scale
+    } else {
+        0.0
+    };
+    let lipschitz = (1.25
+        * (1.0 + cfg.ovality.powi(2) + cfg.branch_ovality.powi(2) + slope * slope).sqrt())
+    .max(1.5);
+    let mut w = Warp {
+        bend: rb,
+        dent: None,
+        a: j.a,
+        b: j.b,
+        m: j.m,
+        k: j.k,
+        ba: r * (1.0 + 0.5 * cfg.branch_ovality),
+        bb: r * (1.0 - 0.5 * cfg.branch_ovality),
+        bu,
+        bv,
+        lipschitz,
+    };
+    if cfg.dent_depth > 0.0 {
+        let mut undented = j.clone();
+        undented.warp = Some(w.clone());
+        let s = undented
+            .seam(cfg.dent_phi_deg.to_radians())
+            .ok_or_else(|| SynthError::config("dent_phi_deg", "no seam point there to dent"))?;
+        let (sigma, y, z) = w.main_local(&s.p);
+        w.dent = Some(Dent {
+            depth: cfg.dent_depth,
+            radius: dent_radius,
+            sigma,
+            psi: y.atan2(z),
+            r_nom: cfg.main_radius,
+        });
+    }
+    Ok(Some(w))
+}
+
+impl Joint {
+    /// Branch-axis parameter of the seam on the generator through `foot` (a point of the
+    /// generator at t = 0): its top crossing with the main pipe, traced down from the free end.
+    fn generator_seam_t(&self, w: &Warp, foot: &Point3<f64>) -> Option<f64> {
+        let top = foot + self.d * self.len;
+        let f = |p: &Point3<f64>| w.main_f(p);
+        if f(&top) <= 0.0 {
+            return None;
+        }
+        // Below the seam by more than any generator's chord through the main pipe.
+        let reach = 2.0 * self.len + 10.0 * self.a.max(self.b) + self.c.coords.norm();
+        let s = Tracer::new(&f, top, -self.d, 0.0, reach, w.lipschitz).next_root()?;
+        Some(self.len - s)
+    }
+
+    /// Both pipes' shells and end caps along the ray, within `span`, offered to `best`.
+    fn trace_pipes(
+        &self,
+        w: &Warp,
+        o: &Point3<f64>,
+        dir: &Vector3<f64>,
+        (s0, s1): (f64, f64),
+        best: &mut (f64, Option<(Label, Vector3<f64>)>),
+    ) {
+        let mut offer = |s: f64, what: Option<(Label, Vector3<f64>)>| {
+            if s > EPS && s < best.0 {
+                *best = (s, what);
+            }
+        };
+        let fm = |p: &Point3<f64>| w.main_f(p);
+        let mut tr = Tracer::new(&fm, *o, *dir, s0, s1, w.lipschitz);
+        while let Some(s) = tr.next_root() {
+            let p = o + dir * s;
+            let x = w.main_local(&p).0;
+            if x < self.x_lo || x > self.x_hi || self.in_hole(&p) {
+                continue;
+            }
+            offer(s, Some((Label::Main, self.main_normal(&p))));
+            break;
+        }
+        // End caps: the axis's normal planes at x_lo, x_hi, inside the pipe: no data.
+        for x in [self.x_lo, self.x_hi] {
+            let (point, normal) = match w.bend {
+                None => (Point3::new(x, 0.0, 0.0), Vector3::x()),
+                Some(rb) => {
+                    let th = x / rb;
+                    (
+                        Point3::new(rb * th.sin(), rb * (1.0 - th.cos()), 0.0),
+                        Vector3::new(th.cos(), th.sin(), 0.0),
+                    )
+                }
+            };
+            let dn = dir.dot(&normal);
+            if dn != 0.0 {
+                let s = (point - o).dot(&normal) / dn;
+                let p = o + dir * s;
+                if s > EPS && w.main_f(&p) <= 0.0 && (w.main_local(&p).0 - x).abs() < 1.0 {
+                    offer(s, None);
+                }
+            }
+        }
+        let fb = |p: &Point3<f64>| self.branch_f(w, p);
+        let mut tr = Tracer::new(&fb, *o, *dir, s0, s1, w.lipschitz);
+        while let Some(s) = tr.next_root() {
+            let p = o + dir * s;
+            if !self.on_branch(&p) {
+                continue;
+            }
+            offer(s, Some((Label::Branch, self.branch_normal(&p))));
+            break;
+        }
+        let dd = dir.dot(&self.d);
+        if dd != 0.0 {
+            let s = (self.len - (o - self.c).dot(&self.d)) / dd;
+            if s > EPS && self.branch_f(w, &(o + dir * s)) <= 0.0 {
+                offer(s, None);
+            }
+        }
     }
 }
 

@@ -7,6 +7,7 @@
 //!
 //! - [`config`]: the config and its checks.
 //! - [`geometry`]: the joint, the seam solver, the ray caster.
+//! - [`warp`]: a bent or dented main pipe and an oval branch, solved numerically.
 //! - [`joints`]: pipe on plate, plate–plate joints, the single-view real-like sensor, per-point
 //!   visibility (issue 11); `joint`/`sensor` configs other than the multi-view saddle.
 //! - [`sensor`]: cameras, noise, misregistration, outliers.
@@ -31,6 +32,7 @@ pub mod rng;
 pub mod sensor;
 pub mod stage;
 pub mod suite;
+pub mod warp;
 pub mod write;
 
 use crate::saddle::PipeModel;
@@ -510,3 +512,5 @@ fn max_spacing(line: &Polyline) -> f64 {
 
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod warp_tests;
