@@ -108,7 +108,10 @@ fn check_surface(name: &str, s: &Primitive) -> Result<(), String> {
                 ))
             }
         }
-        other => Err(format!("a {} {name} surface is not supported", other.kind())),
+        other => Err(format!(
+            "a {} {name} surface is not supported",
+            other.kind()
+        )),
     }
 }
 

@@ -10,11 +10,14 @@
 //!   with R → ∞): planes by RANSAC, the tube as one cylinder on the rest.
 //! - [`refine`]: `SeamRefine`, the hybrid: the model as prior, local surface offsets measured
 //!   on both sides of the seam as the refinement, with a consistency check along the loop.
+//! - [`bevel`]: `BevelGroove`, a bevelled branch end's groove root (the seam) and the groove's
+//!   outer edges, measured on the data along a refined outer-surface seam.
 //!
 //! Shared pieces: [`pipes`] (the two cylinders in the roles `main` / `branch` over core's
 //! generic `Surfaces`), [`geometry`] (f64 cylinder helpers, the two-surface Newton solve); random
 //! draws come from [`crate::rng`], so that a `seed` reproduces a run on every platform.
 
+pub mod bevel;
 pub mod cylinder_fit;
 pub mod geometry;
 pub mod intersection;
@@ -26,6 +29,7 @@ pub mod refine;
 #[cfg(test)]
 pub(crate) mod testutil;
 
+pub use bevel::{BevelGroove, BevelOptions, BevelResult, bevel_groove};
 pub use cylinder_fit::{CylinderFit, FitOptions, PipeFit, fit_pipes};
 pub use intersection::{CylinderIntersection, intersect_pipes};
 pub use pipes::{JointModel, PipeModel, SurfacePair};

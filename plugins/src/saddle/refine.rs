@@ -6,6 +6,9 @@
 //! surfaces meet at a small angle, at holes and at tack welds. Here the model decides *where*
 //! to look and the data only decide *how far the real surfaces are from the model* there:
 //!
+//! 0. A main pipe that its global fit does not describe at the joint (a bent main, fitted as
+//!    one straight cylinder, is millimetres off there) is refitted on the points near the
+//!    prior, and the local fit replaces it if it is clearly better there ([`local_main`]).
 //! 1. Stations every `spacing` mm along the prior, each projected onto the model seam (Newton
 //!    in the plane normal to the prior's tangent), with the seam tangent T = n₁ × n₂.
 //! 2. Points within `radius` of a station are split by their signed distances to the two
@@ -22,9 +25,9 @@
 //!    the surfaces offset by the first fit (a 0.6 mm ovality would otherwise bias the split).
 //! 4. A station is *weak* (too few points on a side: holes, occlusion), a *flank* (the surfaces
 //!    meet at under `min_angle`: the offsets there are measured on few, one-sided points and
-//!    amplified ~1/sin of the angle) or *inconsistent* (its offsets disagree with the median of
+//!    amplified ~1/sin of the angle) or *inconsistent* (its offsets lie *outside* the median of
 //!    its `window` neighbours on each side by more than max(`consistency`, 4 robust σ) — a
-//!    tack-weld bump cannot pull the curve). Only the remaining, *refined* stations are data.
+//!    tack-weld bump cannot pull the curve; a lower surface, a dent, is followed). Only the remaining, *refined* stations are data.
 //! 5. The data offsets are smoothed along the loop (local-quadratic Gaussian kernel, which
 //!    keeps the peaks of an oval pipe's deviation), filling the other stations. The bandwidth —
 //!    or no correction at all, the model itself — is chosen by h-block cross-validation
@@ -42,11 +45,11 @@ use rayon::prelude::*;
 use seamflow_core::spacing::{Length, median_spacing};
 use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
 use seamflow_core::value::attributes::OBSERVED;
-use seamflow_core::value::{Metrics, Polyline, PortType, Value};
+use seamflow_core::value::{Cylinder, Metrics, Polyline, PortType, Primitive, Value};
 use seamflow_core::{PointCloud, stage_params};
 
 use super::geometry::{
-    LocalOffset, check_pair, solve_two_surfaces, surface_angle_deg, surface_radial,
+    LocalOffset, check_pair, radial, solve_two_surfaces, surface_angle_deg, surface_radial,
 };
 
 const TUKEY_C: f64 = 4.685;
@@ -428,6 +431,84 @@ fn choose_smoothing(
         })
 }
 
+/// Lepski's rule per station: a difference beyond this many noise σ between two bandwidths'
+/// estimates is a feature, not noise.
+const LEPSKI_KAPPA: f64 = 4.0;
+
+/// Locally adaptive smoothing (Lepski 1991) on top of the loop-wide choice: cross-validation
+/// picks one bandwidth (or the model) for the whole loop, and a feature much narrower than the
+/// loop — a dent under a few stations — hardly moves its score, so it would be smoothed away
+/// (or the model kept). Per station, the candidates from the narrowest bandwidth up to the
+/// loop's choice (the model, offsets 0, as the widest) are tried in order, and the widest whose
+/// estimate lies within κ·σ of every narrower one's is applied; σ is the robust scale of the
+/// stations' own offsets about the narrowest smooth. Where the data are consistent with the
+/// loop's choice, it is kept.
+struct Lepski {
+    widths: Vec<f64>,
+    model: bool,
+    tol: f64,
+}
+
+impl Lepski {
+    fn new(data: &[(f64, [f64; 2])], period: Option<f64>, smoothing: Smoothing) -> Option<Self> {
+        let (widths, model): (Vec<f64>, bool) = match smoothing {
+            Smoothing::Model => (BANDWIDTHS.to_vec(), true),
+            Smoothing::Kernel(h) => (
+                BANDWIDTHS.iter().copied().filter(|&b| b <= h).collect(),
+                false,
+            ),
+            Smoothing::Own => return None,
+        };
+        if data.len() < 8 || widths.is_empty() {
+            return None;
+        }
+        let mut r: Vec<f64> = data
+            .iter()
+            .filter_map(|(pos, off)| {
+                let s = smooth_at(data, *pos, widths[0], period, 0.0)?;
+                Some((off[0] - s[0]).abs().max((off[1] - s[1]).abs()))
+            })
+            .collect();
+        if r.is_empty() {
+            return None;
+        }
+        let sigma = (1.4826 * median(&mut r)).max(1e-3);
+        Some(Lepski {
+            widths,
+            model,
+            tol: LEPSKI_KAPPA * sigma,
+        })
+    }
+
+    /// The offsets to apply at `at` and their bandwidth when narrower than the loop's choice
+    /// (`None`: the loop's choice stands).
+    fn at(
+        &self,
+        data: &[(f64, [f64; 2])],
+        at: f64,
+        period: Option<f64>,
+    ) -> Option<([f64; 2], f64)> {
+        let mut est: Vec<(f64, [f64; 2])> = self
+            .widths
+            .iter()
+            .filter_map(|&h| smooth_at(data, at, h, period, 0.0).map(|e| (h, e)))
+            .collect();
+        if self.model {
+            est.push((f64::INFINITY, [0.0; 2]));
+        }
+        let agree =
+            |a: &[f64; 2], b: &[f64; 2]| (a[0] - b[0]).abs().max((a[1] - b[1]).abs()) <= self.tol;
+        // the first candidate that disagrees with a narrower one ends the search
+        for k in 1..est.len() {
+            if !est[..k].iter().all(|(_, e)| agree(e, &est[k].1)) {
+                let (h, e) = est[k - 1];
+                return Some((e, h));
+            }
+        }
+        None
+    }
+}
+
 /// Linear interpolation of the offsets at `at` between the nearest data before and after
 /// (cyclic on a closed loop; constant beyond the ends of an open one). `data` is sorted.
 fn interpolate_at(data: &[(f64, [f64; 2])], at: f64, period: Option<f64>) -> [f64; 2] {
@@ -466,6 +547,158 @@ fn neighbours(i: usize, n: usize, w: usize, closed: bool, ok: &[bool], out: &mut
     }
 }
 
+/// A local main pipe accepted only if its robust residual scale near the seam is below this
+/// fraction of the global fit's on the same points.
+const LOCAL_MAIN_GAIN: f64 = 0.8;
+/// Points farther than this from the global main cylinder are not gathered for the local fit.
+const LOCAL_MAIN_BAND: f64 = 10.0;
+
+/// The main pipe refitted near the seam, when the global fit does not describe it there: a
+/// bent main pipe (a torus) fitted as one straight cylinder is millimetres off at the joint,
+/// beyond `band` and `max_correction`, and every station would keep the model. The points
+/// within two station radii of the prior that lie outside the branch (by 1 mm, or `corner`)
+/// and within 10 mm of the global main get a robust (Tukey IRLS) Gauss–Newton cylinder fit from
+/// the global one; it replaces the global one only if its robust residual scale is below 0.8 ×
+/// the global's on the same points (an exact cylinder keeps its global fit, which averages the
+/// noise of the whole pipe). Returns the pair with the local main and a note.
+fn local_main(
+    cloud: &PointCloud,
+    pipes: &SurfacePair,
+    prior: &[Point3<f64>],
+    opts: &RefineOptions,
+) -> Option<(SurfacePair, String)> {
+    let Primitive::Cylinder(global) = &pipes.main else {
+        return None;
+    };
+    let tree = cloud.kdtree();
+    let cpts = cloud.points();
+    let reach = 2.0 * opts.radius;
+    let mut take = vec![false; cpts.len()];
+    let mut idx = Vec::new();
+    let mut last: Option<Point3<f64>> = None;
+    for p in prior {
+        if last.is_some_and(|q| (p - q).norm() < 0.5 * reach) {
+            continue;
+        }
+        last = Some(*p);
+        tree.within(&p.cast::<f32>(), reach as f32, &mut idx);
+        for &j in &idx {
+            take[j as usize] = true;
+        }
+    }
+    let clear = opts.corner.max(1.0);
+    let pts: Vec<Point3<f64>> = take
+        .iter()
+        .zip(cpts)
+        .filter(|(t, _)| **t)
+        .map(|(_, q)| q.cast::<f64>())
+        .filter(|q| {
+            pipes.branch.signed_distance(q) > clear
+                && radial(global, q).is_some_and(|(d, _)| d.abs() < LOCAL_MAIN_BAND)
+        })
+        .collect();
+    if pts.len() < 50 {
+        return None;
+    }
+    let scale = |c: &Cylinder, buf: &mut Vec<f64>| {
+        buf.clear();
+        buf.extend(
+            pts.iter()
+                .filter_map(|q| radial(c, q).map(|(d, _)| d.abs())),
+        );
+        1.4826 * median(buf)
+    };
+    let mut buf = Vec::with_capacity(pts.len());
+    let s_global = scale(global, &mut buf);
+    let local = fit_cylinder_irls(&pts, global)?;
+    let s_local = scale(&local, &mut buf);
+    if !(s_local < LOCAL_MAIN_GAIN * s_global) {
+        return None;
+    }
+    let note = format!(
+        "the main pipe does not follow its global fit near the seam (robust residual {s_global:.3} \
+         mm on {} points there): refitted locally (R {:.2} mm, residual {s_local:.3} mm)",
+        pts.len(),
+        local.radius
+    );
+    let main = Primitive::Cylinder(Cylinder {
+        rmse: s_local,
+        inliers: pts.len(),
+        ..local
+    });
+    Some((
+        SurfacePair {
+            main,
+            branch: pipes.branch.clone(),
+        },
+        note,
+    ))
+}
+
+/// Robust Gauss–Newton cylinder fit (axis point, axis direction, radius; Tukey IRLS, scale
+/// from the MAD) of `pts`, from `init`. `None` if it diverges.
+fn fit_cylinder_irls(pts: &[Point3<f64>], init: &Cylinder) -> Option<Cylinder> {
+    use nalgebra::{SMatrix, SVector};
+    let mut a = init.axis.into_inner();
+    let mut r = init.radius;
+    // the axis point at the points' mean axial position (better conditioned)
+    let mean_t = pts.iter().map(|q| (q - init.point).dot(&a)).sum::<f64>() / pts.len() as f64;
+    let mut c = init.point + a * mean_t;
+    let mut res = Vec::with_capacity(pts.len());
+    for _ in 0..20 {
+        let (b1, b2) = super::geometry::perp_basis(&a);
+        res.clear();
+        res.extend(pts.iter().map(|q| {
+            let w = q - c;
+            let wp = w - a * w.dot(&a);
+            wp.norm() - r
+        }));
+        let mut tmp: Vec<f64> = res.iter().map(|d| d.abs()).collect();
+        let cut = TUKEY_C * (1.4826 * median(&mut tmp)).max(1e-4);
+        let mut h = SMatrix::<f64, 5, 5>::zeros();
+        let mut g = SVector::<f64, 5>::zeros();
+        for (q, &d) in pts.iter().zip(&res) {
+            let u = d / cut;
+            if u.abs() >= 1.0 {
+                continue;
+            }
+            let w8 = (1.0 - u * u).powi(2);
+            let w = q - c;
+            let wp = w - a * w.dot(&a);
+            let Some(e) = wp.try_normalize(1e-12) else {
+                continue;
+            };
+            let t = w.dot(&a);
+            let j = SVector::<f64, 5>::from([
+                -e.dot(&b1),
+                -e.dot(&b2),
+                -t * e.dot(&b1),
+                -t * e.dot(&b2),
+                -1.0,
+            ]);
+            h += j * j.transpose() * w8;
+            g += j * (w8 * d);
+        }
+        let step = h.cholesky()?.solve(&g);
+        c -= b1 * step[0] + b2 * step[1];
+        a = (a - b1 * step[2] - b2 * step[3]).normalize();
+        r -= step[4];
+        if !(r.is_finite() && r > 0.0) {
+            return None;
+        }
+        if step.norm() < 1e-10 {
+            break;
+        }
+    }
+    Some(Cylinder {
+        point: c,
+        axis: nalgebra::Unit::new_normalize(a),
+        radius: r,
+        rmse: init.rmse,
+        inliers: init.inliers,
+    })
+}
+
 /// Refine the `prior` seam on `cloud` around the joint `pipes` — two pipes, or a branch on a
 /// plate (module doc for the method).
 pub fn refine_seam(
@@ -474,8 +707,8 @@ pub fn refine_seam(
     prior: &Polyline,
     opts: &RefineOptions,
 ) -> Result<RefineResult, RefineError> {
-    let pipes = &pipes.into();
-    check_pair(pipes).map_err(RefineError::BadModel)?;
+    let pipes = pipes.into();
+    check_pair(&pipes).map_err(RefineError::BadModel)?;
     let mut notes = Vec::new();
     let pts: Vec<Point3<f64>> = prior
         .points
@@ -506,6 +739,13 @@ pub fn refine_seam(
         total / ns as f64
     } else {
         total / (ns - 1) as f64
+    };
+    let pipes = &match local_main(cloud, &pipes, &pts, opts) {
+        Some((local, note)) => {
+            notes.push(note);
+            local
+        }
+        None => pipes,
     };
 
     let noise = pipes.main_rmse().min(pipes.branch_rmse());
@@ -550,9 +790,10 @@ pub fn refine_seam(
                 let Some(p) = solve_two_surfaces(pipes, &p0, &dir, &zero, &zero, 10.0) else {
                     return st;
                 };
-                let (Some((_, n1)), Some((_, n2))) =
-                    (surface_radial(&pipes.main, &p), surface_radial(&pipes.branch, &p))
-                else {
+                let (Some((_, n1)), Some((_, n2))) = (
+                    surface_radial(&pipes.main, &p),
+                    surface_radial(&pipes.branch, &p),
+                ) else {
                     return st;
                 };
                 let Some(mut t) = n1.cross(&n2).try_normalize(1e-9) else {
@@ -582,9 +823,10 @@ pub fn refine_seam(
                     sc.branch.clear();
                     for &j in &sc.idx {
                         let q = cpts[j as usize].cast::<f64>();
-                        let (Some((d1, e1)), Some((d2, e2))) =
-                            (surface_radial(&pipes.main, &q), surface_radial(&pipes.branch, &q))
-                        else {
+                        let (Some((d1, e1)), Some((d2, e2))) = (
+                            surface_radial(&pipes.main, &q),
+                            surface_radial(&pipes.branch, &q),
+                        ) else {
                             continue;
                         };
                         let normal_ok = |e: &Vector3<f64>| match (cos_tol, cnrm) {
@@ -684,7 +926,10 @@ pub fn refine_seam(
                 continue;
             }
             let bad = match resid[i] {
-                Some(e) => e[0].abs() > thr[0] || e[1].abs() > thr[1],
+                // outward only: weld material (tacks, spatter) adds to a surface; a surface
+                // lower than its neighbours' is the surface itself (a dent, an oval pipe's
+                // flat side), and the neighbours of a bump read low but are right
+                Some(e) => e[0] > thr[0] || e[1] > thr[1],
                 None => true,
             };
             if bad {
@@ -728,24 +973,31 @@ pub fn refine_seam(
         offset: o,
         tilt: Vector3::zeros(),
     };
+    let lepski = Lepski::new(&data, period, smoothing);
+    let mut adapted = 0;
     for (i, st) in stations.iter_mut().enumerate() {
         if st.status == StationStatus::OffModel || good.is_empty() {
             continue;
         }
         let own = st.status == StationStatus::Refined;
         let at = step * i as f64;
-        let off = match smoothing {
-            Smoothing::Model => {
+        let local = lepski.as_ref().map(|l| l.at(&data, at, period));
+        if matches!(local, Some(Some(_))) {
+            adapted += 1;
+        }
+        let off = match (smoothing, local) {
+            (Smoothing::Model | Smoothing::Kernel(_), Some(Some((off, _)))) => off,
+            (Smoothing::Model, _) => {
                 st.applied = [0.0; 2];
                 st.refined = st.model;
                 continue;
             }
-            Smoothing::Own if own => {
+            (Smoothing::Own, _) if own => {
                 st.applied = st.offsets;
                 continue; // keeps its own fit, tilt included
             }
-            Smoothing::Own => interpolate_at(&data, at, period),
-            Smoothing::Kernel(h) => smooth_at(&data, at, h, period, 0.0)
+            (Smoothing::Own, _) => interpolate_at(&data, at, period),
+            (Smoothing::Kernel(h), _) => smooth_at(&data, at, h, period, 0.0)
                 .unwrap_or_else(|| interpolate_at(&data, at, period)),
         };
         st.applied = off;
@@ -760,6 +1012,12 @@ pub fn refine_seam(
         .unwrap_or(st.model);
     }
 
+    if adapted > 0 {
+        notes.push(format!(
+            "{adapted} of {ns} stations follow a local feature (a dent, a bend) with a \
+             narrower smoothing than the loop's {smoothing:?}"
+        ));
+    }
     let points: Vec<Point3<f64>> = stations.iter().map(|s| s.refined).collect();
     let n1 = points
         .iter()

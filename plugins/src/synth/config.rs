@@ -100,6 +100,15 @@ pub struct SynthConfig {
     /// Direction of the branch ellipse's major axis, from the branch frame's u towards v (+y)
     /// (deg). Default 0.
     pub branch_ovality_angle_deg: f64,
+    /// Bevel of the branch end (weld preparation; see `super::warp`): the angle of the bevel
+    /// face from the branch axis (deg). 0 = a square coped end; else in [15, 60] (shops use
+    /// 30–45). The truth is then the groove root, where the bevel face meets the main pipe,
+    /// with the groove's outer edges as extra truth curves. Default 0.
+    pub bevel_angle_deg: f64,
+    /// Slant width of the bevel face (mm, along the face): the root lies `bevel_width ·
+    /// sin(angle)` inside the branch's outer surface. In [0.5, 5], and the inset must leave a
+    /// root face (less than `branch_wall`). Default 2.
+    pub bevel_width: f64,
     /// Fit-up gap (mm): the branch's coped end stands off the main pipe by this much along the
     /// branch axis. The truth stays the root line: the branch's outer cylinder, extended through
     /// the gap, intersected with the main pipe's outer surface. Default 0.
@@ -227,6 +236,8 @@ impl Default for SynthConfig {
             dent_phi_deg: 0.0,
             branch_ovality: 0.0,
             branch_ovality_angle_deg: 0.0,
+            bevel_angle_deg: 0.0,
+            bevel_width: 2.0,
             gap: 0.0,
             tacks: 0,
             tack_length: 4.0,
@@ -304,7 +315,9 @@ impl SynthConfig {
     /// Range checks that need no geometry (those that do — pipe lengths long enough, cameras
     /// outside the part — are made by [`super::generate`]).
     pub fn validate(&self) -> Result<(), SynthError> {
-        let finite: [(&'static str, f64); 32] = [
+        let finite: [(&'static str, f64); 34] = [
+            ("bevel_angle_deg", self.bevel_angle_deg),
+            ("bevel_width", self.bevel_width),
             ("main_bend_radius", self.main_bend_radius),
             ("dent_depth", self.dent_depth),
             ("dent_width", self.dent_width),
@@ -535,6 +548,39 @@ impl SynthConfig {
                     5.0 * r_main
                 ),
             ));
+        }
+        if self.bevel_angle_deg != 0.0 {
+            if !(15.0..=60.0).contains(&self.bevel_angle_deg) {
+                return Err(SynthError::config(
+                    "bevel_angle_deg",
+                    format!(
+                        "must be 0 (none) or in [15, 60] deg, got {}",
+                        self.bevel_angle_deg
+                    ),
+                ));
+            }
+            if !(0.5..=5.0).contains(&self.bevel_width) {
+                return Err(SynthError::config(
+                    "bevel_width",
+                    format!("must be in [0.5, 5] mm, got {}", self.bevel_width),
+                ));
+            }
+            let inset = self.bevel_width * self.bevel_angle_deg.to_radians().sin();
+            if inset >= self.branch_wall {
+                return Err(SynthError::config(
+                    "bevel_width",
+                    format!(
+                        "the bevel's inset {inset:.3} mm leaves no root face on a {} mm wall",
+                        self.branch_wall
+                    ),
+                ));
+            }
+            if self.gap != 0.0 {
+                return Err(SynthError::config(
+                    "gap",
+                    "a bevelled branch is modelled without a fit-up gap (set gap: 0)",
+                ));
+            }
         }
         if !(0.0..0.2).contains(&self.branch_ovality) {
             return Err(SynthError::config(

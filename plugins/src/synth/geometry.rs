@@ -13,7 +13,7 @@
 use nalgebra::{Point3, Vector3};
 
 use super::config::{SynthConfig, SynthError};
-use super::warp::{Dent, Tracer, Warp, gradient_normal, sphere_span};
+use super::warp::{Bevel, Dent, Tracer, Warp, gradient_normal, sphere_span};
 
 /// Roots of `a t² + b t + c = 0` in ascending order (numerically stable form), if real.
 /// A discriminant within rounding of zero counts as a double root (tangency).
@@ -302,15 +302,20 @@ impl Joint {
         }
     }
 
-    /// The branch's implicit function (negative inside; only with a warp).
+    /// The branch cylinder's implicit function (negative inside; only with a warp).
     fn branch_f(&self, w: &Warp, p: &Point3<f64>) -> f64 {
         w.branch_f(p, &self.c, &self.d)
     }
 
-    /// Outward unit normal of the branch's surface at `p`.
+    /// The branch solid's implicit function: the cylinder cut by the bevel, if any.
+    fn branch_solid_f(&self, w: &Warp, p: &Point3<f64>) -> f64 {
+        w.branch_solid_f(p, &self.c, &self.d)
+    }
+
+    /// Outward unit normal of the branch's surface at `p` (the bevel face where it is cut).
     pub fn branch_normal(&self, p: &Point3<f64>) -> Vector3<f64> {
         match &self.warp {
-            Some(w) => gradient_normal(|q| self.branch_f(w, q), p),
+            Some(w) => gradient_normal(|q| self.branch_solid_f(w, q), p),
             None => self.branch_radial(p) / self.r,
         }
     }
@@ -340,7 +345,8 @@ impl Joint {
     pub fn seam(&self, phi: f64) -> Option<SeamPoint> {
         let radial = self.u * phi.cos() + self.v * phi.sin();
         if let Some(w) = &self.warp {
-            let p0 = self.c + radial * w.branch_rho(&radial);
+            let inset = w.bevel.as_ref().map_or(0.0, |b| b.inset);
+            let p0 = self.c + radial * (w.branch_rho(&radial) - inset);
             let t = self.generator_seam_t(w, &p0)?;
             let p = p0 + self.d * t;
             return Some(SeamPoint {
@@ -425,6 +431,20 @@ impl Joint {
         (self.a * self.a * self.m.y * self.m.y + self.b * self.b * self.k.y * self.k.y).sqrt()
     }
 
+    /// The groove's outer edges at the root point `root` (a [`Self::seam`] point of a bevelled
+    /// branch): the bevel's top edge on the branch's outer surface, and the point of the main
+    /// pipe under it along the main's normal at the root. `None` without a bevel.
+    pub fn groove_edges(&self, root: &SeamPoint) -> Option<(Point3<f64>, Point3<f64>)> {
+        let w = self.warp.as_ref()?;
+        let b = w.bevel.as_ref()?;
+        let radial = self.u * root.phi.cos() + self.v * root.phi.sin();
+        let top = root.p + self.d * b.rise + radial * b.inset;
+        let f = |q: &Point3<f64>| w.main_f(q);
+        let reach = 2.0 * (b.rise + b.inset) + 1.0;
+        let s = Tracer::new(&f, top, -root.n_main, 0.0, reach, w.lipschitz).next_root()?;
+        Some((top, top - root.n_main * s))
+    }
+
     /// The angles φ in [0, 2π) at which a branch generator only touches the main pipe: its
     /// y–z projection `y = offset + r sin φ` reaches the ellipse's half-width.
     fn corner_phis(&self) -> Vec<f64> {
@@ -483,7 +503,7 @@ impl Joint {
         let x = self.main_axial(p);
         let in_main = x >= self.x_lo && x <= self.x_hi && self.main_f(p) < 0.0;
         let in_radius = match &self.warp {
-            Some(w) => self.branch_f(w, p) < 0.0,
+            Some(w) => self.branch_solid_f(w, p) < 0.0,
             None => self.branch_radial(p).norm_squared() < self.r * self.r,
         };
         let in_branch = in_radius && {
@@ -610,7 +630,7 @@ impl Joint {
 /// seam point at `dent_phi_deg`).
 fn warp_of(cfg: &SynthConfig, j: &Joint) -> Result<Option<Warp>, SynthError> {
     let bent = cfg.main_bend_radius > 0.0;
-    if !bent && cfg.dent_depth == 0.0 && cfg.branch_ovality == 0.0 {
+    if !bent && cfg.dent_depth == 0.0 && cfg.branch_ovality == 0.0 && cfg.bevel_angle_deg == 0.0 {
         return Ok(None);
     }
     let chi = cfg.branch_ovality_angle_deg.to_radians();
@@ -644,6 +664,7 @@ fn warp_of(cfg: &SynthConfig, j: &Joint) -> Result<Option<Warp>, SynthError> {
         bb: r * (1.0 - 0.5 * cfg.branch_ovality),
         bu,
         bv,
+        bevel: None,
         lipschitz,
     };
     if cfg.dent_depth > 0.0 {
@@ -661,7 +682,56 @@ fn warp_of(cfg: &SynthConfig, j: &Joint) -> Result<Option<Warp>, SynthError> {
             r_nom: cfg.main_radius,
         });
     }
+    if cfg.bevel_angle_deg > 0.0 {
+        w.bevel = Some(bevel_of(cfg, j, &w)?);
+        // The face's slope: its t_R(φ) varies along the loop, which adds to the gradient.
+        let b = w.bevel.as_ref().expect("just set");
+        let n = b.t_root.len();
+        let dphi = std::f64::consts::TAU / n as f64;
+        let slope = (0..n)
+            .map(|k| (b.t_root[(k + 1) % n] - b.t_root[k]).abs() / dphi)
+            .fold(0.0, f64::max)
+            / (w.ba.min(w.bb) - b.inset);
+        let oval = w.ba / w.bb - 1.0;
+        w.lipschitz = w
+            .lipschitz
+            .max(1.25 * (1.0 + (b.sin * slope).powi(2) + (b.cos * oval).powi(2)).sqrt());
+    }
     Ok(Some(w))
+}
+
+/// The bevel of `cfg` on the joint whose (dented, bent) main pipe and branch are `w`: its
+/// root heights t_R(φ) tabulated (module doc of [`super::warp`]).
+fn bevel_of(cfg: &SynthConfig, j: &Joint, w: &Warp) -> Result<Bevel, SynthError> {
+    let th = cfg.bevel_angle_deg.to_radians();
+    let (sin, cos) = th.sin_cos();
+    let inset = cfg.bevel_width * sin;
+    let n = 7200;
+    let t_root = (0..n)
+        .map(|k| {
+            let phi = std::f64::consts::TAU * k as f64 / n as f64;
+            let radial = j.u * phi.cos() + j.v * phi.sin();
+            let foot = j.c + radial * (w.branch_rho(&radial) - inset);
+            j.generator_seam_t(w, &foot).ok_or_else(|| {
+                SynthError::config(
+                    "bevel_width",
+                    format!(
+                        "the bevel's root misses the main pipe at φ = {:.1}°",
+                        phi.to_degrees()
+                    ),
+                )
+            })
+        })
+        .collect::<Result<Vec<f64>, SynthError>>()?;
+    Ok(Bevel {
+        cos,
+        sin,
+        inset,
+        rise: cfg.bevel_width * cos,
+        u: j.u,
+        v: j.v,
+        t_root,
+    })
 }
 
 impl Joint {
@@ -725,7 +795,7 @@ impl Joint {
                 }
             }
         }
-        let fb = |p: &Point3<f64>| self.branch_f(w, p);
+        let fb = |p: &Point3<f64>| self.branch_solid_f(w, p);
         let mut tr = Tracer::new(&fb, *o, *dir, s0, s1, w.lipschitz);
         while let Some(s) = tr.next_root() {
             let p = o + dir * s;
@@ -738,7 +808,7 @@ impl Joint {
         let dd = dir.dot(&self.d);
         if dd != 0.0 {
             let s = (self.len - (o - self.c).dot(&self.d)) / dd;
-            if s > EPS && self.branch_f(w, &(o + dir * s)) <= 0.0 {
+            if s > EPS && self.branch_solid_f(w, &(o + dir * s)) <= 0.0 {
                 offer(s, None);
             }
         }

@@ -57,6 +57,10 @@ pub struct SynthCase {
     pub scan: PointCloud,
     /// The exact seam: closed, dense, with `normals_main` (n1) and `normals_branch` (n2).
     pub truth: Polyline,
+    /// A bevelled branch's groove edges, point for point with `truth` (the root): the bevel's
+    /// top edge on the branch, and the main pipe's point under it along the main's normal at
+    /// the root (`synth::warp`). `None` without a bevel.
+    pub groove: Option<[Polyline; 2]>,
     /// The true cylinders (for an oval main pipe: the nominal circle of radius R).
     pub pipes: PipeModel,
     pub meta: SynthMeta,
@@ -272,6 +276,7 @@ pub fn generate(cfg: &SynthConfig) -> Result<SynthCase, SynthError> {
     let counts = count(&samples, &extra, cfg.views);
     let scan = build_cloud(cfg, &pose, samples.iter().chain(extra.iter()), counts.total)?;
     let truth_line = truth_polyline(&truth, &pose);
+    let groove = groove_polylines(&joint, &truth, &pose)?;
     let pipes = pipe_model(cfg, &joint, &pose, &counts);
     let meta = SynthMeta {
         generator: GENERATOR.to_string(),
@@ -322,6 +327,7 @@ pub fn generate(cfg: &SynthConfig) -> Result<SynthCase, SynthError> {
     Ok(SynthCase {
         scan,
         truth: truth_line,
+        groove,
         pipes,
         meta,
     })
@@ -467,6 +473,30 @@ fn truth_polyline(truth: &[SeamPoint], pose: &Isometry3<f64>) -> Polyline {
         truth.iter().map(|s| pose.rotation * s.n_main).collect(),
         truth.iter().map(|s| pose.rotation * s.n_branch).collect(),
     )
+}
+
+/// The groove edges at every truth point of a bevelled joint, in the scanner frame.
+fn groove_polylines(
+    joint: &Joint,
+    truth: &[SeamPoint],
+    pose: &Isometry3<f64>,
+) -> Result<Option<[Polyline; 2]>, SynthError> {
+    if joint.warp.as_ref().and_then(|w| w.bevel.as_ref()).is_none() {
+        return Ok(None);
+    }
+    let mut top = Vec::with_capacity(truth.len());
+    let mut under = Vec::with_capacity(truth.len());
+    for s in truth {
+        let (a, b) = joint.groove_edges(s).ok_or_else(|| {
+            SynthError::Scene(format!(
+                "the groove edge at φ = {:.2}° misses the main pipe",
+                s.phi.to_degrees()
+            ))
+        })?;
+        top.push(pose * a);
+        under.push(pose * b);
+    }
+    Ok(Some([Polyline::new(top, true), Polyline::new(under, true)]))
 }
 
 fn pipe_model(

@@ -21,6 +21,14 @@
 //!   `r(1 ± o_b/2)` (o_b = `branch_ovality`) whose major axis is at `branch_ovality_angle_deg`
 //!   from u towards v (the branch cross-section frame of [`super::geometry::Joint`]).
 //!
+//! - **Bevel** (`bevel_angle_deg` θ > 0, slant width w): the branch end is chamfered. On the
+//!   generator at angle φ the root R(φ) is where the generator of radius ρ_b(φ) − w·sin θ
+//!   meets the main pipe (at axial t_R(φ)); the bevel face is the cone-like ruled surface
+//!   `(ρ − ρ_b + w sin θ)·cos θ = (t − t_R(φ))·sin θ` from R up to the top edge at ρ = ρ_b,
+//!   t = t_R + w cos θ. The branch solid is the cylinder cut by it (`max` of both functions).
+//!   t_R is tabulated at 7,200 angles and interpolated linearly (error ~1e-6 mm for the
+//!   default tee; the truth root points are solved exactly).
+//!
 //! **Method and tolerance.** A seam point is the top crossing of a branch generator (the line
 //! at polar angle φ along the branch axis) with the main pipe: the generator is sphere-traced
 //! downwards from the branch's free end (steps `f/L`, so no crossing is jumped), and the sign
@@ -68,6 +76,33 @@ impl Dent {
     }
 }
 
+/// A bevelled branch end (module doc).
+#[derive(Debug, Clone)]
+pub struct Bevel {
+    pub cos: f64,
+    pub sin: f64,
+    /// The root's depth inside the branch's outer surface, w·sin θ (mm).
+    pub inset: f64,
+    /// The face's axial rise from the root to the top edge, w·cos θ (mm).
+    pub rise: f64,
+    /// The branch frame's u and v (φ = 0 and 90°).
+    pub u: Vector3<f64>,
+    pub v: Vector3<f64>,
+    /// t_R at φ = 2π·k/len, k = 0..len.
+    pub t_root: Vec<f64>,
+}
+
+impl Bevel {
+    /// t_R(φ), linear between the table's angles (cyclic).
+    pub fn t_root_at(&self, phi: f64) -> f64 {
+        let n = self.t_root.len();
+        let x = phi.rem_euclid(std::f64::consts::TAU) / std::f64::consts::TAU * n as f64;
+        let k = (x.floor() as usize).min(n - 1);
+        let f = x - k as f64;
+        self.t_root[k] * (1.0 - f) + self.t_root[(k + 1) % n] * f
+    }
+}
+
 /// The non-quadric shape parameters of a saddle joint.
 #[derive(Debug, Clone)]
 pub struct Warp {
@@ -84,6 +119,7 @@ pub struct Warp {
     pub bb: f64,
     pub bu: Vector3<f64>,
     pub bv: Vector3<f64>,
+    pub bevel: Option<Bevel>,
     /// Lipschitz bound of both implicit functions (see the module doc).
     pub lipschitz: f64,
 }
@@ -133,6 +169,26 @@ impl Warp {
         }
         let (c1, c2) = (radial.dot(&self.bu) / n, radial.dot(&self.bv) / n);
         n - polar_radius(self.ba, self.bb, c1, c2)
+    }
+
+    /// The branch *solid's* implicit function: the cylinder of [`Self::branch_f`], cut by the
+    /// bevel face if there is one.
+    pub fn branch_solid_f(&self, p: &Point3<f64>, c: &Point3<f64>, d: &Vector3<f64>) -> f64 {
+        let f = self.branch_f(p, c, d);
+        let Some(b) = &self.bevel else {
+            return f;
+        };
+        let w = p - c;
+        let t = w.dot(d);
+        let radial = w - d * t;
+        let n = radial.norm();
+        if n == 0.0 {
+            return f;
+        }
+        let dir = radial / n;
+        let phi = dir.dot(&b.v).atan2(dir.dot(&b.u));
+        let g = (n - self.branch_rho(&dir) + b.inset) * b.cos - (t - b.t_root_at(phi)) * b.sin;
+        f.max(g)
     }
 
     /// The branch's polar radius towards the unit cross-section direction `dir`.
@@ -252,6 +308,7 @@ mod tests {
             bb: 20.0,
             bu: Vector3::x(),
             bv: Vector3::y(),
+            bevel: None,
             lipschitz: 1.2,
         }
     }

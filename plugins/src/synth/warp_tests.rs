@@ -256,3 +256,60 @@ fn out_of_shape_fields_are_checked() {
         "branch_ovality"
     );
 }
+
+#[test]
+fn a_bevelled_branch_has_its_root_on_the_main_and_its_face_in_view() {
+    let cfg = SynthConfig {
+        bevel_angle_deg: 40.0,
+        bevel_width: 2.0,
+        ..base()
+    };
+    let joint = Joint::new(&cfg).unwrap();
+    let (r, th) = (30.15, 40f64.to_radians());
+    let (inset, rise) = (2.0 * th.sin(), 2.0 * th.cos());
+    let (c, d) = (joint.c, joint.d);
+    let radial = |p: &Point3<f64>| {
+        let w = p - c;
+        (w - d * w.dot(&d)).norm()
+    };
+    for i in 0..24 {
+        let phi = (15.0 * i as f64).to_radians();
+        let root = joint.seam(phi).unwrap();
+        assert!(joint.main_f(&root.p).abs() < 1e-9);
+        assert!((radial(&root.p) - (r - inset)).abs() < 1e-9);
+        let (top, under) = joint.groove_edges(&root).unwrap();
+        assert!((radial(&top) - r).abs() < 1e-9);
+        assert!(((top - root.p).dot(&d) - rise).abs() < 1e-9);
+        assert!(joint.main_f(&under).abs() < 1e-9);
+        assert!((top - under).cross(&root.n_main).norm() < 1e-9);
+        // the face: a ray straight at its middle hits it, labelled branch
+        let mid = Point3::from((root.p.coords + top.coords) / 2.0);
+        let n = joint.branch_normal(&mid);
+        // the face's normal is normal to its ruling (root → top) and to the face along φ
+        let mid_at = |phi: f64| {
+            let root = joint.seam(phi).unwrap();
+            let (top, _) = joint.groove_edges(&root).unwrap();
+            (root.p.coords + top.coords) / 2.0
+        };
+        let along = (mid_at(phi + 1e-5) - mid_at(phi - 1e-5)).normalize();
+        assert!(
+            n.dot(&(top - root.p).normalize()).abs() < 1e-6,
+            "{phi}: {n:?}"
+        );
+        assert!(n.dot(&along).abs() < 1e-4, "{phi}: {}", n.dot(&along));
+        assert!(n.dot(&radial_dir(&joint, phi)) > 0.5 && n.dot(&d) < -0.5 * th.sin());
+        // from outside the branch and a little above the face (a camera low over the main
+        // pipe: the face looks outwards and down, at the bevel angle below the horizontal)
+        let view = (radial_dir(&joint, phi) + d * 0.3).normalize();
+        assert!(view.dot(&n) > 0.5);
+        let hit = joint.raycast(&(mid + view * 100.0), &-view);
+        match hit {
+            Some((s, Label::Branch, _)) => assert!((s - 100.0).abs() < 1e-6, "{phi}: {s}"),
+            other => panic!("φ = {:.0}°: {other:?}", phi.to_degrees()),
+        }
+    }
+}
+
+fn radial_dir(joint: &Joint, phi: f64) -> Vector3<f64> {
+    joint.u * phi.cos() + joint.v * phi.sin()
+}

@@ -68,6 +68,10 @@ pub struct CaseFiles {
     pub scan: PathBuf,
     pub truth: PathBuf,
     pub meta: PathBuf,
+    /// A bevelled branch's groove edges: `truth_groove_branch.csv` (the bevel's top edge) and
+    /// `truth_groove_main.csv` (the main pipe under it), like `truth.csv`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub groove: Option<[PathBuf; 2]>,
 }
 
 /// Write `dir/scan.ply` (through `write_scan`, given a temporary path ending in `.ply` that is
@@ -81,6 +85,12 @@ where
         scan: dir.join("scan.ply"),
         truth: dir.join("truth.csv"),
         meta: dir.join("meta.json"),
+        groove: case.groove.as_ref().map(|_| {
+            [
+                dir.join("truth_groove_branch.csv"),
+                dir.join("truth_groove_main.csv"),
+            ]
+        }),
     };
     let tmp = fsutil::temp_beside_keep_ext(&files.scan);
     if let Err(msg) = write_scan(&tmp, &case.scan) {
@@ -95,6 +105,11 @@ where
         SynthError::io(&files.scan, e)
     })?;
     write_truth_csv(&files.truth, &case.truth)?;
+    if let (Some(paths), Some(lines)) = (&files.groove, &case.groove) {
+        for (path, line) in paths.iter().zip(lines) {
+            write_truth_csv(path, line)?;
+        }
+    }
     write_meta_json(&files.meta, &case.meta)?;
     Ok(files)
 }
