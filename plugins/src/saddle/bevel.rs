@@ -22,8 +22,8 @@
 //! the line whose position *along* the face lies away from both of its ends by 2.5σ (the
 //! ends are corners where main or branch points crowd in; choosing by the position along the
 //! face rather than by a noisy coordinate keeps the noise distribution symmetric, so the
-//! choice does not bias the line). A station whose fit fails (too few points, a face shorter
-//! than 5σ, a slope or inset out of range) is *unobserved* and takes the median of its
+//! choice does not bias the line; σ: the larger of the line fit's robust scale and the
+//! surface fits' RMSE). A station whose fit fails (too few points, a face shorter than 5σ, a slope or inset out of range) is *unobserved* and takes the median of its
 //! neighbours' faces; the observed stations' faces are smoothed by a median over `window`
 //! stations on each side. Root and top edge are then where the two offset surfaces cross in
 //! the plane normal to the seam ([`solve_two_surfaces`]): the root on the main surface and
@@ -515,5 +515,49 @@ impl Stage for BevelGroove {
             .with("edge_branch", Value::Polyline(Arc::new(res.edge_branch)))
             .with("edge_main", Value::Polyline(Arc::new(res.edge_main)))
             .with("metrics", Value::Metrics(Arc::new(metrics))))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use seamflow_core::stage::Stage;
+    use seamflow_core::value::Polyline;
+
+    use super::super::cylinder_fit::{FitOptions, fit_pipes};
+    use super::super::intersection::intersect_pipes;
+    use super::super::testutil::{Joint, scan};
+    use super::*;
+
+    #[test]
+    fn a_square_end_has_no_groove_and_bad_inputs_are_errors() {
+        let j = Joint::tee(40.0, 20.0);
+        let s = scan(&j, 3.0, 0.05, 0.0, 21);
+        let fit = fit_pipes(&s.cloud, &FitOptions::default()).unwrap();
+        let prior = intersect_pipes(&fit.model, 0.5).unwrap();
+        match bevel_groove(&s.cloud, &fit.model, &prior, &BevelOptions::default()) {
+            Err(BevelError::NoFace(n)) => assert_eq!(n, prior.points.len()),
+            other => panic!("expected NoFace, got {other:?}"),
+        }
+        let short = Polyline::new(prior.points[..2].to_vec(), false);
+        assert_eq!(
+            bevel_groove(&s.cloud, &fit.model, &short, &BevelOptions::default()).unwrap_err(),
+            BevelError::ShortSeam(2)
+        );
+        for bad in [
+            BevelGroove {
+                radius: 0.0,
+                ..Default::default()
+            },
+            BevelGroove {
+                clearance: f64::NAN,
+                ..Default::default()
+            },
+            BevelGroove {
+                min_points: 2,
+                ..Default::default()
+            },
+        ] {
+            assert!(bad.validate().is_err());
+        }
     }
 }

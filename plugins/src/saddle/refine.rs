@@ -6,9 +6,10 @@
 //! surfaces meet at a small angle, at holes and at tack welds. Here the model decides *where*
 //! to look and the data only decide *how far the real surfaces are from the model* there:
 //!
-//! 0. A main pipe that its global fit does not describe at the joint (a bent main, fitted as
-//!    one straight cylinder, is millimetres off there) is refitted on the points near the
-//!    prior, and the local fit replaces it if it is clearly better there ([`local_main`]).
+//! 0. With `local_main`, a main pipe that its global fit does not describe at the joint (a
+//!    bent main, fitted as one straight cylinder, is millimetres off there) is refitted on the
+//!    points near the prior, and the local fit replaces it if it is clearly better there
+//!    ([`local_main`]; `graphs/saddle_shapes.ron`).
 //! 1. Stations every `spacing` mm along the prior, each projected onto the model seam (Newton
 //!    in the plane normal to the prior's tangent), with the seam tangent T = n₁ × n₂.
 //! 2. Points within `radius` of a station are split by their signed distances to the two
@@ -25,9 +26,11 @@
 //!    the surfaces offset by the first fit (a 0.6 mm ovality would otherwise bias the split).
 //! 4. A station is *weak* (too few points on a side: holes, occlusion), a *flank* (the surfaces
 //!    meet at under `min_angle`: the offsets there are measured on few, one-sided points and
-//!    amplified ~1/sin of the angle) or *inconsistent* (its offsets lie *outside* the median of
-//!    its `window` neighbours on each side by more than max(`consistency`, 4 robust σ) — a
-//!    tack-weld bump cannot pull the curve; a lower surface, a dent, is followed). Only the remaining, *refined* stations are data.
+//!    amplified ~1/sin of the angle) or *inconsistent* (its offsets lie outside the median of
+//!    its `window` neighbours on each side by more than max(`consistency`, 4 robust σ) (or
+//!    — with `adaptive` — inside it by as much without lying below the model too; otherwise
+//!    on either side): a tack-weld bump cannot pull the curve; with `adaptive` a dent, below
+//!    its neighbours and the model, is followed (and [`Lepski`] narrows the smoothing there). Only the remaining, *refined* stations are data.
 //! 5. The data offsets are smoothed along the loop (local-quadratic Gaussian kernel, which
 //!    keeps the peaks of an oval pipe's deviation), filling the other stations. The bandwidth —
 //!    or no correction at all, the model itself — is chosen by h-block cross-validation
@@ -74,6 +77,11 @@ pub struct RefineOptions {
     pub tilt: bool,
     /// `None`: bandwidth by cross-validation; `Some(0)`: no smoothing.
     pub smooth: Option<f64>,
+    /// Refit the main pipe near the seam when its global fit is off there ([`local_main`]).
+    pub local_main: bool,
+    /// Follow dents: the one-sided consistency check and the locally adaptive smoothing
+    /// ([`Lepski`]).
+    pub adaptive: bool,
 }
 
 impl Default for RefineOptions {
@@ -441,8 +449,9 @@ const LEPSKI_KAPPA: f64 = 4.0;
 /// (or the model kept). Per station, the candidates from the narrowest bandwidth up to the
 /// loop's choice (the model, offsets 0, as the widest) are tried in order, and the widest whose
 /// estimate lies within κ·σ of every narrower one's is applied; σ is the robust scale of the
-/// stations' own offsets about the narrowest smooth. Where the data are consistent with the
-/// loop's choice, it is kept.
+/// stations' own offsets about the narrowest smooth. Where the data agree with the loop's
+/// choice, it is kept. (Counting inward features only was tried: dent RMSE 0.079 → 0.103 mm,
+/// the tack case no better.)
 struct Lepski {
     widths: Vec<f64>,
     model: bool,
@@ -549,7 +558,7 @@ fn neighbours(i: usize, n: usize, w: usize, closed: bool, ok: &[bool], out: &mut
 
 /// A local main pipe accepted only if its robust residual scale near the seam is below this
 /// fraction of the global fit's on the same points.
-const LOCAL_MAIN_GAIN: f64 = 0.8;
+const LOCAL_MAIN_GAIN: f64 = 0.5;
 /// Points farther than this from the global main cylinder are not gathered for the local fit.
 const LOCAL_MAIN_BAND: f64 = 10.0;
 
@@ -558,7 +567,7 @@ const LOCAL_MAIN_BAND: f64 = 10.0;
 /// beyond `band` and `max_correction`, and every station would keep the model. The points
 /// within two station radii of the prior that lie outside the branch (by 1 mm, or `corner`)
 /// and within 10 mm of the global main get a robust (Tukey IRLS) Gauss–Newton cylinder fit from
-/// the global one; it replaces the global one only if its robust residual scale is below 0.8 ×
+/// the global one; it replaces the global one only if its robust residual scale is below 0.5 ×
 /// the global's on the same points (an exact cylinder keeps its global fit, which averages the
 /// noise of the whole pipe). Returns the pair with the local main and a note.
 fn local_main(
@@ -612,7 +621,7 @@ fn local_main(
     let s_global = scale(global, &mut buf);
     let local = fit_cylinder_irls(&pts, global)?;
     let s_local = scale(&local, &mut buf);
-    if !(s_local < LOCAL_MAIN_GAIN * s_global) {
+    if s_local.is_nan() || s_local >= LOCAL_MAIN_GAIN * s_global {
         return None;
     }
     let note = format!(
@@ -740,7 +749,12 @@ pub fn refine_seam(
     } else {
         total / (ns - 1) as f64
     };
-    let pipes = &match local_main(cloud, &pipes, &pts, opts) {
+    let local = if opts.local_main {
+        local_main(cloud, &pipes, &pts, opts)
+    } else {
+        None
+    };
+    let pipes = &match local {
         Some((local, note)) => {
             notes.push(note);
             local
@@ -926,10 +940,14 @@ pub fn refine_seam(
                 continue;
             }
             let bad = match resid[i] {
-                // outward only: weld material (tacks, spatter) adds to a surface; a surface
-                // lower than its neighbours' is the surface itself (a dent, an oval pipe's
-                // flat side), and the neighbours of a bump read low but are right
-                Some(e) => e[0] > thr[0] || e[1] > thr[1],
+                // outward: weld material (tacks, spatter) adds to a surface. Inward only when
+                // the station is not also below the model: a bump's neighbours read low
+                // against it (and carry some of its points); a dent is below both
+                Some(e) if opts.adaptive => (0..2).any(|k| {
+                    let off = stations[i].offsets[k];
+                    e[k] > thr[k] || (e[k] < -thr[k] && off > -thr[k])
+                }),
+                Some(e) => e[0].abs() > thr[0] || e[1].abs() > thr[1],
                 None => true,
             };
             if bad {
@@ -973,7 +991,11 @@ pub fn refine_seam(
         offset: o,
         tilt: Vector3::zeros(),
     };
-    let lepski = Lepski::new(&data, period, smoothing);
+    let lepski = if opts.adaptive {
+        Lepski::new(&data, period, smoothing)
+    } else {
+        None
+    };
     let mut adapted = 0;
     for (i, st) in stations.iter_mut().enumerate() {
         if st.status == StationStatus::OffModel || good.is_empty() {
@@ -1088,6 +1110,14 @@ stage_params! {
         /// stations' offsets; absent: chosen by h-block cross-validation, which may also
         /// choose no correction (the model); 0: each station keeps its own fit.
         smooth: Option<f64> = None, unit "mm",
+        /// Refit the main pipe on the points near the seam, and use that fit where it is
+        /// clearly better than the global one (a bent main pipe). Off by default: on exact
+        /// and oval pipes the global fit is the better prior (unit tests).
+        local_main: bool = false, unit "",
+        /// Follow dents: a station is inconsistent only outside its neighbours (or inside
+        /// them but not below the model), and the smoothing narrows per station where a
+        /// narrower bandwidth disagrees (Lepski's rule). Off by default, as `local_main`.
+        adaptive: bool = false, unit "",
     }
 }
 
@@ -1110,6 +1140,8 @@ impl SeamRefine {
             max_correction: self.max_correction,
             tilt: self.tilt,
             smooth: self.smooth,
+            local_main: self.local_main,
+            adaptive: self.adaptive,
         }
     }
 }
