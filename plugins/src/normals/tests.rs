@@ -139,6 +139,36 @@ fn viewpoint_orientation_faces_the_viewpoint() {
     assert!(ctx.log().counts["normals_flipped"] > 0);
 }
 
+#[test]
+fn input_orientation_keeps_the_scanners_side_and_needs_normals() {
+    // a scanner's normals: the true ones, but every third one inward (a fused scan's views
+    // each oriented to their own sensor would disagree like this on a closed part)
+    let s = synth::cylinder(50.0, 40.0, (0.0, PI), 1.0, 0.05, 7);
+    let given: Vec<Vector3<f32>> = s
+        .normals
+        .iter()
+        .enumerate()
+        .map(|(i, n)| if i % 3 == 0 { -n } else { *n }.cast::<f32>())
+        .collect();
+    let cloud = PointCloud::from_points(s.points.clone())
+        .with_normals(given.clone())
+        .unwrap();
+    let st = stage(json!({"orient": "input"}));
+    let inputs = Inputs::new().with("cloud", Value::Cloud(Arc::new(cloud)));
+    let mut ctx = StageContext::new("normals", None);
+    let out = st.run(&inputs, &mut ctx).unwrap();
+    let Some(Value::Cloud(c)) = out.get("cloud") else {
+        panic!("no cloud output")
+    };
+    for (n, g) in c.normals().unwrap().iter().zip(&given) {
+        assert!(n.dot(g) > 0.0, "{n} vs the scanner's {g}");
+    }
+    // no normals to follow: an error that says what to use instead
+    let (out, _) = run(&*st, s.points.clone());
+    let e = out.unwrap_err().to_string();
+    assert!(e.contains("input") && e.contains("viewpoint"), "{e}");
+}
+
 fn count_against(c: &PointCloud, s: &Sampled) -> usize {
     c.normals()
         .unwrap()
