@@ -103,6 +103,20 @@ impl Length {
         }
     }
 
+    /// [`Length::resolve`] with [`Length::Auto`] at least `floor` mm (a sparse scan's
+    /// neighbourhoods need a minimum size as well as a multiple of the spacing).
+    pub fn resolve_at_least(
+        &self,
+        auto_k: f64,
+        floor: f64,
+        spacing: impl FnOnce() -> Option<f64>,
+    ) -> Option<f64> {
+        match self {
+            Length::Auto => spacing().map(|s| (auto_k * s).max(floor)),
+            other => other.resolve(auto_k, spacing),
+        }
+    }
+
     /// A positive, finite length or multiple.
     pub fn check(&self) -> Result<(), String> {
         let v = match *self {

@@ -651,10 +651,9 @@ impl Stage for PlatePairFit {
                     port: "cloud".into(),
                     msg: "`max_gap` = auto: the point spacing cannot be measured".into(),
                 })?;
-                match other {
-                    Length::Auto => (AUTO_GAP_SPACINGS * s).max(AUTO_GAP_FLOOR),
-                    l => l.resolve(AUTO_GAP_SPACINGS, || Some(s)).unwrap_or(s),
-                }
+                other
+                    .resolve_at_least(AUTO_GAP_SPACINGS, AUTO_GAP_FLOOR, || Some(s))
+                    .unwrap_or(s)
             }
         };
         let fit =

@@ -1246,10 +1246,10 @@ impl Stage for SeamRefine {
                     ),
                 });
             };
-            opts.radius = match self.radius {
-                Length::Auto => (AUTO_RADIUS_SPACINGS * s).max(AUTO_RADIUS_FLOOR),
-                other => other.resolve(AUTO_RADIUS_SPACINGS, || Some(s)).unwrap_or(s),
-            };
+            opts.radius = self
+                .radius
+                .resolve_at_least(AUTO_RADIUS_SPACINGS, AUTO_RADIUS_FLOOR, || Some(s))
+                .unwrap_or(s);
             ctx.metric("radius", opts.radius, "mm");
         }
         let res = refine_seam(&clean, pipes, prior, &opts).map_err(|e| {
