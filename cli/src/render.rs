@@ -37,6 +37,11 @@ pub fn run_summary(r: &RunReport) -> String {
         "total", "", r.wall_s
     ));
     for n in &r.nodes {
+        for (k, v) in &n.facts {
+            s.push_str(&format!("node `{}`: {k} = {v}\n", n.id));
+        }
+    }
+    for n in &r.nodes {
         for warn in &n.warnings {
             s.push_str(&format!("warning: node `{}`: {warn}\n", n.id));
         }

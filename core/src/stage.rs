@@ -280,11 +280,14 @@ impl Outputs {
     }
 }
 
-/// What a stage logged while running: warnings, metrics, counters, files.
+/// What a stage logged while running: warnings, metrics, facts, counters, files.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct StageLog {
     pub warnings: Vec<String>,
     pub metrics: Metrics,
+    /// What the stage decided, in words (`joint` = `pipe_on_plate`): for a user to read, in
+    /// report.json and on the terminal, where a number would hide the choice.
+    pub facts: BTreeMap<String, String>,
     pub counts: BTreeMap<String, u64>,
     /// Final paths of the files this stage wrote (they appear only when the run succeeds).
     pub files: Vec<PathBuf>,
@@ -326,6 +329,13 @@ impl StageContext {
 
     pub fn metric(&mut self, name: &str, value: f64, unit: &str) {
         self.log.metrics.insert(name, value, unit);
+    }
+
+    /// Record a decision in words ([`StageLog::facts`]), logged at info level as well.
+    pub fn fact(&mut self, name: &str, value: impl Into<String>) {
+        let value = value.into();
+        tracing::info!(node = %self.node, "{name} = {value}");
+        self.log.facts.insert(name.to_string(), value);
     }
 
     pub fn count(&mut self, name: &str, n: u64) {

@@ -16,7 +16,7 @@
 //! - [`normals`]: `PcaNormals`, covariance normals, surface variation and orientation.
 //! - [`rng`]: the one seeded generator (SplitMix64) behind every random draw.
 //! - [`stats`]: shared order statistics (medians).
-//! - [`saddle`]: the saddle joint as a model: `CylinderFit`, `PipeOnPlateFit`, `PlatePairFit`, `CylinderIntersection`, `SeamRefine`.
+//! - [`saddle`]: the saddle joint as a model: `CylinderFit`, `PipeOnPlateFit`, `PlatePairFit`, `JointFit` (which of them is in view), `CylinderIntersection`, `SeamRefine`.
 //! - [`stitch`]: `Transform` (robot pose × hand-eye) and `Icp` (point-to-plane / point-to-point).
 //! - [`synth`]: synthetic scans with analytic ground truth (`seamflow synth`, `SynthScan`).
 //! - [`torch`]: `TorchPoses`, pose checks, and the writers (seam / key-point / trajectory CSV,

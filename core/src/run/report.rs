@@ -29,6 +29,9 @@ pub struct NodeReport {
     pub outputs: BTreeMap<String, OutputSize>,
     pub warnings: Vec<String>,
     pub metrics: Metrics,
+    /// The stage's decisions in words ([`StageLog::facts`]); absent when it made none.
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub facts: BTreeMap<String, String>,
     pub counts: BTreeMap<String, u64>,
     pub files: Vec<String>,
 }
@@ -65,6 +68,7 @@ impl NodeReport {
             outputs,
             warnings: log.warnings.clone(),
             metrics: log.metrics.clone(),
+            facts: log.facts.clone(),
             counts: log.counts.clone(),
             files: log.files.iter().map(|p| p.display().to_string()).collect(),
         }

@@ -10,6 +10,8 @@
 //!   with R → ∞): planes by RANSAC, the tube as one cylinder on the rest.
 //! - [`plate_pair`]: `PlatePairFit`, the two plates of a fillet, corner or lap joint (the
 //!   concave pairs of oriented planes) and the line where they meet.
+//! - [`joint_fit`]: `JointFit`, which of those joints is in view: each model fitted, the one
+//!   the data along its seam supports best kept (`graphs/auto.ron`).
 //! - [`refine`]: `SeamRefine`, the hybrid: the model as prior, local surface offsets measured
 //!   on both sides of the seam as the refinement, with a consistency check along the loop.
 //! - [`bevel`]: `BevelGroove`, a bevelled branch end's groove root (the seam) and the groove's
@@ -23,6 +25,7 @@ pub mod bevel;
 pub mod cylinder_fit;
 pub mod geometry;
 pub mod intersection;
+pub mod joint_fit;
 pub mod pipes;
 pub mod planes;
 pub mod plate_fit;
@@ -35,6 +38,7 @@ pub(crate) mod testutil;
 pub use bevel::{BevelGroove, BevelOptions, BevelResult, bevel_groove};
 pub use cylinder_fit::{CylinderFit, FitOptions, PipeFit, fit_pipes};
 pub use intersection::{CylinderIntersection, intersect_pipes};
+pub use joint_fit::JointFit;
 pub use pipes::{JointModel, PipeModel, SurfacePair};
 pub use plate_fit::{PipeOnPlateFit, PlateFit, PlateFitOptions, fit_pipe_on_plate};
 pub use plate_pair::{PlatePairFit, PlateSeam, fit_plate_pair, plate_seam_line};

@@ -14,10 +14,12 @@
 //!    nearest (the tube's foot). A table 10 mm under the plate, or a
 //!    wall beside it, loses on that test. The plate's normal is turned towards the tube and the
 //!    branch axis out of the joint (away from the plate); the axis point is where the axis
-//!    meets the plate.
+//!    meets the plate. The foot must reach the plate (`max_foot_gap`): a branch pipe high
+//!    above a table is not a tube standing on it.
 
 use std::sync::Arc;
 
+use seamflow_core::spacing::{Length, median_spacing};
 use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
 use seamflow_core::value::{Cylinder, Metrics, Plane, PortType, Primitive, Value};
 use seamflow_core::{PointCloud, stage_params};
@@ -30,6 +32,10 @@ use super::planes::{PlaneSearch, find_planes};
 const MIN_AXIS_TO_PLATE_DEG: f64 = 30.0;
 /// At least this fraction of the tube's inliers lie on the tube's side of the plate.
 const ONE_SIDED: f64 = 0.95;
+/// `max_foot_gap` = auto: this many point spacings ...
+const AUTO_FOOT_SPACINGS: f64 = 6.0;
+/// ... and at least this much (mm), as `PlatePairFit`'s `max_gap`.
+const AUTO_FOOT_FLOOR: f64 = 10.0;
 
 /// The result of [`fit_pipe_on_plate`].
 #[derive(Debug, Clone)]
@@ -78,6 +84,8 @@ pub struct PlateFitOptions {
     pub plane_distance: f64,
     pub max_planes: usize,
     pub min_plane_fraction: f64,
+    /// Largest foot gap (mm) of a tube standing on its plate.
+    pub max_foot_gap: f64,
 }
 
 /// Find the tube and the plate it stands on (module doc for the method).
@@ -178,6 +186,19 @@ pub fn fit_pipe_on_plate(
             why: why.join("; "),
         });
     };
+    if foot_gap > opts.max_foot_gap {
+        return Err(PlateFitError::NotOnPlate {
+            radius: cyl.radius,
+            inliers: tube.inliers.len(),
+            planes: planes.len(),
+            why: format!(
+                "its foot is {foot_gap:.1} mm from plane {} (max_foot_gap {:.1} mm): it does not \
+                 reach the plane",
+                k + 1,
+                opts.max_foot_gap
+            ),
+        });
+    }
     let pl = &planes[k];
     let normal = pl.normal * sign;
     let offset = pl.offset * sign;
@@ -234,13 +255,29 @@ stage_params! {
         min_plane_fraction: f64 = 0.1, unit "",
         /// Fewest inlier points for the tube.
         min_inliers: usize = 200, unit "",
+        /// Largest distance of the tube's foot from the plate it stands on (a fillet bead,
+        /// a fit-up gap, a sparse scan's last rows): mm, or "auto" (6 point spacings, at
+        /// least 10 mm).
+        max_foot_gap: Length = Length::Auto, unit "mm",
         /// PRNG seed (the same seed gives the same fit).
         seed: u64 = 1, unit "",
     }
 }
 
 impl PipeOnPlateFit {
-    /// The parameters as [`PlateFitOptions`].
+    /// The parameters as [`PlateFitOptions`], the foot gap resolved with the point spacing
+    /// (mm) that `spacing` measures when needed.
+    pub fn options_at(&self, spacing: impl FnOnce() -> Option<f64>) -> Option<PlateFitOptions> {
+        let max_foot_gap =
+            self.max_foot_gap
+                .resolve_at_least(AUTO_FOOT_SPACINGS, AUTO_FOOT_FLOOR, spacing)?;
+        Some(PlateFitOptions {
+            max_foot_gap,
+            ..self.options()
+        })
+    }
+
+    /// The parameters as [`PlateFitOptions`], with no limit on the foot gap.
     pub fn options(&self) -> PlateFitOptions {
         let base = CylinderFit::default().options();
         PlateFitOptions {
@@ -259,6 +296,7 @@ impl PipeOnPlateFit {
             plane_distance: self.plane_distance,
             max_planes: self.max_planes,
             min_plane_fraction: self.min_plane_fraction,
+            max_foot_gap: f64::INFINITY,
         }
     }
 }
@@ -304,11 +342,19 @@ impl Stage for PipeOnPlateFit {
         if self.max_planes == 0 {
             return Err("max_planes must be > 0".into());
         }
-        Ok(())
+        self.max_foot_gap
+            .check()
+            .map_err(|e| format!("max_foot_gap {e}"))
     }
     fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
         let cloud = inputs.nonempty_cloud("cloud")?;
-        let fit = fit_pipe_on_plate(cloud, &self.options()).map_err(|e| match e {
+        let opts = self
+            .options_at(|| median_spacing(cloud.points()))
+            .ok_or_else(|| StageError::Input {
+                port: "cloud".into(),
+                msg: "`max_foot_gap` = auto: the point spacing cannot be measured".into(),
+            })?;
+        let fit = fit_pipe_on_plate(cloud, &opts).map_err(|e| match e {
             PlateFitError::NoNormals => StageError::Input {
                 port: "cloud".into(),
                 msg: e.to_string(),

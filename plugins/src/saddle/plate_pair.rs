@@ -50,6 +50,12 @@ const SUPPORT_BELOW: f64 = 0.01;
 /// `max_gap = auto`: this many point spacings, and at least [`AUTO_GAP_FLOOR`] mm.
 const AUTO_GAP_SPACINGS: f64 = 6.0;
 const AUTO_GAP_FLOOR: f64 = 10.0;
+/// A plate bends over at least this many of its widths ([`curved`]): a strip of a pipe of
+/// radius R inside a 2 mm band bends over 1.9 (R 57 mm) to 7.9 (R 1 m) widths; a plate
+/// bowed 2 mm over 300 mm over 19.
+const FLAT_RADII: f64 = 5.0;
+/// ... unless its sagitta is within this many RMSE of the plane (noise, not bending).
+const FLAT_SAG_RMSE: f64 = 1.5;
 
 /// One concave pair of planes: a seam candidate.
 #[derive(Debug, Clone)]
@@ -315,6 +321,76 @@ fn refit(pl: &mut PlaneCandidate, pts: &[Point3<f32>]) {
     pl.rmse = (ss / pl.inliers.len().max(1) as f64).sqrt();
 }
 
+/// How a fitted plane's data bend: the radius of curvature across the plane (mm) in its most
+/// curved direction, the data's width in that direction (mm), and the sagitta that curvature
+/// makes over that width (mm).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Bend {
+    radius: f64,
+    width: f64,
+    sag: f64,
+}
+
+/// The [`Bend`] of a plane's inliers: their heights over the plane fitted by a quadric
+/// `w = a + b u + c v + d u² + e u v + f v²` in plane coordinates; the largest principal
+/// curvature is that of the Hessian `[[2d, e], [e, 2f]]`. A flat strip of a pipe passes
+/// RANSAC's band as a plane and bends like the pipe (radius R over a width 2√(2 R band)); a
+/// plate, even a bowed one, bends over many times its width.
+fn bend(pl: &PlaneCandidate, pts: &[Point3<f32>]) -> Option<Bend> {
+    if pl.inliers.len() < 12 {
+        return None;
+    }
+    let c = centroid(pts, &pl.inliers);
+    let n = pl.normal;
+    let helper = if n.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let u_ax = n.cross(&helper).normalize();
+    let v_ax = n.cross(&u_ax);
+    let mut ata = nalgebra::Matrix6::<f64>::zeros();
+    let mut atb = nalgebra::Vector6::<f64>::zeros();
+    let mut uv = Vec::with_capacity(pl.inliers.len());
+    for &i in &pl.inliers {
+        let d = pts[i as usize].cast::<f64>() - c;
+        let (u, v, w) = (d.dot(&u_ax), d.dot(&v_ax), d.dot(&n));
+        let row = nalgebra::Vector6::new(1.0, u, v, u * u, u * v, v * v);
+        ata += row * row.transpose();
+        atb += row * w;
+        uv.push((u, v));
+    }
+    let q = ata.cholesky()?.solve(&atb);
+    let h = nalgebra::Matrix2::new(2.0 * q[3], q[4], q[4], 2.0 * q[5]);
+    let e = h.symmetric_eigen();
+    let k = if e.eigenvalues[0].abs() >= e.eigenvalues[1].abs() {
+        0
+    } else {
+        1
+    };
+    let kappa = e.eigenvalues[k].abs();
+    let dir = e.eigenvectors.column(k).into_owned();
+    let mut t: Vec<f64> = uv.iter().map(|&(u, v)| u * dir[0] + v * dir[1]).collect();
+    t.sort_by(f64::total_cmp);
+    let at = |f: f64| t[((t.len() - 1) as f64 * f).round() as usize];
+    let width = at(0.98) - at(0.02);
+    (kappa.is_finite() && width.is_finite()).then(|| Bend {
+        radius: if kappa > 0.0 {
+            1.0 / kappa
+        } else {
+            f64::INFINITY
+        },
+        width,
+        sag: kappa * width * width / 8.0,
+    })
+}
+
+/// A plane is a pipe's side, not a plate, when it bends over less than [`FLAT_RADII`] of its
+/// width and its sagitta stands out of the noise ([`FLAT_SAG_RMSE`] × its RMSE).
+fn curved(pl: &PlaneCandidate, pts: &[Point3<f32>]) -> Option<Bend> {
+    bend(pl, pts).filter(|b| b.radius < FLAT_RADII * b.width && b.sag > FLAT_SAG_RMSE * pl.rmse)
+}
+
 fn centroid(pts: &[Point3<f32>], idx: &[u32]) -> Point3<f64> {
     let s: Vector3<f64> = idx
         .iter()
@@ -366,15 +442,34 @@ pub fn fit_plate_pair(
             })
         })
         .collect();
+    let bent: Vec<Option<Bend>> = planes.iter().map(|p| curved(p, pts)).collect();
     let band = opts.max_gap;
     let mut seams = Vec::new();
-    let mut rejected = Vec::new();
+    let mut rejected: Vec<String> = bent
+        .iter()
+        .enumerate()
+        .filter_map(|(k, b)| {
+            b.map(|b| {
+                format!(
+                    "plane {} is curved (radius {:.0} mm across its {:.0} mm, a {:.1} mm sag): a \
+                     pipe's side, not a plate",
+                    k + 1,
+                    b.radius,
+                    b.width,
+                    b.sag
+                )
+            })
+        })
+        .collect();
     for i in 0..planes.len() {
         for j in i + 1..planes.len() {
             let (Some(a), Some(b)) = (&sides[i], &sides[j]) else {
                 continue;
             };
             let name = format!("planes {}+{}", i + 1, j + 1);
+            if bent[i].is_some() || bent[j].is_some() {
+                continue;
+            }
             let angle = a.normal.dot(&b.normal).clamp(-1.0, 1.0).acos().to_degrees();
             if angle < opts.min_angle_deg || angle > opts.max_angle_deg {
                 rejected.push(format!("{name}: {angle:.0}° apart"));
@@ -853,5 +948,48 @@ mod tests {
             .unwrap();
         let e = fit_plate_pair(&c, &opts()).unwrap_err();
         assert!(e.to_string().contains("short of their common line"), "{e}");
+    }
+
+    /// A plane candidate refit on `pts` (all its inliers).
+    fn plane_of(pts: &[Point3<f32>]) -> PlaneCandidate {
+        let mut pl = PlaneCandidate {
+            normal: Vector3::z(),
+            offset: 0.0,
+            rmse: 0.0,
+            inliers: (0..pts.len() as u32).collect(),
+        };
+        refit(&mut pl, pts);
+        pl
+    }
+
+    #[test]
+    fn a_pipes_flat_strip_is_curved_and_a_bowed_plate_is_not() {
+        // a ±15° strip of a pipe of radius 57 mm along y: what a 2 mm RANSAC band takes
+        let mut strip = Vec::new();
+        for k in -30..=30 {
+            let a = (k as f64 * 0.5).to_radians();
+            for y in 0..100 {
+                strip.push(Point3::new(57.0 * a.sin(), y as f64, 57.0 * a.cos()).cast::<f32>());
+            }
+        }
+        let pl = plane_of(&strip);
+        let b = curved(&pl, &strip).expect("a pipe's strip is curved");
+        assert!((b.radius - 57.0).abs() < 3.0, "{b:?}");
+        assert!((b.width - 29.5).abs() < 2.0, "{b:?}");
+        // a plate bowed 2.25 mm over 300 mm (radius 5 m), and a flat one with noise
+        let mut bowed = Vec::new();
+        let mut noisy = Vec::new();
+        for x in -150..=150 {
+            for y in (0..100).step_by(2) {
+                let (x, y) = (x as f64, y as f64);
+                bowed.push(Point3::new(x, y, x * x / 10_000.0).cast::<f32>());
+                let n = 0.5 * (((x * 7.0 + y * 13.0) % 11.0) / 5.0 - 1.0);
+                noisy.push(Point3::new(x, y, n).cast::<f32>());
+            }
+        }
+        for (name, pts) in [("bowed", &bowed), ("noisy", &noisy)] {
+            let pl = plane_of(pts);
+            assert!(curved(&pl, pts).is_none(), "{name}: {:?}", bend(&pl, pts));
+        }
     }
 }

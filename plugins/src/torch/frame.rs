@@ -51,10 +51,14 @@ pub enum Direction {
     AsIs,
     /// The path's order reversed (a closed path keeps its first point).
     Reverse,
+    /// `Ccw` for a closed path (a loop about a branch), `AsIs` for an open one (a plate
+    /// joint's line has no branch axis to wind about): for graphs that fit either
+    /// (`graphs/auto.ron`).
+    Auto,
 }
 
 impl Direction {
-    pub const NAMES: [&'static str; 4] = ["ccw", "cw", "as_is", "reverse"];
+    pub const NAMES: [&'static str; 5] = ["ccw", "cw", "as_is", "reverse", "auto"];
 
     pub fn parse(s: &str) -> Result<Self, String> {
         match s {
@@ -62,8 +66,10 @@ impl Direction {
             "cw" => Ok(Direction::Cw),
             "as_is" => Ok(Direction::AsIs),
             "reverse" => Ok(Direction::Reverse),
+            "auto" => Ok(Direction::Auto),
             other => Err(format!(
-                "direction must be one of \"ccw\", \"cw\", \"as_is\", \"reverse\" (got {other:?})"
+                "direction must be one of \"ccw\", \"cw\", \"as_is\", \"reverse\", \"auto\" \
+                 (got {other:?})"
             )),
         }
     }
@@ -190,13 +196,18 @@ pub fn torch_poses(path: &Polyline, opts: &PoseOptions) -> Result<PoseResult, To
     let closed = path.closed;
 
     let mut winding = None;
-    let reversed = match opts.direction {
-        Direction::AsIs => false,
+    let direction = match opts.direction {
+        Direction::Auto if closed => Direction::Ccw,
+        Direction::Auto => Direction::AsIs,
+        d => d,
+    };
+    let reversed = match direction {
+        Direction::AsIs | Direction::Auto => false,
         Direction::Reverse => true,
         Direction::Ccw | Direction::Cw => {
             let w = winding_about_branch(&n1, &n2, closed)?;
             winding = Some(w);
-            (w < 0.0) == (opts.direction == Direction::Ccw)
+            (w < 0.0) == (direction == Direction::Ccw)
         }
     };
     let order: Vec<usize> = match (reversed, closed) {

@@ -24,7 +24,8 @@ stage_params! {
         /// Distance of the pose origin (TCP) from the seam point, back along the torch axis.
         standoff: f64 = 0.0, unit "mm",
         /// Travel direction: "ccw" / "cw" about the branch axis (pointing away from the main
-        /// pipe), or "as_is" / "reverse" (the path's order).
+        /// pipe), "as_is" / "reverse" (the path's order), or "auto" ("ccw" for a closed
+        /// loop, "as_is" for an open line).
         direction: String = "ccw", unit "",
         /// Where n1 and n2 are further apart than this, the bisector is interpolated from the
         /// neighbouring poses.
