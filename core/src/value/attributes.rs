@@ -6,6 +6,9 @@
 //!   (main pipe / branch, plate / tube, base / web): the torch frame's bisector (METHOD §7).
 //! - [`OBSERVED`]: 1 where the data supports the point on both surfaces, 0 where a model
 //!   bridged what the scan did not see.
+//! - [`SEGMENT`]: 0, 1, 2 ... in path order where only the observed stretches are kept
+//!   (`ResampleArcLength(unobserved: "omit")`): each segment is welded as its own pass, the
+//!   gaps between them not at all. Absent on a path that is one piece.
 
 use std::collections::BTreeMap;
 
@@ -18,6 +21,32 @@ pub const N1: &str = "n1";
 pub const N2: &str = "n2";
 /// 1 = measured on both surfaces, 0 = bridged on a model.
 pub const OBSERVED: &str = "observed";
+/// Which separate stretch (pass) of an interrupted path a point belongs to: 0, 1, 2 ...,
+/// non-decreasing along the path.
+pub const SEGMENT: &str = "segment";
+
+/// The stretches of a path by its [`SEGMENT`] values: half-open index ranges of equal
+/// values, in order. The values must be whole numbers ≥ 0 that never decrease (what the
+/// writers write and the readers accept); the message names the first that is not.
+pub fn segment_ranges(values: &[f64]) -> Result<Vec<std::ops::Range<usize>>, String> {
+    let mut out: Vec<std::ops::Range<usize>> = Vec::new();
+    for (i, &v) in values.iter().enumerate() {
+        if !(v.is_finite() && v >= 0.0 && v.fract() == 0.0) {
+            return Err(format!("{SEGMENT}[{i}] = {v} is not a whole number >= 0"));
+        }
+        match out.last_mut() {
+            Some(r) if values[r.start] == v => r.end = i + 1,
+            Some(r) if values[r.start] > v => {
+                return Err(format!(
+                    "{SEGMENT}[{i}] = {v} after {}: segments must not decrease along the path",
+                    values[r.start]
+                ));
+            }
+            _ => out.push(i..i + 1),
+        }
+    }
+    Ok(out)
+}
 
 /// One attribute column.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -180,6 +209,24 @@ mod tests {
         assert_eq!(s.vectors(N1).unwrap(), &[Vector3::z(), Vector3::x()]);
         a.set_vectors_opt(N1, None);
         assert!(!a.contains(N1));
+    }
+
+    #[test]
+    fn segment_ranges_group_equal_ids_and_refuse_bad_ones() {
+        assert_eq!(
+            segment_ranges(&[0.0, 0.0, 1.0, 3.0, 3.0]).unwrap(),
+            [0..2, 2..3, 3..5]
+        );
+        assert!(segment_ranges(&[]).unwrap().is_empty());
+        let e = segment_ranges(&[0.0, 1.0, 0.0]).unwrap_err();
+        assert!(e.contains("segment[2] = 0 after 1"), "{e}");
+        for bad in [-1.0, 0.5, f64::NAN] {
+            let e = segment_ranges(&[0.0, bad]).unwrap_err();
+            assert!(
+                e.contains("segment[1]") && e.contains("whole number"),
+                "{e}"
+            );
+        }
     }
 
     #[test]

@@ -1330,3 +1330,211 @@ fn the_reach_stage_feeds_a_writer_its_joints() {
         "{e}"
     );
 }
+
+// ---------------------------------------------------------------- segments: one pass each
+
+/// Three stretches of the tee's loop (poses 0–7, 12–19, 27–33 of 36) as one open trajectory
+/// with `segment` 0, 1, 2: what `unobserved: "omit"` hands the writers.
+fn three_segments() -> (Trajectory, Vec<Trajectory>) {
+    use seamflow_core::value::attributes::SEGMENT;
+    let all = tee(36);
+    let ranges = [0..8, 12..20, 27..34];
+    let parts: Vec<Trajectory> = ranges
+        .iter()
+        .map(|r| Trajectory::new(all.poses[r.clone()].to_vec(), false))
+        .collect();
+    let mut t = Trajectory::new(parts.iter().flat_map(|p| p.poses.clone()).collect(), false);
+    let seg: Vec<f64> = ranges
+        .iter()
+        .enumerate()
+        .flat_map(|(k, r)| std::iter::repeat_n(k as f64, r.len()))
+        .collect();
+    t.attrs.set_scalars(SEGMENT, seg);
+    (t, parts)
+}
+
+/// The moves (`M`) and arc on / off lines of a program's main text, in order.
+fn events(text: &str, is_move: impl Fn(&str) -> bool, on: &str, off: &str) -> String {
+    text.lines()
+        .map(str::trim)
+        .filter_map(|l| {
+            if l.contains(on) {
+                Some('+')
+            } else if l.contains(off) {
+                Some('-')
+            } else if is_move(l) {
+                Some('M')
+            } else {
+                None
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn segments_are_welded_as_separate_passes_by_every_writer() {
+    let (t, parts) = three_segments();
+    // each pass: approach, the segment's poses, retract, as a trajectory of its own gives
+    let want: Vec<Pose> = parts
+        .iter()
+        .flat_map(|p| expected(p, &base_pose(), 20.0, 20.0))
+        .collect();
+    // joint move to the approach, down, arc on, 7 weld moves, arc off, retract; 3 times
+    let pass = |welds: usize| format!("MM+{}-M", "M".repeat(welds));
+    let pattern = [pass(7), pass(7), pass(6)].concat();
+    let header_says = |text: &str| {
+        assert!(
+            text.contains("segments: 3 welded as separate passes")
+                && text.contains("poses 0-7, 8-15, 16-22")
+                && text.contains("NOT welded"),
+            "{text}"
+        );
+    };
+
+    let ur = WriteUrScript {
+        base: BASE.to_vec(),
+        arc_on: "set_digital_out(0, True)".into(),
+        arc_off: "set_digital_out(0, False)".into(),
+        ..Default::default()
+    };
+    let text = export(&ur, &t, None).unwrap().files[0].text.clone();
+    header_says(&text);
+    compare("UR passes", &decode_ur(&text).poses, &want);
+    let is_ur_move = |l: &str| {
+        ["movej(", "movel(", "movep("]
+            .iter()
+            .any(|m| l.starts_with(m))
+    };
+    assert_eq!(events(&text, is_ur_move, "True)", "False)"), pattern);
+    // every pass begins with a joint move, and its travel down is linear at travel speed
+    let starts: Vec<&str> = text
+        .lines()
+        .map(str::trim)
+        .filter(|l| l.starts_with("movej("))
+        .collect();
+    assert_eq!(starts.len(), 3);
+
+    let rapid = WriteRapid {
+        base: BASE.to_vec(),
+        arc_on: "SetDO doArc, 1;".into(),
+        arc_off: "SetDO doArc, 0;".into(),
+        ..Default::default()
+    };
+    let text = export(&rapid, &t, None).unwrap().files[0].text.clone();
+    header_says(&text);
+    compare("RAPID passes", &decode_rapid(&text).0, &want);
+    let is_rapid_move = |l: &str| l.starts_with("Move");
+    assert_eq!(
+        events(&text, is_rapid_move, "doArc, 1", "doArc, 0"),
+        pattern
+    );
+
+    for max_moves in [1000, 4] {
+        let krl = WriteKrl {
+            name: "seg_kuka".into(),
+            base: BASE.to_vec(),
+            arc_on: "$OUT[1] = TRUE".into(),
+            arc_off: "$OUT[1] = FALSE".into(),
+            max_moves,
+            ..Default::default()
+        };
+        let files = by_name(&export(&krl, &t, None).unwrap().files);
+        header_says(&files["seg_kuka.src"]);
+        let (mut poses, mut st, mut vel) = (vec![], vec![], vec![]);
+        decode_krl(&files, "seg_kuka", &mut poses, &mut st, &mut vel);
+        compare("KRL passes", &poses, &want);
+        // travel speed down to each pass, weld speed along it, travel speed away
+        assert_eq!(
+            vel,
+            [0.1, 0.01, 0.1, 0.01, 0.1, 0.01, 0.1],
+            "max_moves {max_moves}"
+        );
+        let main = &files["seg_kuka.src"];
+        let is_krl_move = |l: &str| l.starts_with("PTP ") || l.starts_with("LIN ");
+        if max_moves == 1000 {
+            assert_eq!(events(main, is_krl_move, "TRUE", "FALSE"), pattern);
+        } else {
+            // 7, 7, 6 weld moves in parts of at most 4: 2 + 2 + 2 calls
+            assert_eq!(files.len(), 2 * 7, "{:?}", files.keys());
+            let calls = |l: &str| is_krl_move(l) || (l.ends_with("( )") && !l.starts_with("DEF"));
+            assert_eq!(events(main, calls, "TRUE", "FALSE"), "MM+MM-M".repeat(3));
+        }
+    }
+
+    for max_moves in [1000, 4] {
+        let fanuc = WriteFanucLs {
+            name: "seg_fanuc".into(),
+            base: BASE.to_vec(),
+            arc_on: "Arc Start[1]".into(),
+            arc_off: "Arc End[1]".into(),
+            max_moves,
+            ..Default::default()
+        };
+        let files = by_name(&export(&fanuc, &t, None).unwrap().files);
+        let (mut poses, mut cfgs) = (vec![], vec![]);
+        decode_fanuc(&files, "SEG_FANUC", &mut poses, &mut cfgs);
+        compare("Fanuc passes", &poses, &want);
+        let main = &files["SEG_FANUC.ls"];
+        let mn = main
+            .split("/MN\n")
+            .nth(1)
+            .unwrap()
+            .split("/POS")
+            .next()
+            .unwrap();
+        let body = |l: &str| {
+            l.split_once(':')
+                .map(|x| x.1.trim().to_string())
+                .unwrap_or_default()
+        };
+        let lines: Vec<String> = mn.lines().map(body).collect();
+        let is_fanuc_move = |l: &str| l.starts_with("J P[") || l.starts_with("L P[");
+        let ev = events(&lines.join("\n"), is_fanuc_move, "Arc Start", "Arc End");
+        if max_moves == 1000 {
+            assert_eq!(ev, pattern);
+            // each pass's last weld move stops: FINE, 3 times
+            let fine_welds = lines
+                .iter()
+                .filter(|l| l.ends_with("10mm/sec FINE ;"))
+                .count();
+            assert_eq!(fine_welds, 3, "{mn}");
+        } else {
+            let calls = |l: &str| is_fanuc_move(l) || l.starts_with("CALL ");
+            assert_eq!(
+                events(&lines.join("\n"), calls, "Arc Start", "Arc End"),
+                "MM+MM-M".repeat(3)
+            );
+            assert_eq!(files.len(), 1 + 6);
+        }
+    }
+}
+
+#[test]
+fn one_segment_writes_what_no_segment_writes_and_bad_segments_are_refused() {
+    use seamflow_core::value::attributes::SEGMENT;
+    let t = tee(24);
+    let mut one = t.clone();
+    one.attrs.set_scalars(SEGMENT, vec![0.0; 24]);
+    let w = WriteRapid::default();
+    assert_eq!(
+        export(&w, &t, None).unwrap().files,
+        export(&w, &one, None).unwrap().files
+    );
+    // a loop cannot be cut, and ids must be whole and never decrease
+    let mut closed = one.clone();
+    closed
+        .attrs
+        .set_scalars(SEGMENT, [vec![0.0; 12], vec![1.0; 12]].concat());
+    assert!(refused(&w, &closed).contains("closed trajectory is one piece"));
+    let mut open = closed.clone();
+    open.closed = false;
+    assert!(export(&w, &open, None).is_ok());
+    let mut bad = open.clone();
+    bad.attrs
+        .set_scalars(SEGMENT, [vec![1.0; 12], vec![0.0; 12]].concat());
+    assert!(refused(&w, &bad).contains("segment[12] = 0 after 1"));
+    bad.attrs.set_scalars(SEGMENT, vec![0.5; 24]);
+    assert!(refused(&w, &bad).contains("whole number"));
+    bad.attrs.set_scalars(SEGMENT, vec![0.0; 3]);
+    assert!(refused(&w, &bad).contains("3 segment values for 24 poses"));
+}

@@ -6,6 +6,7 @@
 //!   points and a second-difference penalty (P-spline, Eilers & Marx 1996).
 //! - [`resample`]: `ResampleArcLength`, points at a fixed arc-length step, normals carried over
 //!   from the key points.
+//! - [`segments`]: the observed stretches of a path (`ResampleArcLength(unobserved: "omit")`).
 //! - [`arclength`]: accurate arc length (adaptive Gauss–Legendre) and its inverse.
 //! - [`basis`]: basis functions, derivatives, an allocation-free evaluator.
 //! - [`linalg`]: banded, cyclic and envelope solvers.
@@ -20,6 +21,7 @@ pub mod basis;
 pub mod interpolate;
 pub mod linalg;
 pub mod resample;
+pub mod segments;
 
 use nalgebra::Point3;
 use seamflow_core::curve::BSpline;
@@ -50,6 +52,9 @@ pub enum CurveError {
     BadSpline(String),
     #[error("the linear system is singular: {0}")]
     Singular(String),
+    /// "Observed only" has nothing to keep, or no flags to go by ([`segments`]).
+    #[error("{0}")]
+    Unobserved(String),
 }
 
 /// Key points made ready for fitting: finite, consecutive duplicates removed (for a closed

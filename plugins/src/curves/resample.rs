@@ -19,6 +19,10 @@
 //! point only where both bracketing key points are observed: a path point next to a bridged
 //! key point lies on the bridge, and is never presented as measured. The stage reports the
 //! observed fraction of the path and its longest unobserved stretch (mm).
+//!
+//! **Unobserved stretches.** `unobserved: "bridge"` (the default) outputs the whole path;
+//! `"omit"` keeps only its observed stretches, as segments that the torch poses and robot
+//! programs weld as separate passes ([`super::segments`]).
 
 use seamflow_core::value::attributes::{Attribute, N1, N2, OBSERVED};
 use std::sync::Arc;
@@ -33,6 +37,7 @@ use seamflow_core::{PortType, Value, stage_params};
 use super::CurveError;
 use super::arclength::ArcLength;
 use super::basis::Evaluator;
+use super::segments::{Unobserved, observed_only};
 
 /// The resampled points and what they were sampled at.
 #[derive(Debug, Clone)]
@@ -337,6 +342,10 @@ stage_params! {
     pub struct ResampleArcLength {
         /// Distance between neighbouring path points along the curve.
         step: f64 = 1.0, unit "mm",
+        /// Path points the data do not support on both surfaces (`observed` = 0): "bridge"
+        /// keeps them (on the model, marked), "omit" outputs only the observed stretches, each
+        /// a `segment` (0, 1, 2 ...) welded as its own pass.
+        unobserved: String = "bridge", unit "",
     }
 }
 
@@ -361,6 +370,7 @@ impl Stage for ResampleArcLength {
         )]
     }
     fn validate(&self) -> Result<(), String> {
+        Unobserved::parse(&self.unobserved)?;
         if self.step.is_finite() && self.step > 0.0 {
             Ok(())
         } else {
@@ -378,13 +388,16 @@ impl Stage for ResampleArcLength {
         }
         let r = resample(curve, self.step, kp.map(|k| k.as_ref()))
             .map_err(|e| super::interpolate::stage_error("curve", e))?;
+        let mode = Unobserved::parse(&self.unobserved).map_err(StageError::Failed)?;
         ctx.metric("length", r.length, "mm");
         ctx.metric("step", r.step, "mm");
+        let mut fraction = 1.0;
+        let mut gap = 0.0;
         if let Some(obs) = r.polyline.attrs.scalars(OBSERVED) {
-            let (fraction, gap) = observed_stats(obs, r.step, r.polyline.closed);
+            (fraction, gap) = observed_stats(obs, r.step, r.polyline.closed);
             ctx.metric("observed_fraction", fraction, "");
             ctx.metric("largest_unobserved_gap", gap, "mm");
-            if fraction < 1.0 {
+            if fraction < 1.0 && mode == Unobserved::Bridge {
                 ctx.warn(format!(
                     "{:.0} % of the path is observed on both surfaces; the rest (longest stretch \
                      {gap:.1} mm) is bridged on the model and marked observed = 0",
@@ -392,8 +405,45 @@ impl Stage for ResampleArcLength {
                 ));
             }
         }
-        ctx.count("points", r.polyline.points.len() as u64);
-        Ok(Outputs::new().with("points", Value::Polyline(Arc::new(r.polyline))))
+        let points = match mode {
+            Unobserved::Bridge => r.polyline,
+            Unobserved::Omit => {
+                let flagged = r.polyline.attrs.contains(OBSERVED);
+                let cut = observed_only(&r.polyline).map_err(|e| match (flagged, kp) {
+                    (true, _) => StageError::failed(e.to_string()),
+                    (false, Some(_)) => StageError::Input {
+                        port: "keypoints".into(),
+                        msg: e.to_string(),
+                    },
+                    (false, None) => StageError::Input {
+                        port: "keypoints".into(),
+                        msg: format!("not connected: {e}"),
+                    },
+                })?;
+                let omitted = cut.omitted_points as f64 * r.step;
+                ctx.metric("segments", cut.segments as f64, "");
+                ctx.metric("omitted_length", omitted, "mm");
+                if fraction < 1.0 {
+                    ctx.warn(format!(
+                        "{:.0} % of the path is observed on both surfaces: {} segment(s) kept, \
+                         {omitted:.1} mm left out (longest stretch {gap:.1} mm){}",
+                        100.0 * fraction,
+                        cut.segments,
+                        if cut.dropped_runs > 0 {
+                            format!(
+                                ", {} observed stretch(es) of a single point dropped",
+                                cut.dropped_runs
+                            )
+                        } else {
+                            String::new()
+                        }
+                    ));
+                }
+                cut.polyline
+            }
+        };
+        ctx.count("points", points.points.len() as u64);
+        Ok(Outputs::new().with("points", Value::Polyline(Arc::new(points))))
     }
 }
 
@@ -527,6 +577,119 @@ mod tests {
         assert_eq!((f, g), (0.4, 3.0));
         let (f, g) = observed_stats(&[0.0, 1.0, 1.0, 0.0, 0.0], 1.0, false);
         assert_eq!((f, g), (0.4, 2.0));
+    }
+
+    #[test]
+    fn omit_keeps_the_observed_points_of_the_bridged_path_as_segments() {
+        use seamflow_core::value::attributes::SEGMENT;
+        // 12 key points on a circle; keys 3-4 and 8 bridged: two observed stretches, the
+        // second across the start of the loop
+        let m = 12;
+        let mut kp = Polyline::new(circle(m, 40.0), true);
+        let mut obs = vec![1.0; m];
+        for k in [3, 4, 8] {
+            obs[k] = 0.0;
+        }
+        kp.attrs.set_scalars(OBSERVED, obs);
+        let f = interpolate_closed(&kp.points).unwrap();
+        let curve = Value::Curve(Arc::new(f.spline));
+        let reg = Registry::builtin();
+        let stage = |mode: &str| {
+            let mut p = serde_json::Map::new();
+            p.insert("unobserved".into(), mode.into());
+            reg.instantiate("ResampleArcLength", &p)
+        };
+        let run = |mode: &str, kp: Option<&Polyline>| {
+            let mut inputs = Inputs::new().with("curve", curve.clone());
+            if let Some(kp) = kp {
+                inputs = inputs.with("keypoints", Value::Polyline(Arc::new(kp.clone())));
+            }
+            let mut ctx = StageContext::new("rs", None);
+            let out = stage(mode).unwrap().run(&inputs, &mut ctx)?;
+            let Some(Value::Polyline(p)) = out.get("points") else {
+                panic!("no polyline")
+            };
+            Ok::<_, StageError>((p.as_ref().clone(), ctx))
+        };
+        let (bridge, _) = run("bridge", Some(&kp)).unwrap();
+        let (omit, ctx) = run("omit", Some(&kp)).unwrap();
+        let bo = bridge.attrs.scalars(OBSERVED).unwrap();
+        // the omitted path is exactly the bridged path's observed points, from the stretch
+        // that holds point 0, segment 0 first
+        let kept: Vec<_> = (0..bridge.points.len()).filter(|&i| bo[i] >= 1.0).collect();
+        let start = kept.iter().position(|&i| i > 0 && bo[i - 1] < 1.0).unwrap();
+        let order: Vec<_> = kept[start..].iter().chain(&kept[..start]).collect();
+        let order: Vec<_> = order.iter().map(|&&i| bridge.points[i]).collect();
+        assert!(!omit.closed);
+        assert_eq!(omit.points.len(), kept.len());
+        let seg = omit.attrs.scalars(SEGMENT).unwrap();
+        assert_eq!(seg.first(), Some(&0.0));
+        assert_eq!(seg.last(), Some(&1.0));
+        assert!(seg.windows(2).all(|w| w[1] >= w[0]));
+        let s0 = seg.iter().filter(|&&s| s == 0.0).count();
+        // segment 0 is keys 9..3 across the start (6 spans), segment 1 keys 5..8 (2 spans)
+        assert!(
+            s0 > 2 * (omit.points.len() - s0),
+            "{s0} of {}",
+            omit.points.len()
+        );
+        let mut sorted = omit.points.clone();
+        let key = |p: &Point3<f64>| (p.x.to_bits(), p.y.to_bits(), p.z.to_bits());
+        sorted.sort_by_key(key);
+        let mut want = order.clone();
+        want.sort_by_key(key);
+        assert_eq!(sorted, want);
+        assert!(
+            omit.attrs
+                .scalars(OBSERVED)
+                .unwrap()
+                .iter()
+                .all(|&o| o == 1.0)
+        );
+        let log = ctx.log();
+        assert_eq!(log.metrics.get("segments"), Some(2.0));
+        let omitted = log.metrics.get("omitted_length").unwrap();
+        let step = log.metrics.get("step").unwrap();
+        assert!(
+            (omitted - step * (bridge.points.len() - kept.len()) as f64).abs() < 1e-9,
+            "{omitted}"
+        );
+        // the bridge is the default and unchanged
+        let mut p = serde_json::Map::new();
+        p.insert("step".into(), 1.0.into());
+        let plain = reg.instantiate("ResampleArcLength", &p).unwrap();
+        let mut ctx = StageContext::new("rs", None);
+        let out = plain
+            .run(
+                &Inputs::new()
+                    .with("curve", curve.clone())
+                    .with("keypoints", Value::Polyline(Arc::new(kp.clone()))),
+                &mut ctx,
+            )
+            .unwrap();
+        let Some(Value::Polyline(plain)) = out.get("points") else {
+            panic!("no polyline")
+        };
+        assert_eq!(plain.as_ref(), &bridge);
+        // nothing observed, no flags, no key points, a bad mode: clear errors
+        let mut none = kp.clone();
+        none.attrs.set_scalars(OBSERVED, vec![0.0; m]);
+        let e = run("omit", Some(&none)).unwrap_err().to_string();
+        assert!(
+            e.contains("no stretch of the seam was measured on both surfaces"),
+            "{e}"
+        );
+        let mut bare = kp.clone();
+        bare.attrs.remove(OBSERVED);
+        let e = run("omit", Some(&bare)).unwrap_err().to_string();
+        assert!(
+            e.contains("keypoints") && e.contains("no `observed` attribute"),
+            "{e}"
+        );
+        let e = run("omit", None).unwrap_err().to_string();
+        assert!(e.contains("not connected"), "{e}");
+        let e = stage("skip").err().unwrap().to_string();
+        assert!(e.contains("\"bridge\"") && e.contains("\"omit\""), "{e}");
     }
 
     #[test]

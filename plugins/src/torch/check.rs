@@ -19,7 +19,8 @@ use seamflow_core::value::{Metrics, Polyline, Trajectory};
 use serde::Serialize;
 
 use super::TorchError;
-use super::frame::{max_jump, pair_count, rotation_angle};
+use super::frame::{max_jump, pair_count, pair_jumps, rotation_angle};
+use seamflow_core::value::attributes::{SEGMENT, segment_ranges};
 
 /// How a trajectory compares with the truth.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -205,9 +206,30 @@ pub fn check_trajectory(traj: &Trajectory, truth: &Polyline) -> Result<PoseRepor
         .map(|(p, t)| t.inverse() * unit(&p.rotation))
         .collect();
     let pairs = pair_count(n, traj.closed);
+    // neighbours in different segments (an omitted gap between them) are no pair
+    let gap = match traj.attrs.scalars(SEGMENT) {
+        Some(v) if v.len() == n => {
+            segment_ranges(v).map_err(TorchError::Path)?;
+            Some(
+                (0..pairs)
+                    .map(|i| v[i] != v[(i + 1) % n])
+                    .collect::<Vec<bool>>(),
+            )
+        }
+        Some(v) => {
+            return Err(TorchError::Path(format!(
+                "{} segment values for {n} poses",
+                v.len()
+            )));
+        }
+        None => None,
+    };
     let (mut true_jump, mut excess, mut excess_at, mut change) =
         (0.0f64, f64::NEG_INFINITY, 0usize, 0.0f64);
     for i in 0..pairs {
+        if gap.as_ref().is_some_and(|g| g[i]) {
+            continue;
+        }
         let k = (i + 1) % n;
         let raw = rotation_angle(
             &unit(&traj.poses[i].rotation),
@@ -221,10 +243,17 @@ pub fn check_trajectory(traj: &Trajectory, truth: &Polyline) -> Result<PoseRepor
         }
         change = nan_max(change, rotation_angle(&errors[i], &errors[k]));
     }
-    if pairs == 0 {
+    if excess == f64::NEG_INFINITY {
         excess = 0.0;
     }
-    let (jump, _) = max_jump(&traj.poses, traj.closed);
+    let jump = match &gap {
+        None => max_jump(&traj.poses, traj.closed).0,
+        Some(g) => pair_jumps(&traj.poses, traj.closed)
+            .into_iter()
+            .zip(g)
+            .filter(|(_, cut)| !**cut)
+            .fold(0.0f64, |a, (j, _)| a.max(j)),
+    };
     Ok(PoseReport {
         poses: n,
         max_det_error: per_pose.iter().map(|p| p.det_error).fold(0.0, nan_max),

@@ -32,8 +32,19 @@
 //! 90° are refused (inconsistent orientation upstream), and the stats report the largest
 //! rotation between neighbouring poses, including the closing pair of a loop. Quaternion signs
 //! are chosen continuous along the path (`q_i · q_{i−1} ≥ 0`, the first with `w ≥ 0`).
+//!
+//! **Segments.** A path cut to its observed stretches (attribute `segment`, from
+//! `ResampleArcLength(unobserved: "omit")`) is several open paths in one: each segment gets
+//! its poses as if it were alone (tangents, windows, bisector blends, normal-consistency and
+//! jump checks stop at its ends: nothing is assumed across a gap nobody measured), all with
+//! the one travel direction decided from the whole path (ccw / cw: the turn about the branch
+//! summed over the segments). Reversing reverses the segments' order too, and the poses'
+//! `segment` is renumbered 0, 1, 2 ... in the output order.
+
+use std::ops::Range;
 
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use seamflow_core::value::attributes::{SEGMENT, segment_ranges};
 use seamflow_core::value::{Attribute, Polyline, Trajectory};
 
 use super::TorchError;
@@ -185,16 +196,32 @@ pub struct PoseResult {
 /// Torch poses along `path` (see the module doc and [`super`] for the frames).
 pub fn torch_poses(path: &Polyline, opts: &PoseOptions) -> Result<PoseResult, TorchError> {
     opts.check()?;
+    if let Some(v) = path.attrs.scalars(SEGMENT) {
+        let ranges = segment_ranges(v).map_err(TorchError::Path)?;
+        if ranges.len() > 1 {
+            return segmented_poses(path, &ranges, opts);
+        }
+    }
+    single_path(path, opts, None)
+}
+
+/// [`torch_poses`] of one path; `reversed` given when a caller has decided the direction.
+fn single_path(
+    path: &Polyline,
+    opts: &PoseOptions,
+    reversed: Option<bool>,
+) -> Result<PoseResult, TorchError> {
     let (n1, n2) = unit_normals(path)?;
     let n = path.points.len();
     let closed = path.closed;
 
     let mut winding = None;
-    let reversed = match opts.direction {
-        Direction::AsIs => false,
-        Direction::Reverse => true,
-        Direction::Ccw | Direction::Cw => {
-            let w = winding_about_branch(&n1, &n2, closed)?;
+    let reversed = match (reversed, opts.direction) {
+        (Some(r), _) => r,
+        (None, Direction::AsIs) => false,
+        (None, Direction::Reverse) => true,
+        (None, Direction::Ccw | Direction::Cw) => {
+            let w = winding_about_branch(&n1, &n2, closed, &[0..n])?;
             winding = Some(w);
             (w < 0.0) == (opts.direction == Direction::Ccw)
         }
@@ -306,6 +333,121 @@ pub fn torch_poses(path: &Polyline, opts: &PoseOptions) -> Result<PoseResult, To
             reversed,
             winding_deg: winding.map(|w| if reversed { -w } else { w }.to_degrees()),
         },
+    })
+}
+
+/// [`torch_poses`] of a path of several segments (module doc): each segment's poses on their
+/// own, in one travel direction, concatenated; stats over all (jump indices are pose indices).
+fn segmented_poses(
+    path: &Polyline,
+    ranges: &[Range<usize>],
+    opts: &PoseOptions,
+) -> Result<PoseResult, TorchError> {
+    let n = path.points.len();
+    if path.closed {
+        return Err(TorchError::Path(format!(
+            "a closed path is one piece, but this one has {} segments (attribute `{SEGMENT}`)",
+            ranges.len()
+        )));
+    }
+    path.attrs
+        .check(n, "path point")
+        .map_err(TorchError::Path)?;
+    let in_segment = |k: usize, r: &Range<usize>, e: TorchError| {
+        let what = format!("segment {k} (path points {}-{})", r.start, r.end - 1);
+        match e {
+            TorchError::Path(m) => TorchError::Path(format!("{what}: {m}")),
+            TorchError::Geometry(m) => TorchError::Geometry(format!("{what}: {m}")),
+            other => other,
+        }
+    };
+    let parts: Vec<Polyline> = ranges
+        .iter()
+        .map(|r| {
+            let idx: Vec<usize> = r.clone().collect();
+            let mut p = Polyline::new(path.points[r.clone()].to_vec(), false);
+            p.attrs = path.attrs.select(&idx);
+            p
+        })
+        .collect();
+    let mut winding = None;
+    let reversed = match opts.direction {
+        Direction::AsIs => false,
+        Direction::Reverse => true,
+        Direction::Ccw | Direction::Cw => {
+            let (mut n1, mut n2) = (Vec::with_capacity(n), Vec::with_capacity(n));
+            for (k, (p, r)) in parts.iter().zip(ranges).enumerate() {
+                let (a, b) = unit_normals(p).map_err(|e| in_segment(k, r, e))?;
+                n1.extend(a);
+                n2.extend(b);
+            }
+            let w = winding_about_branch(&n1, &n2, false, ranges)?;
+            winding = Some(w);
+            (w < 0.0) == (opts.direction == Direction::Ccw)
+        }
+    };
+    let mut seq: Vec<usize> = (0..parts.len()).collect();
+    if reversed {
+        seq.reverse();
+    }
+    let mut poses = Vec::with_capacity(n);
+    let mut order = Vec::with_capacity(n);
+    let mut scalars: Vec<(String, Vec<f64>)> = Vec::new();
+    let mut segment = Vec::with_capacity(n);
+    let mut stats = PoseStats {
+        poses: n,
+        max_jump_deg: 0.0,
+        max_jump_at: 0,
+        max_excess_jump_deg: 0.0,
+        max_excess_jump_at: 0,
+        min_det: f64::INFINITY,
+        max_det: f64::NEG_INFINITY,
+        max_conversion_error: 0.0,
+        interpolated_bisectors: 0,
+        max_tangent_tilt_deg: 0.0,
+        side_mismatches: 0,
+        reversed,
+        winding_deg: winding.map(|w| if reversed { -w } else { w }.to_degrees()),
+    };
+    for (out_k, &k) in seq.iter().enumerate() {
+        let r = &ranges[k];
+        let one = single_path(&parts[k], opts, Some(reversed)).map_err(|e| in_segment(k, r, e))?;
+        let offset = poses.len();
+        let s = &one.stats;
+        if s.max_jump_deg > stats.max_jump_deg {
+            (stats.max_jump_deg, stats.max_jump_at) = (s.max_jump_deg, offset + s.max_jump_at);
+        }
+        if s.max_excess_jump_deg > stats.max_excess_jump_deg {
+            stats.max_excess_jump_deg = s.max_excess_jump_deg;
+            stats.max_excess_jump_at = offset + s.max_excess_jump_at;
+        }
+        stats.min_det = stats.min_det.min(s.min_det);
+        stats.max_det = stats.max_det.max(s.max_det);
+        stats.max_conversion_error = stats.max_conversion_error.max(s.max_conversion_error);
+        stats.interpolated_bisectors += s.interpolated_bisectors;
+        stats.max_tangent_tilt_deg = stats.max_tangent_tilt_deg.max(s.max_tangent_tilt_deg);
+        stats.side_mismatches += s.side_mismatches;
+        poses.extend(one.trajectory.poses);
+        order.extend(one.order.iter().map(|&i| r.start + i));
+        segment.extend(std::iter::repeat_n(out_k as f64, r.len()));
+        for (name, a) in one.trajectory.attrs.iter() {
+            if let (Attribute::Scalar(v), false) = (a, name == SEGMENT) {
+                match scalars.iter_mut().find(|(m, _)| m == name) {
+                    Some((_, all)) => all.extend_from_slice(v),
+                    None => scalars.push((name.to_string(), v.clone())),
+                }
+            }
+        }
+    }
+    let mut trajectory = Trajectory::new(poses, false);
+    for (name, v) in scalars {
+        trajectory.attrs.set_scalars(&name, v);
+    }
+    trajectory.attrs.set_scalars(SEGMENT, segment);
+    Ok(PoseResult {
+        trajectory,
+        order,
+        stats,
     })
 }
 
@@ -478,11 +620,13 @@ fn unit_normals(path: &Polyline) -> Result<(Normals, Normals), TorchError> {
 /// Signed angle (rad) the branch normals sweep about the branch axis, the axis pointing away
 /// from the main pipe. The branch normals are radial, so the axis is the direction they do not
 /// span (smallest eigenvector of `Σ n2 n2ᵀ`); the main-pipe normals along the seam lean toward
-/// the branch's free end, which fixes the axis' sign.
+/// the branch's free end, which fixes the axis' sign. The sweep is summed within each of the
+/// `segments` (index ranges; the closing pair only on a closed path of one), never across a gap.
 fn winding_about_branch(
     n1: &[Vector3<f64>],
     n2: &[Vector3<f64>],
     closed: bool,
+    segments: &[Range<usize>],
 ) -> Result<f64, TorchError> {
     let scatter: Matrix3<f64> = n2.iter().map(|v| v * v.transpose()).sum();
     let e = scatter.symmetric_eigen();
@@ -501,13 +645,20 @@ fn winding_about_branch(
     }
     let n = n2.len();
     let flat = |v: &Vector3<f64>| v - axis * v.dot(&axis);
-    let pairs = if closed { n } else { n - 1 };
-    let swept: f64 = (0..pairs)
-        .map(|i| {
-            let (a, b) = (flat(&n2[i]), flat(&n2[(i + 1) % n]));
-            axis.dot(&a.cross(&b)).atan2(a.dot(&b))
-        })
-        .sum();
+    let turn = |i: usize, j: usize| {
+        let (a, b) = (flat(&n2[i]), flat(&n2[j]));
+        axis.dot(&a.cross(&b)).atan2(a.dot(&b))
+    };
+    let swept: f64 = if let [one] = segments {
+        let pairs = if closed { n } else { n - 1 };
+        debug_assert_eq!(*one, 0..n);
+        (0..pairs).map(|i| turn(i, (i + 1) % n)).sum()
+    } else {
+        segments
+            .iter()
+            .map(|r| (r.start..r.end - 1).map(|i| turn(i, i + 1)).sum::<f64>())
+            .sum()
+    };
     if swept.abs() < 5f64.to_radians() {
         return Err(TorchError::Geometry(format!(
             "the path turns only {:.1}° around the branch axis, too little to tell ccw from cw; \

@@ -784,3 +784,117 @@ fn a_steady_turn_is_no_excess_jump_and_a_glitch_is() {
     let (two, _) = max_excess_jump(&pair_jumps(&glitch[19..21], false), false);
     assert!((two - rotation_angle(&glitch[19].rotation, &glitch[20].rotation)).abs() < 1e-12);
 }
+
+/// The tee's loop cut to stretches (index ranges of its 1 mm path) as one open path with
+/// `segment` 0, 1, ...; each stretch also as an open path of its own.
+fn cut(t: &Tee, ranges: &[std::ops::Range<usize>]) -> (Polyline, Vec<Polyline>) {
+    use seamflow_core::value::attributes::SEGMENT;
+    let full = t.path(&t.phis(1.0));
+    let part = |r: &std::ops::Range<usize>| {
+        let idx: Vec<usize> = r.clone().collect();
+        let mut p = Polyline::new(full.points[r.clone()].to_vec(), false);
+        p.attrs = full.attrs.select(&idx);
+        p
+    };
+    let parts: Vec<Polyline> = ranges.iter().map(part).collect();
+    let idx: Vec<usize> = ranges.iter().flat_map(|r| r.clone()).collect();
+    let mut p = Polyline::new(idx.iter().map(|&i| full.points[i]).collect(), false);
+    p.attrs = full.attrs.select(&idx);
+    let seg = ranges
+        .iter()
+        .enumerate()
+        .flat_map(|(k, r)| std::iter::repeat_n(k as f64, r.len()))
+        .collect();
+    p.attrs.set_scalars(SEGMENT, seg);
+    (p, parts)
+}
+
+#[test]
+fn segments_get_poses_of_their_own_in_one_direction() {
+    use seamflow_core::value::attributes::SEGMENT;
+    let t = tee();
+    // stretches on opposite sides of the branch: n2 turns by ~180° across each gap, which one
+    // path would refuse ("n2 turns by more than 90°")
+    let n = t.phis(1.0).len();
+    let ranges = [5..40, n / 2..n / 2 + 30, n - 20..n - 2];
+    let (path, parts) = cut(&t, &ranges);
+    let mut joined = path.clone();
+    joined.attrs.remove(SEGMENT);
+    assert!(
+        torch_poses(&joined, &opts())
+            .unwrap_err()
+            .to_string()
+            .contains("more than 90°")
+    );
+    for dir in [
+        Direction::Ccw,
+        Direction::Cw,
+        Direction::AsIs,
+        Direction::Reverse,
+    ] {
+        let o = PoseOptions {
+            direction: dir,
+            ..opts()
+        };
+        let r = torch_poses(&path, &o).unwrap();
+        let reversed = matches!(dir, Direction::Cw | Direction::Reverse);
+        assert_eq!(r.stats.reversed, reversed, "{dir:?}");
+        // each segment's poses are those of the segment alone, the segments in travel order
+        let alone = PoseOptions {
+            direction: if reversed {
+                Direction::Reverse
+            } else {
+                Direction::AsIs
+            },
+            ..opts()
+        };
+        let mut want = Vec::new();
+        let mut seg = Vec::new();
+        let seq: Vec<usize> = if reversed {
+            vec![2, 1, 0]
+        } else {
+            vec![0, 1, 2]
+        };
+        for (k, &s) in seq.iter().enumerate() {
+            let one = torch_poses(&parts[s], &alone).unwrap();
+            want.extend(one.trajectory.poses);
+            seg.extend(std::iter::repeat_n(k as f64, parts[s].points.len()));
+        }
+        assert_eq!(r.trajectory.poses, want, "{dir:?}");
+        assert_eq!(r.trajectory.attrs.scalars(SEGMENT).unwrap(), &seg[..]);
+        assert!(!r.trajectory.closed);
+        // no jump across a gap: the largest is a within-segment one
+        assert!(r.stats.max_jump_deg < 5.0, "{:?}", r.stats);
+        assert_eq!(r.order.len(), path.points.len());
+        if let Some(w) = r.stats.winding_deg {
+            // the turn about the branch within the stretches: (35 + 30 + 18 - 3) mm of 1 mm steps
+            let want = 360.0 * (34 + 29 + 17) as f64 / n as f64;
+            assert!((w.abs() - want).abs() < 2.0, "{w} vs {want}");
+        }
+    }
+    // the poses checked against the truth: no pair across a gap
+    let truth = t.path(
+        &(0..20_000)
+            .map(|i| TAU_F * i as f64 / 20_000.0)
+            .collect::<Vec<_>>(),
+    );
+    let r = torch_poses(&path, &opts()).unwrap();
+    let rep = check_trajectory(&r.trajectory, &truth).unwrap();
+    assert!(
+        rep.max_jump_deg < 5.0 && rep.max_excess_jump_deg < 0.5,
+        "{rep:?}"
+    );
+    // a closed path is one piece; a segment of one point has no travel direction
+    let mut closed = path.clone();
+    closed.closed = true;
+    let e = torch_poses(&closed, &opts()).unwrap_err().to_string();
+    assert!(e.contains("closed path is one piece"), "{e}");
+    let (short, _) = cut(&t, &[5..40, 50..51]);
+    let e = torch_poses(&short, &opts()).unwrap_err().to_string();
+    assert!(
+        e.contains("segment 1 (path points 35-35)") && e.contains("at least 2"),
+        "{e}"
+    );
+}
+
+const TAU_F: f64 = 2.0 * PI;

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
-use seamflow_core::value::attributes::OBSERVED;
+use seamflow_core::value::attributes::{OBSERVED, SEGMENT, segment_ranges};
 use seamflow_core::value::{Polyline, Trajectory};
 use seamflow_core::{PortType, stage_params};
 
@@ -65,6 +65,9 @@ fn check_polyline(port: &str, p: &Polyline) -> Result<(), StageError> {
             return Err(bad(format!("{name}[{i}] is not finite")));
         }
     }
+    if let Some(v) = p.attrs.scalars(SEGMENT) {
+        segment_ranges(v).map_err(bad)?;
+    }
     Ok(())
 }
 
@@ -73,10 +76,11 @@ fn finite3(v: &Vector3<f64>) -> bool {
 }
 
 /// A curve as CSV text: header `x,y,z` (plus `n1x,n1y,n1z` / `n2x,n2y,n2z` when
-/// `with_normals` and present, and `observed` (1/0) when the points carry it); with
-/// `repeat_first` a closed curve repeats its first row.
+/// `with_normals` and present, `observed` (1/0) and `segment` (0, 1, ...) when the points
+/// carry them); with `repeat_first` a closed curve repeats its first row.
 pub fn curve_csv(p: &Polyline, with_normals: bool, repeat_first: bool) -> String {
     let observed = p.attrs.scalars(OBSERVED);
+    let segment = p.attrs.scalars(SEGMENT);
     let n = p.points.len();
     let normals: Vec<&[Vector3<f64>]> = if with_normals {
         [p.n1(), p.n2()].into_iter().flatten().collect()
@@ -94,6 +98,9 @@ pub fn curve_csv(p: &Polyline, with_normals: bool, repeat_first: bool) -> String
     if observed.is_some() {
         s.push_str(",observed");
     }
+    if segment.is_some() {
+        s.push_str(",segment");
+    }
     s.push('\n');
     let rows = if repeat_first && p.closed && n > 0 {
         n + 1
@@ -110,6 +117,9 @@ pub fn curve_csv(p: &Polyline, with_normals: bool, repeat_first: bool) -> String
         }
         if let Some(o) = observed {
             let _ = write!(s, ",{}", flag(o[i]));
+        }
+        if let Some(g) = segment {
+            let _ = write!(s, ",{}", segment_id(g[i]));
         }
         s.push('\n');
     }
@@ -198,6 +208,17 @@ fn observed_rows(t: &Trajectory, rows: usize) -> Option<Vec<u8>> {
     Some((0..rows).map(|i| flag(o[i % o.len()])).collect())
 }
 
+/// A `segment` value as written (checked whole and ≥ 0 before writing).
+fn segment_id(v: f64) -> u64 {
+    v as u64
+}
+
+/// The `segment` of each written row (the closing repeat takes the first pose's).
+fn segment_rows(t: &Trajectory, rows: usize) -> Option<Vec<u64>> {
+    let g = t.attrs.scalars(SEGMENT)?;
+    Some((0..rows).map(|i| segment_id(g[i % g.len()])).collect())
+}
+
 fn rows(t: &Trajectory, repeat_first: bool) -> Vec<Isometry3<f64>> {
     let mut out: Vec<Isometry3<f64>> = Vec::with_capacity(t.poses.len() + 1);
     let extra = (repeat_first && t.closed && !t.poses.is_empty()).then(|| t.poses[0]);
@@ -208,24 +229,30 @@ fn rows(t: &Trajectory, repeat_first: bool) -> Vec<Isometry3<f64>> {
     out
 }
 
-/// `trajectory.csv` text: header `x,y,z,qw,qx,qy,qz` (plus `observed`, 1/0, when the poses
-/// carry it), position in mm, unit quaternion.
+/// `trajectory.csv` text: header `x,y,z,qw,qx,qy,qz` (plus `observed`, 1/0, and `segment`,
+/// 0, 1, ..., when the poses carry them), position in mm, unit quaternion.
 pub fn trajectory_csv(t: &Trajectory, repeat_first: bool) -> String {
     let rows = rows(t, repeat_first);
     let observed = observed_rows(t, rows.len());
+    let segment = segment_rows(t, rows.len());
     let mut s = String::with_capacity(100 * (rows.len() + 1));
     s.push_str("x,y,z,qw,qx,qy,qz");
-    s.push_str(if observed.is_some() {
-        ",observed\n"
-    } else {
-        "\n"
-    });
+    if observed.is_some() {
+        s.push_str(",observed");
+    }
+    if segment.is_some() {
+        s.push_str(",segment");
+    }
+    s.push('\n');
     for (i, p) in rows.iter().enumerate() {
         let v = p.translation.vector;
         let q = p.rotation.as_ref();
         let _ = write!(s, "{},{},{},{},{},{},{}", v.x, v.y, v.z, q.w, q.i, q.j, q.k);
         if let Some(o) = &observed {
             let _ = write!(s, ",{}", o[i]);
+        }
+        if let Some(g) = &segment {
+            let _ = write!(s, ",{}", g[i]);
         }
         s.push('\n');
     }
@@ -237,6 +264,7 @@ pub fn trajectory_csv(t: &Trajectory, repeat_first: bool) -> String {
 pub fn trajectory_json(t: &Trajectory, repeat_first: bool) -> serde_json::Value {
     let rows = rows(t, repeat_first);
     let observed = observed_rows(t, rows.len());
+    let segment = segment_rows(t, rows.len());
     let poses: Vec<serde_json::Value> = rows
         .iter()
         .enumerate()
@@ -257,6 +285,9 @@ pub fn trajectory_json(t: &Trajectory, repeat_first: bool) -> serde_json::Value 
             });
             if let Some(o) = &observed {
                 pose["observed"] = serde_json::Value::Bool(o[i] == 1);
+            }
+            if let Some(g) = &segment {
+                pose["segment"] = serde_json::Value::from(g[i]);
             }
             pose
         })
@@ -282,6 +313,12 @@ pub fn trajectory_json(t: &Trajectory, repeat_first: bool) -> serde_json::Value 
         doc["observed"] = serde_json::json!({
             "meaning": "true: measured on both surfaces; false: bridged on the fitted model",
             "fraction": seen as f64 / o.len().max(1) as f64,
+        });
+    }
+    if let Some(g) = &segment {
+        doc["segments"] = serde_json::json!({
+            "meaning": "each segment is welded as its own pass; the gaps between them were not measured and are not welded",
+            "count": g.iter().collect::<std::collections::BTreeSet<_>>().len(),
         });
     }
     doc
@@ -336,6 +373,10 @@ impl Stage for WriteTrajectory {
         }) {
             return Err(bad(format!("pose {i} is not finite")));
         }
+        t.attrs.check(t.poses.len(), "pose").map_err(bad)?;
+        if let Some(v) = t.attrs.scalars(SEGMENT) {
+            segment_ranges(v).map_err(bad)?;
+        }
         // Format everything before staging any file: a failure leaves nothing behind.
         let csv = (!self.csv_path.trim().is_empty()).then(|| trajectory_csv(t, self.repeat_first));
         let json = if self.json_path.trim().is_empty() {
@@ -378,6 +419,8 @@ pub fn parse_trajectory_csv(text: &str, path: &Path) -> Result<Trajectory, Torch
     let mut cols: Option<([usize; 7], usize)> = None;
     let mut observed_col: Option<usize> = None;
     let mut observed = Vec::new();
+    let mut segment_col: Option<usize> = None;
+    let mut segment: Vec<f64> = Vec::new();
     let mut poses = Vec::new();
     for (i, raw) in text.lines().enumerate() {
         let line_no = i + 1;
@@ -399,6 +442,7 @@ pub fn parse_trajectory_csv(text: &str, path: &Path) -> Result<Trajectory, Torch
             }
             cols = Some((idx, fields.len()));
             observed_col = names.iter().position(|n| n == OBSERVED);
+            segment_col = names.iter().position(|n| n == SEGMENT);
             continue;
         };
         if fields.len() != width {
@@ -445,6 +489,32 @@ pub fn parse_trajectory_csv(text: &str, path: &Path) -> Result<Trajectory, Torch
                 }
             });
         }
+        if let Some(c) = segment_col {
+            let g = fields[c]
+                .parse::<u32>()
+                .map_err(|_| {
+                    err(
+                        line_no,
+                        format!(
+                            "column `segment`: `{}` is not a whole number >= 0",
+                            fields[c]
+                        ),
+                    )
+                })?
+                .into();
+            if let Some(&last) = segment.last()
+                && g < last
+            {
+                return Err(err(
+                    line_no,
+                    format!(
+                        "column `segment`: {g} after {last}: segments must not decrease along \
+                         the trajectory"
+                    ),
+                ));
+            }
+            segment.push(g);
+        }
         poses.push(Isometry3::from_parts(
             Translation3::new(v[0], v[1], v[2]),
             UnitQuaternion::from_quaternion(q),
@@ -471,10 +541,14 @@ pub fn parse_trajectory_csv(text: &str, path: &Path) -> Result<Trajectory, Torch
     if closed {
         poses.pop();
         observed.truncate(poses.len());
+        segment.truncate(poses.len());
     }
     let mut t = Trajectory::new(poses, closed);
     if observed_col.is_some() {
         t.attrs.set_scalars(OBSERVED, observed);
+    }
+    if segment_col.is_some() {
+        t.attrs.set_scalars(SEGMENT, segment);
     }
     Ok(t)
 }
@@ -542,6 +616,95 @@ mod tests {
         let plain = Trajectory::new(vec![Isometry3::identity()], false);
         assert!(trajectory_csv(&plain, false).starts_with("x,y,z,qw,qx,qy,qz\n"));
         assert!(trajectory_json(&plain, false).get("observed").is_none());
+    }
+
+    #[test]
+    fn segments_are_written_with_every_row_and_read_back() {
+        let mut p = Polyline::new(
+            vec![
+                Point3::origin(),
+                Point3::new(1.0, 0.0, 0.0),
+                Point3::new(5.0, 0.0, 0.0),
+            ],
+            false,
+        );
+        p.attrs.set_scalars(OBSERVED, vec![1.0; 3]);
+        p.attrs.set_scalars(SEGMENT, vec![0.0, 0.0, 1.0]);
+        let csv = curve_csv(&p, false, true);
+        let rows: Vec<&str> = csv.lines().collect();
+        assert_eq!(
+            rows,
+            [
+                "x,y,z,observed,segment",
+                "0,0,0,1,0",
+                "1,0,0,1,0",
+                "5,0,0,1,1"
+            ]
+        );
+        let mut t = Trajectory::new(vec![Isometry3::identity(); 3], false);
+        t.attrs.set_scalars(OBSERVED, vec![1.0; 3]);
+        t.attrs.set_scalars(SEGMENT, vec![0.0, 1.0, 1.0]);
+        for (i, x) in [0.0, 1.0, 5.0].into_iter().enumerate() {
+            t.poses[i].translation.vector.x = x;
+        }
+        let csv = trajectory_csv(&t, true);
+        assert!(
+            csv.starts_with("x,y,z,qw,qx,qy,qz,observed,segment\n"),
+            "{csv}"
+        );
+        let back = parse_trajectory_csv(&csv, Path::new("t.csv")).unwrap();
+        assert_eq!(back.attrs.scalars(SEGMENT), Some(&[0.0, 1.0, 1.0][..]));
+        assert_eq!(back.poses, t.poses);
+        let j = trajectory_json(&t, true);
+        assert_eq!(j["poses"][0]["segment"], 0);
+        assert_eq!(j["poses"][2]["segment"], 1);
+        assert_eq!(j["segments"]["count"], 2);
+        // without the attribute, no column and no key
+        t.attrs.remove(SEGMENT);
+        assert!(trajectory_csv(&t, false).starts_with("x,y,z,qw,qx,qy,qz,observed\n"));
+        assert!(trajectory_json(&t, false).get("segments").is_none());
+        assert!(
+            trajectory_json(&t, false)["poses"][0]
+                .get("segment")
+                .is_none()
+        );
+        // the reader: whole numbers >= 0, never decreasing
+        let p = Path::new("t.csv");
+        let head = "x,y,z,qw,qx,qy,qz,segment\n";
+        for (rows, want) in [
+            (
+                "0,0,0,1,0,0,0,1\n1,0,0,1,0,0,0,0\n",
+                ":3: column `segment`: 0 after 1",
+            ),
+            (
+                "0,0,0,1,0,0,0,-1\n",
+                ":2: column `segment`: `-1` is not a whole number",
+            ),
+            (
+                "0,0,0,1,0,0,0,0.5\n",
+                ":2: column `segment`: `0.5` is not a whole number",
+            ),
+        ] {
+            let e = parse_trajectory_csv(&format!("{head}{rows}"), p)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(want), "{e}");
+        }
+        // the writers refuse what the readers would
+        let dir = tempfile::tempdir().unwrap();
+        let mut bad = Polyline::new(vec![Point3::origin(), Point3::new(1.0, 0.0, 0.0)], false);
+        bad.attrs.set_scalars(SEGMENT, vec![1.0, 0.0]);
+        let (r, _) = run(
+            "WriteSeamCsv",
+            serde_json::json!({}),
+            Inputs::new().with("points", Value::Polyline(Arc::new(bad))),
+            dir.path(),
+        );
+        assert!(
+            r.unwrap_err()
+                .to_string()
+                .contains("segment[1] = 0 after 1")
+        );
     }
 
     #[test]

@@ -177,16 +177,25 @@ impl Exporter for WriteFanucLs {
         };
         // CNT through the seam, FINE at its last pose
         let weld_move = |n: usize, i: usize| {
-            let term = if i == p.arc_end {
+            let term = if p.is_arc_end(i) {
                 "FINE".to_string()
             } else {
                 format!("CNT{}", self.cnt)
             };
             format!("L P[{n}] {}mm/sec {term}", s.speed)
         };
-        let welds: Vec<usize> = (p.arc_start + 1..=p.arc_end).collect();
-        let chunks: Vec<&[usize]> = welds.chunks(self.max_moves).collect();
-        let split = chunks.len() > 1;
+        // weld moves per pass, split into parts when any pass has more than max_moves
+        let welds: Vec<Vec<usize>> = p
+            .passes
+            .iter()
+            .map(|&(a, e)| (a + 1..=e).collect())
+            .collect();
+        let split = welds.iter().any(|w| w.len() > self.max_moves);
+        let pass_chunks: Vec<Vec<&[usize]>> = welds
+            .iter()
+            .map(|w| w.chunks(self.max_moves).collect())
+            .collect();
+        let total_parts: usize = pass_chunks.iter().map(Vec::len).sum();
         let mut main = Ls {
             name: name.clone(),
             main: comment_lines(&head)
@@ -199,6 +208,7 @@ impl Exporter for WriteFanucLs {
         main.main.push(format!("  UTOOL_NUM={}", self.ut));
         let mut parts = Vec::new();
         let mut n = 0;
+        let mut pass = 0;
         for (i, t) in p.targets.iter().enumerate() {
             if t.kind == MoveKind::Weld && split {
                 continue;
@@ -218,13 +228,17 @@ impl Exporter for WriteFanucLs {
                 MoveKind::Weld => weld_move(n, i),
             };
             main.main.push(line);
-            if i == p.arc_start {
+            let starts = p.is_arc_start(i);
+            if starts {
                 main.main
                     .extend(ctx.arc_on.iter().map(|l| format!("  {l}")));
-                for (k, chunk) in chunks.iter().enumerate().filter(|_| split) {
+                let first = pass_chunks[..pass].iter().map(Vec::len).sum::<usize>();
+                let mine = &pass_chunks[pass];
+                pass += 1;
+                for (k, chunk) in (first..).zip(mine).filter(|_| split) {
                     let mut part = Ls {
                         name: format!("{name}_{}", k + 1),
-                        main: vec![format!("  !part {} of {} of {name}", k + 1, chunks.len())],
+                        main: vec![format!("  !part {} of {} of {name}", k + 1, total_parts)],
                         pos: String::new(),
                     };
                     for (m, &j) in chunk.iter().enumerate() {
@@ -243,7 +257,7 @@ impl Exporter for WriteFanucLs {
                 }
             }
             // split: the last weld pose is in the last part, the arc goes out after its CALL
-            if i == p.arc_end || (split && i == p.arc_start) {
+            if p.is_arc_end(i) || (split && starts) {
                 main.main
                     .extend(ctx.arc_off.iter().map(|l| format!("  {l}")));
             }

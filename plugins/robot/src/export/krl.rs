@@ -132,9 +132,18 @@ impl Exporter for WriteKrl {
         };
         let st = |t: &Target| t.config.map(|c| c.kuka()).or(default_st);
         let point = |i: usize| format!("XP{i}");
-        let welds: Vec<usize> = (p.arc_start + 1..=p.arc_end).collect();
-        let chunks: Vec<&[usize]> = welds.chunks(self.max_moves).collect();
-        let split = chunks.len() > 1;
+        // weld moves per pass, split into parts when any pass has more than max_moves
+        let welds: Vec<Vec<usize>> = p
+            .passes
+            .iter()
+            .map(|&(a, e)| (a + 1..=e).collect())
+            .collect();
+        let split = welds.iter().any(|w| w.len() > self.max_moves);
+        let pass_chunks: Vec<Vec<&[usize]>> = welds
+            .iter()
+            .map(|w| w.chunks(self.max_moves).collect())
+            .collect();
+        let chunks: Vec<&[usize]> = pass_chunks.iter().flatten().copied().collect();
 
         let mut comment = header(ctx, p, "KUKA KRL, KR C4 with KSS 8.3 / 8.5 / 8.6", &config);
         comment.push(
@@ -192,6 +201,9 @@ impl Exporter for WriteKrl {
         let decl =
             |i: usize, t: &Target| format!("  DECL E6POS {}={}\n", point(i), e6pos(t, st(t)));
         let mut parts = Vec::new();
+        // $VEL.CP holds the weld speed from a pass's start to its retract
+        let mut weld_speed = false;
+        let mut pass = 0;
         for (i, t) in p.targets.iter().enumerate() {
             let is_weld = t.kind == MoveKind::Weld;
             if !(is_weld && split) {
@@ -208,8 +220,9 @@ impl Exporter for WriteKrl {
                     if let Some(note) = p.observed_note(i) {
                         let _ = writeln!(body, "  ; {note}");
                     }
-                    if i > p.arc_end {
+                    if weld_speed {
                         let _ = writeln!(body, "  $VEL.CP = {}", fixed(s.travel_speed / 1000.0, 5));
+                        weld_speed = false;
                     }
                     let _ = writeln!(body, "  LIN {}", point(i));
                 }
@@ -219,10 +232,14 @@ impl Exporter for WriteKrl {
             for l in ctx.lines_after(p, i) {
                 let _ = writeln!(body, "  {l}");
             }
-            if i == p.arc_start {
+            if p.is_arc_start(i) {
                 let _ = writeln!(body, "  $VEL.CP = {}", fixed(s.speed / 1000.0, 5));
+                weld_speed = true;
+                let first = pass_chunks[..pass].iter().map(Vec::len).sum::<usize>();
+                let mine = &pass_chunks[pass];
+                pass += 1;
                 if split {
-                    for (k, chunk) in chunks.iter().enumerate() {
+                    for (k, chunk) in (first..).zip(mine) {
                         let part = format!("{name}_{}", k + 1);
                         let _ = writeln!(body, "  {part}( )");
                         let mut pb = String::new();

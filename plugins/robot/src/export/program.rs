@@ -6,11 +6,16 @@
 //! linear weld moves at `speed` (a closed seam returns to its first pose), the arc-off lines,
 //! a linear retract (`retract` mm back along the last pose's torch axis). With `approach` 0 the
 //! joint move goes to the first pose itself; with `retract` 0 there is no retract move.
+//!
+//! A trajectory of several segments (attribute `segment`: only the observed stretches kept)
+//! is welded as that many passes, each the whole sequence above (joint move to its approach,
+//! down, arc on, weld, arc off, retract): the gaps between segments were not measured and are
+//! not welded. One segment (and a trajectory without the attribute) is one pass, as before.
 
 use nalgebra::{Isometry3, Translation3};
 use seamflow_core::value::Trajectory;
 
-use seamflow_core::value::attributes::OBSERVED;
+use seamflow_core::value::attributes::{OBSERVED, SEGMENT, segment_ranges};
 
 use super::ExportError;
 use super::config::ArmConfig;
@@ -64,10 +69,10 @@ pub struct Common {
 #[derive(Debug, Clone)]
 pub struct Program {
     pub targets: Vec<Target>,
-    /// Index of the first weld target's start (the pose the arc is struck at) in `targets`.
-    pub arc_start: usize,
-    /// Index of the last weld target in `targets` (where the arc is put out).
-    pub arc_end: usize,
+    /// Per pass (segment), in order: the index in `targets` of its start (the pose the arc is
+    /// struck at) and of its last weld target (where the arc is put out). One pass unless
+    /// the trajectory has several segments.
+    pub passes: Vec<(usize, usize)>,
     /// Weld blends reduced below `blend` to 45 % of the shorter neighbouring segment, so
     /// neighbouring blend zones never overlap (UR skips overlapping blends; ABB and KUKA
     /// shrink them on their own, unannounced).
@@ -81,6 +86,44 @@ pub struct Program {
 }
 
 impl Program {
+    /// Target `i` is where a pass starts: the arc is struck after the move to it.
+    pub fn is_arc_start(&self, i: usize) -> bool {
+        self.passes.iter().any(|p| p.0 == i)
+    }
+
+    /// Target `i` is a pass's last weld target: the arc is put out after the move to it.
+    pub fn is_arc_end(&self, i: usize) -> bool {
+        self.passes.iter().any(|p| p.1 == i)
+    }
+
+    /// Target `i` is a pass's start or one of its weld targets (the arc burns up to it).
+    pub fn in_pass(&self, i: usize) -> bool {
+        self.passes.iter().any(|p| (p.0..=p.1).contains(&i))
+    }
+
+    /// Weld poses (pass starts and weld targets) over all passes.
+    pub fn weld_count(&self) -> usize {
+        self.passes.iter().map(|p| p.1 + 1 - p.0).sum()
+    }
+
+    /// For a program of several passes, a header line saying so and which poses each welds.
+    pub fn passes_summary(&self) -> Option<String> {
+        if self.passes.len() < 2 {
+            return None;
+        }
+        let runs: Vec<String> = self
+            .passes
+            .iter()
+            .map(|&(a, b)| format!("{}-{}", self.targets[a].source, self.targets[b].source))
+            .collect();
+        Some(format!(
+            "segments: {} welded as separate passes (arc off, retract, approach between them): \
+             poses {}; the gaps between them were NOT measured and are NOT welded",
+            self.passes.len(),
+            runs.join(", ")
+        ))
+    }
+
     /// The comment to write before the move to target `i` where the weld passes from measured
     /// poses to poses bridged on the model or back: a bridged pose is never presented as
     /// measured.
@@ -95,7 +138,7 @@ impl Program {
         }
         self.bridged
             .iter()
-            .any(|r| r.1 + 1 == i && i <= self.arc_end)
+            .any(|r| r.1 + 1 == i && self.in_pass(i))
             .then(|| "measured again from here".to_string())
     }
 
@@ -104,7 +147,7 @@ impl Program {
         if !self.observed_known {
             return "observed: the trajectory carries no observed flags (measured or bridged unknown)".into();
         }
-        let welds = self.arc_end + 1 - self.arc_start;
+        let welds = self.weld_count();
         let bridged: usize = self.bridged.iter().map(|r| r.1 + 1 - r.0).sum();
         if bridged == 0 {
             return format!("observed: all {welds} weld poses measured");
@@ -185,79 +228,105 @@ pub fn build(
     let src = |i: usize| i % t.poses.len();
     let cfg = |i: usize| configs.map(|cf| cf[i]);
     let back = |p: &Isometry3<f64>, d: f64| p * Translation3::new(0.0, 0.0, -d);
-
-    let mut targets = Vec::with_capacity(n + 2);
-    if c.approach > 0.0 {
-        targets.push(Target {
-            pose: back(&welds[0], c.approach),
-            kind: MoveKind::Joint,
-            blend: 0.0,
-            config: cfg(0),
-            source: 0,
-            observed: None,
-        });
-    }
-    let arc_start = targets.len();
-    targets.push(Target {
-        pose: welds[0],
-        kind: if c.approach > 0.0 {
-            MoveKind::Travel
-        } else {
-            MoveKind::Joint
-        },
-        blend: 0.0,
-        config: cfg(0),
-        source: 0,
-        observed: seen(0),
-    });
-    let mut blends_reduced = 0;
-    for i in 1..n {
-        let blend = if i + 1 < n {
-            let d_prev = (welds[i].translation.vector - welds[i - 1].translation.vector).norm();
-            let d_next = (welds[i + 1].translation.vector - welds[i].translation.vector).norm();
-            let limit = BLEND_FRACTION * d_prev.min(d_next);
-            if c.blend > limit {
-                blends_reduced += 1;
-                limit
-            } else {
-                c.blend
+    // the weld poses of each pass: one pass of all n, or one per segment
+    let segments = match t.attrs.scalars(SEGMENT) {
+        None => vec![0..n],
+        Some(v) if v.len() != t.poses.len() => {
+            return Err(ExportError::Input(format!(
+                "{} segment values for {} poses",
+                v.len(),
+                t.poses.len()
+            )));
+        }
+        Some(v) => {
+            let r = segment_ranges(v).map_err(ExportError::Input)?;
+            if r.len() > 1 && t.closed {
+                return Err(ExportError::Input(format!(
+                    "a closed trajectory is one piece, but this one has {} segments",
+                    r.len()
+                )));
             }
-        } else {
-            0.0
-        };
+            if r.len() > 1 { r } else { vec![0..n] }
+        }
+    };
+
+    let mut targets = Vec::with_capacity(n + 2 * segments.len());
+    let mut passes = Vec::with_capacity(segments.len());
+    let mut blends_reduced = 0;
+    for seg in &segments {
+        let (first, end) = (seg.start, seg.end);
+        if c.approach > 0.0 {
+            targets.push(Target {
+                pose: back(&welds[first], c.approach),
+                kind: MoveKind::Joint,
+                blend: 0.0,
+                config: cfg(first),
+                source: src(first),
+                observed: None,
+            });
+        }
+        let arc_start = targets.len();
         targets.push(Target {
-            pose: welds[i],
-            kind: MoveKind::Weld,
-            blend,
-            config: cfg(i),
-            source: src(i),
-            observed: seen(i),
-        });
-    }
-    let arc_end = targets.len() - 1;
-    if c.retract > 0.0 {
-        targets.push(Target {
-            pose: back(&welds[n - 1], c.retract),
-            kind: MoveKind::Travel,
+            pose: welds[first],
+            kind: if c.approach > 0.0 {
+                MoveKind::Travel
+            } else {
+                MoveKind::Joint
+            },
             blend: 0.0,
-            config: cfg(n - 1),
-            source: src(n - 1),
-            observed: None,
+            config: cfg(first),
+            source: src(first),
+            observed: seen(first),
         });
+        for i in first + 1..end {
+            let blend = if i + 1 < end {
+                let d_prev = (welds[i].translation.vector - welds[i - 1].translation.vector).norm();
+                let d_next = (welds[i + 1].translation.vector - welds[i].translation.vector).norm();
+                let limit = BLEND_FRACTION * d_prev.min(d_next);
+                if c.blend > limit {
+                    blends_reduced += 1;
+                    limit
+                } else {
+                    c.blend
+                }
+            } else {
+                0.0
+            };
+            targets.push(Target {
+                pose: welds[i],
+                kind: MoveKind::Weld,
+                blend,
+                config: cfg(i),
+                source: src(i),
+                observed: seen(i),
+            });
+        }
+        passes.push((arc_start, targets.len() - 1));
+        if c.retract > 0.0 {
+            targets.push(Target {
+                pose: back(&welds[end - 1], c.retract),
+                kind: MoveKind::Travel,
+                blend: 0.0,
+                config: cfg(end - 1),
+                source: src(end - 1),
+                observed: None,
+            });
+        }
     }
     let mut bridged: Vec<(usize, usize)> = Vec::new();
-    for (k, t) in targets.iter().enumerate().take(arc_end + 1).skip(arc_start) {
-        if t.observed == Some(false) {
-            match bridged.last_mut() {
-                Some(r) if r.1 + 1 == k => r.1 = k,
-                _ => bridged.push((k, k)),
+    for &(arc_start, arc_end) in &passes {
+        for (k, t) in targets.iter().enumerate().take(arc_end + 1).skip(arc_start) {
+            if t.observed == Some(false) {
+                match bridged.last_mut() {
+                    Some(r) if r.1 + 1 == k => r.1 = k,
+                    _ => bridged.push((k, k)),
+                }
             }
         }
     }
     Ok(Program {
         targets,
-        arc_start,
-        arc_end,
+        passes,
         blends_reduced,
         configured: configs.is_some(),
         observed_known: flags.is_some(),
@@ -328,7 +397,7 @@ mod tests {
         let kinds: Vec<MoveKind> = p.targets.iter().map(|t| t.kind).collect();
         use MoveKind::*;
         assert_eq!(kinds, [Joint, Travel, Weld, Weld, Weld, Travel]);
-        assert_eq!((p.arc_start, p.arc_end), (1, 4));
+        assert_eq!(p.passes, [(1, 4)]);
         // the torch points down (Z = −base Z): back along −Z is up
         let a = p.targets[0].pose.translation.vector;
         assert!((a - Vector3::new(1000.0, 0.0, 20.0)).norm() < 1e-12, "{a}");
@@ -375,7 +444,7 @@ mod tests {
             .set_scalars(OBSERVED, vec![1.0, 0.0, 0.0, 1.0, 1.0, 0.0]);
         let p = build(&t, &common(), None).unwrap();
         // approach, 6 welds, the first again (observed), retract
-        assert_eq!((p.arc_start, p.arc_end), (1, 7));
+        assert_eq!(p.passes, [(1, 7)]);
         assert_eq!(p.bridged, [(2, 3), (6, 6)]);
         assert!(p.observed_note(2).unwrap().contains("poses 1-2 (2 moves)"));
         assert_eq!(

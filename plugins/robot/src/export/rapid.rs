@@ -192,11 +192,11 @@ impl Exporter for WriteRapid {
             let zone = if t.blend > 0.0 { "zWeld" } else { "fine" };
             let line = match t.kind {
                 MoveKind::Joint => format!("MoveJ {name}, vTravel, fine, {tool}\\WObj:={wobj};"),
-                MoveKind::Travel if i == p.arc_start => {
+                MoveKind::Travel if p.is_arc_start(i) => {
                     fill(&self.start_move, name, "vTravel", "fine", tool, wobj)
                 }
                 MoveKind::Travel => format!("MoveL {name}, vTravel, fine, {tool}\\WObj:={wobj};"),
-                MoveKind::Weld if i == p.arc_end => {
+                MoveKind::Weld if p.is_arc_end(i) => {
                     fill(&self.end_move, name, "vWeld", zone, tool, wobj)
                 }
                 MoveKind::Weld => fill(&self.weld_move, name, "vWeld", zone, tool, wobj),

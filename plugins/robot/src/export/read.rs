@@ -1,14 +1,16 @@
 //! `trajectory.json` as `WriteTrajectory` (seamflow-plugins, `torch/writers.rs`) writes it:
 //! `{"format": "seamflow-trajectory", "version": 1, "closed", "repeats_first", "count",
 //! "poses": [{"position": [x, y, z] mm, "quaternion_wxyz": [w, x, y, z], "rotation": 3×3,
-//! "observed": true|false}]}`, each pose mapping the torch frame into the scan frame;
-//! `observed` (measured, or bridged on the fitted model) becomes the `observed` attribute.
+//! "observed": true|false, "segment": 0, 1, ...}]}`, each pose mapping the torch frame into
+//! the scan frame; `observed` (measured, or bridged on the fitted model) becomes the `observed`
+//! attribute, `segment` (the stretch welded as one pass, when only the observed ones were
+//! kept) the `segment` attribute.
 
 use std::path::Path;
 
 use nalgebra::{Isometry3, Matrix3, Quaternion, Translation3, UnitQuaternion};
 use seamflow_core::value::Trajectory;
-use seamflow_core::value::attributes::OBSERVED;
+use seamflow_core::value::attributes::{OBSERVED, SEGMENT};
 use serde_json::Value;
 
 use super::ExportError;
@@ -91,6 +93,8 @@ pub fn parse_trajectory_json(text: &str, path: &Path) -> Result<Trajectory, Expo
     let mut out = Vec::with_capacity(poses.len());
     // per-pose `observed` (true / false, or 1 / 0): all poses or none
     let mut observed: Vec<f64> = Vec::new();
+    // per-pose `segment` (0, 1, ..., never decreasing): all poses or none
+    let mut segment: Vec<f64> = Vec::new();
     for (i, p) in poses.iter().enumerate() {
         let field = format!("poses[{i}].observed");
         match p.get("observed") {
@@ -121,6 +125,41 @@ pub fn parse_trajectory_json(text: &str, path: &Path) -> Result<Trajectory, Expo
                     }
                 };
                 observed.push(f);
+            }
+        }
+        let field = format!("poses[{i}].segment");
+        match p.get(SEGMENT) {
+            None if segment.is_empty() => {}
+            None => {
+                return Err(err(
+                    &field,
+                    "missing, but earlier poses carry it (all poses or none)".into(),
+                ));
+            }
+            Some(g) => {
+                if segment.len() != i {
+                    return Err(err(
+                        &field,
+                        "present, but pose 0 has none (all poses or none)".into(),
+                    ));
+                }
+                let g = g
+                    .as_u64()
+                    .filter(|&g| g <= u64::from(u32::MAX))
+                    .ok_or_else(|| {
+                        err(&field, format!("expected a whole number >= 0, found {g}"))
+                    })? as f64;
+                if let Some(&last) = segment.last()
+                    && g < last
+                {
+                    return Err(err(
+                        &field,
+                        format!(
+                            "{g} after {last}: segments must not decrease along the trajectory"
+                        ),
+                    ));
+                }
+                segment.push(g);
             }
         }
         let x = numbers(p, i, "position", 3)?;
@@ -175,10 +214,14 @@ pub fn parse_trajectory_json(text: &str, path: &Path) -> Result<Trajectory, Expo
         }
         out.pop();
         observed.truncate(out.len());
+        segment.truncate(out.len());
     }
     let mut t = Trajectory::new(out, closed);
     if !observed.is_empty() {
         t.attrs.set_scalars(OBSERVED, observed);
+    }
+    if !segment.is_empty() {
+        t.attrs.set_scalars(SEGMENT, segment);
     }
     Ok(t)
 }
@@ -256,5 +299,54 @@ mod tests {
             e(&flagged.replace("\"observed\": false,", "\"observed\": \"no\","))
                 .contains("poses[1].observed: expected true / false")
         );
+    }
+
+    #[test]
+    fn segments_are_read_all_or_none_whole_and_non_decreasing() {
+        let open = GOOD
+            .replace("\"closed\": true", "\"closed\": false")
+            .replace("\"repeats_first\": true", "\"repeats_first\": false");
+        let seg = |a: &str, b: &str, c: &str| {
+            open.replace("\"index\": 0,", &format!("\"index\": 0, {a}"))
+                .replace(
+                    "\"position\": [2, 2, 3],",
+                    &format!("\"position\": [2, 2, 3], {b}"),
+                )
+                .replace("\"index\": 2,", &format!("\"index\": 2, {c}"))
+        };
+        let t = parse_trajectory_json(
+            &seg("\"segment\": 0,", "\"segment\": 1,", "\"segment\": 1,"),
+            Path::new("t.json"),
+        )
+        .unwrap();
+        assert_eq!(t.attrs.scalars(SEGMENT), Some(&[0.0, 1.0, 1.0][..]));
+        assert!(
+            parse_trajectory_json(&open, Path::new("t.json"))
+                .unwrap()
+                .attrs
+                .scalars(SEGMENT)
+                .is_none()
+        );
+        let m = e(&seg("\"segment\": 0,", "", "\"segment\": 1,"));
+        assert!(m.contains("poses[1].segment: missing"), "{m}");
+        let m = e(&seg("", "\"segment\": 0,", "\"segment\": 1,"));
+        assert!(m.contains("poses[1].segment: present, but pose 0"), "{m}");
+        let m = e(&seg(
+            "\"segment\": 1,",
+            "\"segment\": 0,",
+            "\"segment\": 1,",
+        ));
+        assert!(m.contains("poses[1].segment: 0 after 1"), "{m}");
+        for bad in ["-1", "0.5", "\"a\""] {
+            let m = e(&seg(
+                "\"segment\": 0,",
+                &format!("\"segment\": {bad},"),
+                "\"segment\": 1,",
+            ));
+            assert!(
+                m.contains("poses[1].segment: expected a whole number"),
+                "{m}"
+            );
+        }
     }
 }

@@ -147,15 +147,15 @@ pub struct Context {
 }
 
 impl Context {
-    /// The template lines to write after target `i`: arc-on after the seam's start, arc-off
+    /// The template lines to write after target `i`: arc-on after each pass's start, arc-off
     /// after its last pose.
     pub fn lines_after<'a>(&'a self, p: &Program, i: usize) -> impl Iterator<Item = &'a String> {
-        let on = if i == p.arc_start {
+        let on = if p.is_arc_start(i) {
             &self.arc_on[..]
         } else {
             &[]
         };
-        let off = if i == p.arc_end {
+        let off = if p.is_arc_end(i) {
             &self.arc_off[..]
         } else {
             &[]
@@ -485,7 +485,7 @@ pub fn describe_frame(f: &Isometry3<f64>) -> String {
 /// controller, from what, in which frame, and what it does not know.
 pub fn header(ctx: &Context, p: &Program, controller: &str, config_note: &str) -> Vec<String> {
     let s = &ctx.shared;
-    let welds = p.arc_end + 1 - p.arc_start;
+    let welds = p.weld_count();
     let mut h = vec![
         format!(
             "{} by seamflow {}: do not edit, export again",
@@ -529,6 +529,7 @@ pub fn header(ctx: &Context, p: &Program, controller: &str, config_note: &str) -
     h.push(format!("configuration: {config_note}"));
     h.extend(ctx.solved.iter().flatten().cloned());
     h.push(p.observed_summary());
+    h.extend(p.passes_summary());
     if ctx.arc_on.is_empty() && ctx.arc_off.is_empty() {
         h.push("no arc-on/arc-off lines: a dry run that switches nothing".into());
     }
