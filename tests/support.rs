@@ -74,7 +74,18 @@ pub fn run_graph_file_with(
     out: &Path,
     set: &[String],
 ) -> Result<seamflow_core::run::RunResult, String> {
-    let o = Overrides::from_args(set, &[])?;
+    run_graph_file_vars(graph, scan, out, set, &[])
+}
+
+/// [`run_graph_file_with`] with `--var NAME=VALUE`s too.
+pub fn run_graph_file_vars(
+    graph: &str,
+    scan: &Path,
+    out: &Path,
+    set: &[String],
+    vars: &[String],
+) -> Result<seamflow_core::run::RunResult, String> {
+    let o = Overrides::from_args(set, vars)?;
     let plan = plan_file_with(
         &graphs_dir().join(graph),
         &[("input", scan.to_str().expect("utf-8 path"))],

@@ -221,7 +221,7 @@ fn single_path(
         (None, Direction::AsIs) => false,
         (None, Direction::Reverse) => true,
         (None, Direction::Ccw | Direction::Cw) => {
-            let w = winding_about_branch(&n1, &n2, closed, &[0..n])?;
+            let w = winding_about_branch(&n1, &n2, closed, std::slice::from_ref(&(0..n)))?;
             winding = Some(w);
             (w < 0.0) == (opts.direction == Direction::Ccw)
         }

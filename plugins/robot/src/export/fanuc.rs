@@ -184,17 +184,7 @@ impl Exporter for WriteFanucLs {
             };
             format!("L P[{n}] {}mm/sec {term}", s.speed)
         };
-        // weld moves per pass, split into parts when any pass has more than max_moves
-        let welds: Vec<Vec<usize>> = p
-            .passes
-            .iter()
-            .map(|&(a, e)| (a + 1..=e).collect())
-            .collect();
-        let split = welds.iter().any(|w| w.len() > self.max_moves);
-        let pass_chunks: Vec<Vec<&[usize]>> = welds
-            .iter()
-            .map(|w| w.chunks(self.max_moves).collect())
-            .collect();
+        let (split, pass_chunks) = p.weld_parts(self.max_moves);
         let total_parts: usize = pass_chunks.iter().map(Vec::len).sum();
         let mut main = Ls {
             name: name.clone(),

@@ -132,18 +132,8 @@ impl Exporter for WriteKrl {
         };
         let st = |t: &Target| t.config.map(|c| c.kuka()).or(default_st);
         let point = |i: usize| format!("XP{i}");
-        // weld moves per pass, split into parts when any pass has more than max_moves
-        let welds: Vec<Vec<usize>> = p
-            .passes
-            .iter()
-            .map(|&(a, e)| (a + 1..=e).collect())
-            .collect();
-        let split = welds.iter().any(|w| w.len() > self.max_moves);
-        let pass_chunks: Vec<Vec<&[usize]>> = welds
-            .iter()
-            .map(|w| w.chunks(self.max_moves).collect())
-            .collect();
-        let chunks: Vec<&[usize]> = pass_chunks.iter().flatten().copied().collect();
+        let (split, pass_chunks) = p.weld_parts(self.max_moves);
+        let total_parts: usize = pass_chunks.iter().map(Vec::len).sum();
 
         let mut comment = header(ctx, p, "KUKA KRL, KR C4 with KSS 8.3 / 8.5 / 8.6", &config);
         comment.push(
@@ -152,9 +142,7 @@ impl Exporter for WriteKrl {
         if split {
             comment.push(format!(
                 "split into {} parts of at most {} weld moves ({name}_1 .. {name}_{})",
-                chunks.len(),
-                self.max_moves,
-                chunks.len()
+                total_parts, self.max_moves, total_parts
             ));
         }
         let mut body = String::new();
@@ -244,14 +232,14 @@ impl Exporter for WriteKrl {
                         let _ = writeln!(body, "  {part}( )");
                         let mut pb = String::new();
                         let mut pd = String::new();
-                        for &j in *chunk {
+                        for &j in chunk {
                             pb.push_str(&weld_line(j, &p.targets[j]));
                             pd.push_str(&decl(j, &p.targets[j]));
                         }
                         let note = vec![format!(
                             "part {} of {} of {name} (seamflow {}): weld moves {}-{}",
                             k + 1,
-                            chunks.len(),
+                            total_parts,
                             env!("CARGO_PKG_VERSION"),
                             chunk[0],
                             chunk[chunk.len() - 1]

@@ -106,6 +106,23 @@ impl Program {
         self.passes.iter().map(|p| p.1 + 1 - p.0).sum()
     }
 
+    /// The weld targets of each pass (those after its start) in parts of at most `max_moves`,
+    /// for the writers that split long programs (KRL, Fanuc), and whether any pass needs more
+    /// than one part (then every pass's weld moves go into parts).
+    pub fn weld_parts(&self, max_moves: usize) -> (bool, Vec<Vec<Vec<usize>>>) {
+        let welds: Vec<Vec<usize>> = self
+            .passes
+            .iter()
+            .map(|&(a, e)| (a + 1..=e).collect())
+            .collect();
+        let split = welds.iter().any(|w| w.len() > max_moves);
+        let parts = welds
+            .iter()
+            .map(|w| w.chunks(max_moves).map(<[usize]>::to_vec).collect())
+            .collect();
+        (split, parts)
+    }
+
     /// For a program of several passes, a header line saying so and which poses each welds.
     pub fn passes_summary(&self) -> Option<String> {
         if self.passes.len() < 2 {
@@ -230,7 +247,7 @@ pub fn build(
     let back = |p: &Isometry3<f64>, d: f64| p * Translation3::new(0.0, 0.0, -d);
     // the weld poses of each pass: one pass of all n, or one per segment
     let segments = match t.attrs.scalars(SEGMENT) {
-        None => vec![0..n],
+        None => std::iter::once(0..n).collect(),
         Some(v) if v.len() != t.poses.len() => {
             return Err(ExportError::Input(format!(
                 "{} segment values for {} poses",
@@ -246,7 +263,11 @@ pub fn build(
                     r.len()
                 )));
             }
-            if r.len() > 1 { r } else { vec![0..n] }
+            if r.len() > 1 {
+                r
+            } else {
+                std::iter::once(0..n).collect()
+            }
         }
     };
 
