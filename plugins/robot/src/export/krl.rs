@@ -132,9 +132,8 @@ impl Exporter for WriteKrl {
         };
         let st = |t: &Target| t.config.map(|c| c.kuka()).or(default_st);
         let point = |i: usize| format!("XP{i}");
-        let welds: Vec<usize> = (p.arc_start + 1..=p.arc_end).collect();
-        let chunks: Vec<&[usize]> = welds.chunks(self.max_moves).collect();
-        let split = chunks.len() > 1;
+        let (split, pass_chunks) = p.weld_parts(self.max_moves);
+        let total_parts: usize = pass_chunks.iter().map(Vec::len).sum();
 
         let mut comment = header(ctx, p, "KUKA KRL, KR C4 with KSS 8.3 / 8.5 / 8.6", &config);
         comment.push(
@@ -143,9 +142,7 @@ impl Exporter for WriteKrl {
         if split {
             comment.push(format!(
                 "split into {} parts of at most {} weld moves ({name}_1 .. {name}_{})",
-                chunks.len(),
-                self.max_moves,
-                chunks.len()
+                total_parts, self.max_moves, total_parts
             ));
         }
         let mut body = String::new();
@@ -192,6 +189,9 @@ impl Exporter for WriteKrl {
         let decl =
             |i: usize, t: &Target| format!("  DECL E6POS {}={}\n", point(i), e6pos(t, st(t)));
         let mut parts = Vec::new();
+        // $VEL.CP holds the weld speed from a pass's start to its retract
+        let mut weld_speed = false;
+        let mut pass = 0;
         for (i, t) in p.targets.iter().enumerate() {
             let is_weld = t.kind == MoveKind::Weld;
             if !(is_weld && split) {
@@ -208,8 +208,9 @@ impl Exporter for WriteKrl {
                     if let Some(note) = p.observed_note(i) {
                         let _ = writeln!(body, "  ; {note}");
                     }
-                    if i > p.arc_end {
+                    if weld_speed {
                         let _ = writeln!(body, "  $VEL.CP = {}", fixed(s.travel_speed / 1000.0, 5));
+                        weld_speed = false;
                     }
                     let _ = writeln!(body, "  LIN {}", point(i));
                 }
@@ -219,22 +220,26 @@ impl Exporter for WriteKrl {
             for l in ctx.lines_after(p, i) {
                 let _ = writeln!(body, "  {l}");
             }
-            if i == p.arc_start {
+            if p.is_arc_start(i) {
                 let _ = writeln!(body, "  $VEL.CP = {}", fixed(s.speed / 1000.0, 5));
+                weld_speed = true;
+                let first = pass_chunks[..pass].iter().map(Vec::len).sum::<usize>();
+                let mine = &pass_chunks[pass];
+                pass += 1;
                 if split {
-                    for (k, chunk) in chunks.iter().enumerate() {
+                    for (k, chunk) in (first..).zip(mine) {
                         let part = format!("{name}_{}", k + 1);
                         let _ = writeln!(body, "  {part}( )");
                         let mut pb = String::new();
                         let mut pd = String::new();
-                        for &j in *chunk {
+                        for &j in chunk {
                             pb.push_str(&weld_line(j, &p.targets[j]));
                             pd.push_str(&decl(j, &p.targets[j]));
                         }
                         let note = vec![format!(
                             "part {} of {} of {name} (seamflow {}): weld moves {}-{}",
                             k + 1,
-                            chunks.len(),
+                            total_parts,
                             env!("CARGO_PKG_VERSION"),
                             chunk[0],
                             chunk[chunk.len() - 1]
