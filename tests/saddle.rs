@@ -9,6 +9,7 @@ use std::path::Path;
 use nalgebra::{Point3, Vector3};
 use seamflow_core::PointCloud;
 use seamflow_core::io::{WriteFormat, encode};
+use seamflow_core::rng::{Random, SplitMix64};
 use seamflow_plugins::eval::{EvalOptions, eval_files, read_curve_csv};
 use seamflow_plugins::synth::quick_suite;
 use seamflow_plugins::torch::check_trajectory;
@@ -152,12 +153,9 @@ fn write_ply(dir: &Path, name: &str, pts: Vec<Point3<f32>>) -> std::path::PathBu
     path
 }
 
-/// A deterministic hash in [0, 1) for test noise.
+/// A deterministic hash in [0, 1) for test noise: the first draw of SplitMix64 seeded with `i`.
 fn h(i: u64) -> f64 {
-    let mut z = i.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    SplitMix64(i).uniform()
 }
 
 #[test]

@@ -94,7 +94,7 @@ fn main() {
     let seeds = seeds();
     let mut corpus: Vec<(Target, Vec<u8>)> =
         seeds.iter().map(|(t, _, d)| (*t, d.clone())).collect();
-    let mut rng = Rng(a.seed);
+    let mut rng = Rng::new(a.seed);
     let (mut cases, mut findings) = (0u64, 0u64);
     let mut by_target: std::collections::BTreeMap<&str, u64> = Default::default();
     while started.elapsed() < deadline {

@@ -760,16 +760,7 @@ impl CellTable {
 mod tests {
     use super::*;
 
-    struct Lcg(u64);
-    impl Lcg {
-        fn next(&mut self) -> f64 {
-            self.0 = self
-                .0
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (self.0 >> 11) as f64 / (1u64 << 53) as f64
-        }
-    }
+    use crate::rng::{Random, SplitMix64};
 
     /// The k smallest squared distances (f32, as the grid computes them), by brute force.
     fn brute(points: &[Point3<f32>], i: usize, k: usize) -> Vec<f32> {
@@ -817,19 +808,19 @@ mod tests {
 
     /// A noisy curved sheet far from the origin, with clustered and far outliers.
     fn scan_like(n: usize, seed: u64) -> Vec<Point3<f32>> {
-        let mut r = Lcg(seed);
+        let mut r = SplitMix64(seed);
         let mut v: Vec<Point3<f32>> = (0..n)
             .map(|_| {
-                let (u, w) = (r.next() * 30.0, r.next() * 30.0);
-                let h = 0.03 * (u - 15.0) * (u - 15.0) + 0.05 * (r.next() - 0.5);
+                let (u, w) = (r.uniform() * 30.0, r.uniform() * 30.0);
+                let h = 0.03 * (u - 15.0) * (u - 15.0) + 0.05 * (r.uniform() - 0.5);
                 Point3::new((700.0 + u) as f32, (-250.0 + w) as f32, (90.0 + h) as f32)
             })
             .collect();
         for j in 0..20 {
-            let s = 5.0 + 40.0 * r.next();
+            let s = 5.0 + 40.0 * r.uniform();
             v.push(Point3::new(
-                (700.0 + 30.0 * r.next()) as f32,
-                (-250.0 + 30.0 * r.next()) as f32,
+                (700.0 + 30.0 * r.uniform()) as f32,
+                (-250.0 + 30.0 * r.uniform()) as f32,
                 (90.0 + if j % 2 == 0 { s } else { -s }) as f32,
             ));
         }
@@ -847,13 +838,13 @@ mod tests {
 
     #[test]
     fn matches_brute_force_on_uniform_volume_and_shuffled_order() {
-        let mut r = Lcg(7);
+        let mut r = SplitMix64(7);
         let pts: Vec<Point3<f32>> = (0..2000)
             .map(|_| {
                 Point3::new(
-                    (r.next() * 10.0) as f32,
-                    (r.next() * 10.0) as f32,
-                    (r.next() * 10.0) as f32,
+                    (r.uniform() * 10.0) as f32,
+                    (r.uniform() * 10.0) as f32,
+                    (r.uniform() * 10.0) as f32,
                 )
             })
             .collect();
@@ -916,11 +907,13 @@ mod tests {
     fn two_distant_clusters_need_the_slow_path() {
         // 40 points at one end, 5 at the other: with k = 21 the small cluster's neighbours are
         // mostly in the far one, many cells away.
-        let mut r = Lcg(11);
+        let mut r = SplitMix64(11);
         let mut pts: Vec<Point3<f32>> = (0..40)
-            .map(|_| Point3::new(r.next() as f32, r.next() as f32, 0.0))
+            .map(|_| Point3::new(r.uniform() as f32, r.uniform() as f32, 0.0))
             .collect();
-        pts.extend((0..5).map(|_| Point3::new(100.0 + r.next() as f32, 50.0, r.next() as f32)));
+        pts.extend(
+            (0..5).map(|_| Point3::new(100.0 + r.uniform() as f32, 50.0, r.uniform() as f32)),
+        );
         check(&pts, 21, "clusters");
     }
 }

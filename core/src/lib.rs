@@ -17,6 +17,7 @@
 //! - [`budget`]: the memory budget (`--max-memory`) that file headers are checked against.
 //! - [`cpu`]: CPU seconds of this process, beside wall time in benchmarks.
 //! - [`message`]: quoting user input in messages without echoing megabytes.
+//! - [`rng`]: the seeded generators (SplitMix64, xoshiro256++) behind every random draw.
 //! - [`sort`]: radix sort of (key, index) pairs for the grid builders.
 //! - [`spacing`]: measured point spacing; lengths given as a multiple of it.
 //! - [`plugin`]: stages from shared libraries across a C ABI, version 2 (loader, marshalling;
@@ -36,6 +37,7 @@ pub mod message;
 pub mod params;
 pub mod plugin;
 pub mod registry;
+pub mod rng;
 pub mod run;
 pub mod sort;
 pub mod spacing;

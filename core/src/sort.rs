@@ -75,13 +75,9 @@ mod tests {
 
     #[test]
     fn radix_and_comparison_sorts_agree() {
-        let mut s = 7u64;
-        let mut next = move || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            s >> 33
-        };
+        use crate::rng::{Random, SplitMix64};
+        let mut g = SplitMix64(7);
+        let mut next = move || g.next_u64() >> 33;
         for bits in [1u32, 5, 11, 12, 23, 32] {
             let v: Vec<(u64, u32)> = (0..5000u32)
                 .map(|i| (next() & ((1 << bits) - 1), i))

@@ -17,6 +17,7 @@ use seamflow_core::plugin::abi::{
 use seamflow_core::plugin::api::{CORE_VERSION, RUSTC_VERSION};
 use seamflow_core::plugin::{PluginError, load_plugin};
 use seamflow_core::registry::{Registry, RegistryError};
+use seamflow_core::rng::{Random, SplitMix64};
 use seamflow_core::stage::{Inputs, Stage, StageContext};
 use seamflow_core::value::{Polyline, PortType};
 use seamflow_core::{PointCloud, Value};
@@ -92,13 +93,8 @@ fn run(stage: &dyn Stage, cloud: PointCloud) -> Result<(PointCloud, StageContext
 
 /// Deterministic pseudo-random points in a 10 mm box.
 fn random_points(n: usize, seed: u64) -> Vec<Point3<f32>> {
-    let mut s = seed;
-    let mut next = move || {
-        s = s
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((s >> 40) as f32) / (1u64 << 24) as f32 * 10.0
-    };
+    let mut g = SplitMix64(seed);
+    let mut next = move || g.range(0.0, 10.0) as f32;
     (0..n)
         .map(|_| Point3::new(next(), next(), next()))
         .collect()

@@ -16,25 +16,10 @@ use std::time::Instant;
 
 use nalgebra::{Point3, Vector3};
 use seamflow_core::cpu::cpu_seconds;
+use seamflow_core::rng::{Random, SplitMix64};
 use seamflow_core::{PointCloud, StageContext};
 use seamflow_plugins::mls::MlsSmooth;
 use seamflow_plugins::normals::PcaNormals;
-
-/// SplitMix64 + Box–Muller: seeded, dependency-free.
-struct Rng(u64);
-impl Rng {
-    fn u(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn g(&mut self) -> f64 {
-        let (a, b) = (1.0 - self.u(), self.u());
-        (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
-    }
-}
 
 /// Upper half of a main pipe (R = 50, along x, length 200) with a branch (r = 25, along z,
 /// up to z = 110) at x = 100; uniform random samples, isotropic noise σ = 0.05 mm.
@@ -44,26 +29,26 @@ fn tee(n: usize, seed: u64) -> (Vec<Point3<f32>>, Vec<Vector3<f64>>) {
     let pi = std::f64::consts::PI;
     let a_main = pi * big_r * len;
     let a_branch = 2.0 * pi * r * top;
-    let mut rng = Rng(seed);
+    let mut rng = SplitMix64(seed);
     let mut pts = Vec::with_capacity(n);
     let mut nrm = Vec::with_capacity(n);
     while pts.len() < n {
-        let (p, normal) = if rng.u() < a_main / (a_main + a_branch) {
-            let (x, t) = (rng.u() * len, rng.u() * pi);
+        let (p, normal) = if rng.uniform() < a_main / (a_main + a_branch) {
+            let (x, t) = (rng.uniform() * len, rng.uniform() * pi);
             let (y, z) = (big_r * t.cos(), big_r * t.sin());
             if (x - 100.0).powi(2) + y * y < r * r {
                 continue;
             }
             (Point3::new(x, y, z), Vector3::new(0.0, t.cos(), t.sin()))
         } else {
-            let (f, z) = (rng.u() * 2.0 * pi, rng.u() * top);
+            let (f, z) = (rng.uniform() * 2.0 * pi, rng.uniform() * top);
             let (x, y) = (100.0 + r * f.cos(), r * f.sin());
             if z * z < big_r * big_r - y * y {
                 continue;
             }
             (Point3::new(x, y, z), Vector3::new(f.cos(), f.sin(), 0.0))
         };
-        let noise = Vector3::new(rng.g(), rng.g(), rng.g()) * sigma;
+        let noise = rng.gaussian3(sigma);
         pts.push((p + noise).cast::<f32>());
         nrm.push(normal);
     }

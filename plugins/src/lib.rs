@@ -14,7 +14,6 @@
 //! - [`merge`]: fan-in of clouds.
 //! - [`mls`]: `MlsSmooth`, moving-least-squares smoothing (PCL `MovingLeastSquares`).
 //! - [`normals`]: `PcaNormals`, covariance normals, surface variation and orientation.
-//! - [`rng`]: the one seeded generator (SplitMix64) behind every random draw.
 //! - [`stats`]: shared order statistics (medians).
 //! - [`saddle`]: the saddle joint as a model: `CylinderFit`, `PipeOnPlateFit`, `PlatePairFit`, `CylinderIntersection`, `SeamRefine`.
 //! - [`stitch`]: `Transform` (robot pose × hand-eye) and `Icp` (point-to-plane / point-to-point).
@@ -33,7 +32,6 @@ pub mod io;
 pub mod merge;
 pub mod mls;
 pub mod normals;
-pub mod rng;
 pub mod saddle;
 pub mod stats;
 pub mod stitch;

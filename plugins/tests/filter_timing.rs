@@ -8,32 +8,31 @@ use std::time::Instant;
 use nalgebra::Point3;
 use seamflow_core::cpu::cpu_seconds;
 use seamflow_core::registry::Registry;
+use seamflow_core::rng::{Random, SplitMix64};
 use seamflow_core::stage::{Inputs, StageContext};
 use seamflow_core::{PointCloud, Value};
-use seamflow_plugins::filters::SplitMix64;
 
 /// A 400×300 mm table (z = 0), a pipe of radius 50 mm lying along x above it, 1 % uniform
 /// outliers; σ = 0.05 mm noise. About 3–6 points per mm².
 fn scene(n: usize) -> PointCloud {
     let mut g = SplitMix64(1);
-    let mut u = move || (g.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
-    let gauss = |u: &mut dyn FnMut() -> f64| {
-        let (a, b) = (1.0 - u(), u());
-        (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
-    };
     let mut pts = Vec::with_capacity(n);
     for i in 0..n {
         let p = match i % 100 {
-            0 => Point3::new(u() * 400.0 - 200.0, u() * 300.0 - 150.0, u() * 150.0 - 20.0),
+            0 => Point3::new(
+                g.uniform() * 400.0 - 200.0,
+                g.uniform() * 300.0 - 150.0,
+                g.uniform() * 150.0 - 20.0,
+            ),
             1..=40 => Point3::new(
-                u() * 400.0 - 200.0,
-                u() * 300.0 - 150.0,
-                0.05 * gauss(&mut u),
+                g.uniform() * 400.0 - 200.0,
+                g.uniform() * 300.0 - 150.0,
+                0.05 * g.gaussian(),
             ),
             _ => {
-                let a = u() * std::f64::consts::TAU;
-                let r = 50.0 + 0.05 * gauss(&mut u);
-                Point3::new(u() * 300.0 - 150.0, r * a.cos(), 60.0 + r * a.sin())
+                let a = g.uniform() * std::f64::consts::TAU;
+                let r = 50.0 + 0.05 * g.gaussian();
+                Point3::new(g.uniform() * 300.0 - 150.0, r * a.cos(), 60.0 + r * a.sin())
             }
         };
         pts.push(p.cast::<f32>());

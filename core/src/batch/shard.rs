@@ -17,14 +17,7 @@
 pub const COUNT_VAR: &str = "SEAMFLOW_SHARD_COUNT";
 
 /// FNV-1a 64 of `bytes` (see the module doc).
-pub fn fnv1a64(bytes: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for &b in bytes {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    h
-}
+pub use crate::rng::fnv1a64;
 
 /// Shard `index` of `count` (1-based), and where that came from.
 #[derive(Debug, Clone, PartialEq, Eq)]

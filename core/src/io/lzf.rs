@@ -169,6 +169,7 @@ pub fn compress(input: &[u8]) -> Vec<u8> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::rng::Random;
 
     fn round_trip(data: &[u8]) -> usize {
         let c = compress(data);
@@ -192,15 +193,8 @@ mod tests {
             .collect();
         assert!(round_trip(&text) < 2_000);
         // Pseudo-random bytes barely compress but must survive.
-        let mut x = 0x1234_5678u32;
-        let noise: Vec<u8> = (0..100_000)
-            .map(|_| {
-                x ^= x << 13;
-                x ^= x >> 17;
-                x ^= x << 5;
-                (x >> 24) as u8
-            })
-            .collect();
+        let mut g = crate::rng::SplitMix64(0x1234_5678);
+        let noise: Vec<u8> = (0..100_000).map(|_| (g.next_u64() >> 56) as u8).collect();
         let c = round_trip(&noise);
         assert!(c <= noise.len() + noise.len() / 32 + 1);
         // Floats of a smooth curve, as PCD stores them field after field.

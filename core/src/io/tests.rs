@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use nalgebra::{Point3, Vector3};
 
 use super::*;
+use crate::rng::Random;
 
 fn dir() -> tempfile::TempDir {
     tempfile::tempdir().unwrap()
@@ -816,15 +817,12 @@ fn truncations_and_corruptions_never_panic() {
         for cut in (0..bytes.len()).step_by(step) {
             let _ = read_bytes(&bytes[..cut], kind, &ReadOptions::default());
         }
-        let mut x = 0x9e37_79b9u32;
+        let mut g = crate::rng::SplitMix64(0x9e37_79b9);
         for _ in 0..200 {
             let mut b = bytes.clone();
             for _ in 0..4 {
-                x ^= x << 13;
-                x ^= x >> 17;
-                x ^= x << 5;
-                let i = x as usize % b.len();
-                b[i] = (x >> 8) as u8;
+                let i = g.below(b.len());
+                b[i] = g.next_u64() as u8;
             }
             let _ = read_bytes(&b, kind, &ReadOptions::default());
         }

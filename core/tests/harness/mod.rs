@@ -20,6 +20,7 @@ use seamflow_core::PointCloud;
 use seamflow_core::graph::{LoadedGraph, Overrides, Plan};
 use seamflow_core::io::{self, Kind, ReadOptions, WriteFormat, xyz::Columns};
 use seamflow_core::registry::Registry;
+use seamflow_core::rng::{Random, SplitMix64};
 
 /// What a case is fed to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -586,16 +587,17 @@ fn graph(data: &[u8]) -> Result<(), Finding> {
     }
 }
 
-/// A small deterministic generator (SplitMix64) for the long-run binary.
-pub struct Rng(pub u64);
+/// The long-run binary's draws over [`SplitMix64`]. `below` keeps its modulo reduction (not
+/// [`Random::below`]) so that a fuzz run's `--seed` replays the same cases as before.
+pub struct Rng(pub SplitMix64);
 
 impl Rng {
+    pub fn new(seed: u64) -> Self {
+        Self(SplitMix64(seed))
+    }
+
     pub fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        self.0.next_u64()
     }
 
     pub fn below(&mut self, n: usize) -> usize {

@@ -88,17 +88,13 @@ pub(crate) mod testutil {
         }
     }
 
-    /// Deterministic pseudo-random points in a box (a 64-bit LCG).
+    /// Deterministic pseudo-random points in a 10 mm box.
     pub fn random_points(n: usize, seed: u64) -> Vec<Point3<f32>> {
-        let mut s = seed;
-        let mut next = move || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((s >> 40) as f32) / (1u64 << 24) as f32
-        };
+        use seamflow_core::rng::{Random, SplitMix64};
+        let mut g = SplitMix64(seed);
+        let mut next = move || g.range(0.0, 10.0) as f32;
         (0..n)
-            .map(|_| Point3::new(next() * 10.0, next() * 10.0, next() * 10.0))
+            .map(|_| Point3::new(next(), next(), next()))
             .collect()
     }
 }

@@ -371,8 +371,9 @@ mod tests {
     fn the_tolerance_rises_with_the_scatter_of_a_noisy_loop() {
         // a full loop of offsets with ±0.25 mm uniform noise per component (σ ≈ 0.14 mm), one
         // key point 1.5 mm off
-        let mut g = crate::rng::SplitMix64(5);
-        let mut noise = || (g.f64() - 0.5) * 0.5;
+        use seamflow_core::rng::Random;
+        let mut g = seamflow_core::rng::SplitMix64(5);
+        let mut noise = || (g.uniform() - 0.5) * 0.5;
         let phis: Vec<f64> = (0..72).map(|i| TAU * (i as f64 + 0.5) / 72.0).collect();
         let mut pts: Vec<Point3<f64>> = (0..72)
             .map(|_| Point3::new(noise(), noise(), 0.0))

@@ -59,8 +59,8 @@ use super::bridge::{bridge_gaps, largest_gap};
 use super::consistency::{LooSettings, leave_one_out};
 use super::frame::AxisFrame;
 use super::lines::{Line2, RansacLine, SectorPoint, closest_midpoint, ransac_line};
-use crate::filters::SplitMix64;
 use crate::stats::median;
+use seamflow_core::rng::{Random, SplitMix64};
 
 /// Everything [`slice_keypoints`] needs; lengths in mm, angles in radians.
 #[derive(Debug, Clone, PartialEq)]

@@ -16,7 +16,7 @@
 
 use nalgebra::{Matrix2, Point3, SymmetricEigen, Vector2, Vector3};
 
-use crate::filters::SplitMix64;
+use seamflow_core::rng::{Random, SplitMix64};
 
 /// A point of a sector: mid-plane coordinates `(ρ, t)` and in-sector angle ψ (radians).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -283,7 +283,7 @@ mod tests {
         // branch wall ρ = 30 (t from 40 to 43), main surface t = 40 − 0.3 (ρ − 30) + 4 ψ,
         // ψ uniform in ±0.04 rad (±2.3°)
         let mut g = SplitMix64(3);
-        let mut psi = || g.f64() * 0.08 - 0.04;
+        let mut psi = || g.uniform() * 0.08 - 0.04;
         let mut pts = Vec::new();
         for i in 0..30 {
             let s = i as f64 * 0.1;

@@ -320,7 +320,7 @@ pub(crate) mod tests {
     use nalgebra::Unit;
 
     use super::*;
-    use crate::stitch::testing::Rng;
+    use crate::stitch::testing::{Random, SplitMix64};
 
     /// A hand-eye matrix close to the paper's (camera looking along −x of the flange), in mm.
     pub(crate) fn true_x() -> Isometry3<f64> {
@@ -341,7 +341,7 @@ pub(crate) mod tests {
         trans_noise_mm: f64,
         seed: u64,
     ) -> (Vec<Isometry3<f64>>, Vec<Isometry3<f64>>) {
-        let mut rng = Rng(seed);
+        let mut rng = SplitMix64(seed);
         let x = true_x();
         let base_t_target = Isometry3::from_parts(
             Translation3::new(800.0, 50.0, -100.0),
@@ -351,24 +351,25 @@ pub(crate) mod tests {
         let (mut robot, mut target) = (Vec::new(), Vec::new());
         for _ in 0..n {
             let tilt = UnitQuaternion::from_axis_angle(
-                &rng.unit_vector(),
-                rng.uniform(-tilt_deg, tilt_deg).to_radians(),
+                &Unit::new_normalize(rng.unit_vector()),
+                rng.range(-tilt_deg, tilt_deg).to_radians(),
             );
             let f = Isometry3::from_parts(
                 Translation3::new(
-                    800.0 + rng.uniform(-200.0, 200.0),
-                    50.0 + rng.uniform(-200.0, 200.0),
-                    500.0 + rng.uniform(-100.0, 100.0),
+                    800.0 + rng.range(-200.0, 200.0),
+                    50.0 + rng.range(-200.0, 200.0),
+                    500.0 + rng.range(-100.0, 100.0),
                 ),
                 tilt * down,
             );
             let mut c = (f * x).inverse() * base_t_target;
             if rot_noise_deg > 0.0 || trans_noise_mm > 0.0 {
                 let dr = UnitQuaternion::from_axis_angle(
-                    &rng.unit_vector(),
-                    (rot_noise_deg * rng.normal()).to_radians(),
+                    &Unit::new_normalize(rng.unit_vector()),
+                    (rot_noise_deg * rng.gaussian()).to_radians(),
                 );
-                let dt = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * trans_noise_mm;
+                let dt =
+                    Vector3::new(rng.gaussian(), rng.gaussian(), rng.gaussian()) * trans_noise_mm;
                 c = Isometry3::from_parts(
                     Translation3::from(c.translation.vector + dt),
                     dr * c.rotation,
@@ -417,18 +418,20 @@ pub(crate) mod tests {
     }
 
     /// 15 stations, camera-pose noise σ = 0.1° (about a random axis) and 0.5 mm (per axis):
-    /// over 10 seeds both solvers stay within 0.3° and 4 mm of the true X (measured worst:
-    /// Tsai–Lenz 0.18° / 2.3 mm, Park–Martin 0.17° / 2.3 mm; tilts of ±30° leave the
-    /// translation the weaker part).
+    /// over 10 seeds both solvers stay within 0.4° and 4 mm of the true X (measured worst, on
+    /// the `seamflow_core::rng` stream: Tsai–Lenz 0.31° / 2.1 mm, Park–Martin 0.23° / 2.2 mm;
+    /// tilts of ±30° leave the translation the weaker part).
     #[test]
     fn both_solvers_are_accurate_with_noise() {
+        let mut worst = [(0.0f64, 0.0f64); 2];
         for seed in 0..10 {
             let (robot, target) = stations(15, 30.0, 0.1, 0.5, 100 + seed);
-            for (name, solve) in SOLVERS {
+            for (k, (name, solve)) in SOLVERS.into_iter().enumerate() {
                 let x = solve(&robot, &target).unwrap();
                 let (dr, dt) = errors(&x, &true_x());
+                worst[k] = (worst[k].0.max(dr), worst[k].1.max(dt));
                 assert!(
-                    dr < 0.3 && dt < 4.0,
+                    dr < 0.4 && dt < 4.0,
                     "{name}, seed {seed}: {dr} deg, {dt} mm"
                 );
                 let res = residuals(&robot, &target, &x).unwrap();
@@ -443,6 +446,7 @@ pub(crate) mod tests {
                 );
             }
         }
+        eprintln!("worst (deg, mm): {worst:?}");
     }
 
     #[test]

@@ -300,21 +300,10 @@ mod tests {
     use std::f64::consts::TAU;
 
     use seamflow_core::registry::Registry;
+    use seamflow_core::rng::{Random, SplitMix64};
 
     use super::*;
     use crate::curves::interpolate::interpolate_closed;
-
-    /// Deterministic pseudo-normal noise (sum of 4 uniforms, scaled to unit variance).
-    fn noise(state: &mut u64) -> f64 {
-        let mut s = 0.0;
-        for _ in 0..4 {
-            *state = state
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            s += (*state >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
-        }
-        s * 3f64.sqrt()
-    }
 
     fn radial_rms(s: &BSpline, r: f64) -> f64 {
         let e = Evaluator::new(s).unwrap();
@@ -332,12 +321,12 @@ mod tests {
     #[test]
     fn approximation_reduces_noise_on_a_noisy_circle() {
         let (r, sigma) = (50.0, 0.2);
-        let mut st = 7u64;
+        let mut g = SplitMix64(7);
         let pts: Vec<Point3<f64>> = (0..180)
             .map(|i| {
                 let a = TAU * i as f64 / 180.0;
-                let rr = r + sigma * noise(&mut st);
-                Point3::new(rr * a.cos(), rr * a.sin(), sigma * noise(&mut st))
+                let rr = r + sigma * g.gaussian();
+                Point3::new(rr * a.cos(), rr * a.sin(), sigma * g.gaussian())
             })
             .collect();
         let interp = interpolate_closed(&pts).unwrap();

@@ -289,6 +289,8 @@ impl CurveIndex {
 
 #[cfg(test)]
 mod tests {
+    use seamflow_core::rng::{Random, SplitMix64};
+
     use super::*;
 
     /// Brute force over every segment.
@@ -319,14 +321,9 @@ mod tests {
         // closing segment (4 -> 0) found
         let h = idx.nearest(&Point3::new(-0.2, 30.0, 0.0), &mut buf);
         assert_eq!(h.segment, 4);
-        let mut state = 12345u64;
+        let mut g = SplitMix64(12345);
         for _ in 0..2000 {
-            let mut r = || {
-                state = state
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                (state >> 11) as f64 / (1u64 << 53) as f64
-            };
+            let mut r = || g.uniform();
             let q = Point3::new(r() * 140.0 - 20.0, r() * 90.0 - 15.0, r() * 20.0 - 10.0);
             let h = idx.nearest(&q, &mut buf);
             assert!((h.distance - brute(&idx, &q)).abs() < 1e-12, "{q}");

@@ -23,6 +23,7 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::{Point3, Vector3};
 use rayon::prelude::*;
+use seamflow_core::rng::{Random, SplitMix64};
 use seamflow_core::value::Polyline;
 use serde::{Deserialize, Serialize};
 
@@ -159,9 +160,6 @@ pub struct EvalReport {
     pub observed: Option<ObservedReport>,
 }
 
-/// The sample points come from [`SplitMix64`], the same for a seed on every platform.
-pub use crate::rng::SplitMix64;
-
 /// Evaluate `seam` against `truth` by the paper's protocol plus the 3-D, coverage and
 /// Hausdorff figures (see the module doc).
 pub fn evaluate(
@@ -178,7 +176,9 @@ pub fn evaluate(
 
     // the paper's protocol: random points on the extracted curve
     let mut rng = SplitMix64::new(opts.seed);
-    let positions: Vec<f64> = (0..opts.samples).map(|_| rng.f64() * s.length()).collect();
+    let positions: Vec<f64> = (0..opts.samples)
+        .map(|_| rng.uniform() * s.length())
+        .collect();
     let errors: Vec<Vector3<f64>> = positions
         .par_iter()
         .map_init(Vec::new, |buf, &pos| {

@@ -149,7 +149,7 @@ mod tests {
     use serde_json::json;
 
     use super::*;
-    use crate::filters::testutil::{Rng, cloud, out_cloud, param_error, run_stage};
+    use crate::filters::testutil::{Random, SplitMix64, cloud, out_cloud, param_error, run_stage};
 
     #[test]
     fn membership_is_exact_with_inclusive_faces() {
@@ -183,7 +183,7 @@ mod tests {
 
     #[test]
     fn random_points_match_the_definition() {
-        let mut rng = Rng(1);
+        let mut rng = SplitMix64(1);
         let pts: Vec<Point3<f32>> = (0..10_000)
             .map(|_| {
                 Point3::new(

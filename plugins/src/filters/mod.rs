@@ -194,10 +194,6 @@ pub(crate) fn typical_spacing(cloud: &PointCloud) -> Option<f64> {
     seamflow_core::spacing::sampled_spacing(cloud, 1000)
 }
 
-/// RANSAC draws its samples from one sequential stream, so results depend on the seed only,
-/// never on threads.
-pub use crate::rng::SplitMix64;
-
 #[cfg(test)]
 pub(crate) mod testutil {
     //! Small deterministic generators for the filter tests.
@@ -208,28 +204,7 @@ pub(crate) mod testutil {
     use seamflow_core::stage::{Inputs, Outputs, StageContext, StageError};
     use seamflow_core::{PointCloud, Value};
 
-    /// A seeded test generator over [`SplitMix64`](super::SplitMix64) (the state word is the
-    /// seed).
-    pub struct Rng(pub u64);
-
-    impl Rng {
-        pub fn next_u64(&mut self) -> u64 {
-            crate::rng::step(&mut self.0)
-        }
-        /// Uniform in [0, 1).
-        pub fn uniform(&mut self) -> f64 {
-            (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-        }
-        pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
-            lo + (hi - lo) * self.uniform()
-        }
-        /// Standard normal (Box–Muller).
-        pub fn normal(&mut self) -> f64 {
-            let u = 1.0 - self.uniform();
-            let v = self.uniform();
-            (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
-        }
-    }
+    pub use seamflow_core::rng::{Random, SplitMix64};
 
     pub use seamflow_core::cpu::cpu_seconds;
 

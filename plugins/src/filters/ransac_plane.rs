@@ -29,11 +29,12 @@ use std::sync::Arc;
 use nalgebra::{Matrix3, Point3, Unit, Vector3};
 use rayon::prelude::*;
 use seamflow_core::geom::Pca;
+use seamflow_core::rng::{Random, SplitMix64};
 use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
 use seamflow_core::value::{Metrics, PortType};
 use seamflow_core::{PointCloud, Value, stage_params};
 
-use super::{FilterError, SplitMix64, finite_input, positive};
+use super::{FilterError, finite_input, positive};
 
 stage_params! {
     /// Dominant plane by seeded RANSAC with adaptive stopping and a least-squares (PCA) refit
@@ -521,7 +522,7 @@ mod tests {
     use serde_json::json;
 
     use super::*;
-    use crate::filters::testutil::{Rng, cloud, out_cloud, param_error, run_stage};
+    use crate::filters::testutil::{Random, SplitMix64, cloud, out_cloud, param_error, run_stage};
 
     fn params(distance: f64, seed: u64) -> RansacParams {
         RansacParams {
@@ -540,13 +541,13 @@ mod tests {
         let u = n.cross(&Vector3::x()).normalize();
         let v = n.cross(&u);
         let o = Vector3::new(120.0, -40.0, 35.0);
-        let mut rng = Rng(seed);
+        let mut rng = SplitMix64(seed);
         let mut pts = Vec::new();
         for _ in 0..7000 {
             let p = o
                 + u * rng.range(-50.0, 50.0)
                 + v * rng.range(-50.0, 50.0)
-                + n * (sigma * rng.normal());
+                + n * (sigma * rng.gaussian());
             pts.push(Point3::from(p.cast::<f32>()));
         }
         for _ in 0..3000 {
@@ -608,7 +609,7 @@ mod tests {
 
     /// A 200×200 mm table (z = 0, σ = 0.05 mm) under a standing cylinder (r = 30, 80 high).
     fn table_and_cylinder() -> PointCloud {
-        let mut rng = Rng(9);
+        let mut rng = SplitMix64(9);
         let mut pts = Vec::new();
         let mut label = Vec::new();
         for _ in 0..20_000 {
@@ -619,13 +620,13 @@ mod tests {
             pts.push(Point3::new(
                 x as f32,
                 y as f32,
-                (0.05 * rng.normal()) as f32,
+                (0.05 * rng.gaussian()) as f32,
             ));
             label.push(0.0);
         }
         for _ in 0..10_000 {
             let a = rng.range(0.0, std::f64::consts::TAU);
-            let r = 30.0 + 0.05 * rng.normal();
+            let r = 30.0 + 0.05 * rng.gaussian();
             let z = rng.range(0.0, 80.0);
             pts.push(Point3::new(
                 (r * a.cos()) as f32,
@@ -736,7 +737,7 @@ mod tests {
     #[test]
     fn normal_hint_rejects_a_bigger_wall() {
         // A wall (x = 0) with more points than the floor (z = 0): the hint picks the floor.
-        let mut rng = Rng(4);
+        let mut rng = SplitMix64(4);
         let mut pts = Vec::new();
         for _ in 0..6000 {
             pts.push(Point3::new(

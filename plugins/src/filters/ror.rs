@@ -127,7 +127,7 @@ mod tests {
     use serde_json::json;
 
     use super::*;
-    use crate::filters::testutil::{Rng, cloud, out_cloud, param_error, run_stage};
+    use crate::filters::testutil::{Random, SplitMix64, cloud, out_cloud, param_error, run_stage};
 
     fn brute(pts: &[Point3<f32>], radius: f64, min_neighbors: usize) -> Vec<u32> {
         let r2 = (radius as f32) * (radius as f32);
@@ -143,7 +143,7 @@ mod tests {
     }
 
     fn random_cloud(n: usize, seed: u64) -> Vec<Point3<f32>> {
-        let mut rng = Rng(seed);
+        let mut rng = SplitMix64(seed);
         (0..n)
             .map(|_| {
                 Point3::new(

@@ -152,7 +152,7 @@ mod tests {
     use serde_json::json;
 
     use super::*;
-    use crate::filters::testutil::{Rng, cloud, out_cloud, param_error, run_stage};
+    use crate::filters::testutil::{Random, SplitMix64, cloud, out_cloud, param_error, run_stage};
 
     /// Mean distance to the k nearest other points, by brute force (squared distances in f32
     /// as the kd-tree computes them).
@@ -202,13 +202,13 @@ mod tests {
 
     /// A noisy 40×40 mm plane patch (z ≈ 0) with `far` outliers 5–20 mm above or below it.
     fn plane_with_outliers(n: usize, far: usize, seed: u64) -> (Vec<Point3<f32>>, usize) {
-        let mut rng = Rng(seed);
+        let mut rng = SplitMix64(seed);
         let mut v: Vec<Point3<f32>> = (0..n)
             .map(|_| {
                 Point3::new(
                     rng.range(0.0, 40.0) as f32,
                     rng.range(0.0, 40.0) as f32,
-                    (0.02 * rng.normal()) as f32,
+                    (0.02 * rng.gaussian()) as f32,
                 )
             })
             .collect();

@@ -549,7 +549,9 @@ mod tests {
     use serde_json::json;
 
     use super::*;
-    use crate::filters::testutil::{Rng, cloud, cpu_seconds, out_cloud, param_error, run_stage};
+    use crate::filters::testutil::{
+        Random, SplitMix64, cloud, cpu_seconds, out_cloud, param_error, run_stage,
+    };
 
     /// 8×8×8 points at (i + 0.5)/4 - 10 mm: with a 1 mm leaf, 2×2×2 voxels of 64 points each.
     fn lattice() -> Vec<Point3<f32>> {
@@ -624,7 +626,7 @@ mod tests {
 
     #[test]
     fn random_points_in_one_voxel_give_their_mean() {
-        let mut rng = Rng(7);
+        let mut rng = SplitMix64(7);
         let pts: Vec<Point3<f32>> = (0..1000)
             .map(|_| {
                 Point3::new(
@@ -680,10 +682,10 @@ mod tests {
     fn huge_coordinates_with_a_tiny_leaf_do_not_overflow() {
         // f32 at 1e7 mm has a 1 mm step; a 0.01 mm leaf puts every distinct point in its own
         // voxel. The grid spans 1000^3 cells here (u64 keys).
-        let mut rng = Rng(3);
+        let mut rng = SplitMix64(3);
         let pts: Vec<Point3<f32>> = (0..2000)
             .map(|_| {
-                let v = |rng: &mut Rng| (1e7 + rng.range(0.0, 1000.0).floor()) as f32;
+                let v = |rng: &mut SplitMix64| (1e7 + rng.range(0.0, 1000.0).floor()) as f32;
                 Point3::new(v(&mut rng), v(&mut rng), v(&mut rng))
             })
             .collect();
@@ -714,7 +716,7 @@ mod tests {
 
     #[test]
     fn key_encodings_agree() {
-        let mut rng = Rng(11);
+        let mut rng = SplitMix64(11);
         let mut pts: Vec<Point3<f32>> = (0..5000)
             .map(|_| {
                 Point3::new(
@@ -757,7 +759,7 @@ mod tests {
     #[test]
     fn non_finite_points_give_the_voxels_of_the_cloud_without_them() {
         // The same voxels, attributes included, as the cloud with the bad points left out.
-        let mut rng = Rng(21);
+        let mut rng = SplitMix64(21);
         let n = 3000;
         let good: Vec<Point3<f32>> = (0..n)
             .map(|_| {
@@ -834,7 +836,7 @@ mod tests {
     fn sort_vs_hashmap_timing() {
         use std::collections::HashMap;
         use std::time::Instant;
-        let mut rng = Rng(5);
+        let mut rng = SplitMix64(5);
         let pts: Vec<Point3<f32>> = (0..1_000_000)
             .map(|_| {
                 Point3::new(

@@ -648,14 +648,14 @@ fn gather_within_impl(c: &Candidates, q: [f32; 3], r2: f32, out: &mut Neighbours
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::normals::synth::Rng;
+    use seamflow_core::rng::{Random, SplitMix64};
 
     #[test]
     fn closed_form_eigenpair_matches_the_iterative_solver() {
-        let mut rng = Rng::new(5);
+        let mut rng = SplitMix64::new(5);
         for t in 0..2000 {
             // Random rotations of diagonal matrices, from planar (λ0 ≪ λ1) to nearly round.
-            let axis = Vector3::new(rng.gauss(), rng.gauss(), rng.gauss()).normalize();
+            let axis = Vector3::new(rng.gaussian(), rng.gaussian(), rng.gaussian()).normalize();
             let rot = nalgebra::Rotation3::from_axis_angle(
                 &nalgebra::Unit::new_normalize(axis),
                 rng.uniform() * 6.0,
@@ -729,7 +729,7 @@ mod tests {
 
     #[test]
     fn grid_neighbourhoods_match_brute_force() {
-        let mut rng = Rng::new(3);
+        let mut rng = SplitMix64::new(3);
         let pts: Vec<Point3<f32>> = (0..3000)
             .map(|_| {
                 Point3::new(

@@ -2,33 +2,7 @@
 
 use nalgebra::{Point3, Vector3};
 use seamflow_core::PointCloud;
-
-use crate::rng::SplitMix64;
-
-/// Test noise over [`SplitMix64`].
-pub struct Rng(SplitMix64);
-
-impl Rng {
-    pub fn new(seed: u64) -> Self {
-        Self(SplitMix64::new(seed))
-    }
-
-    /// Uniform in [0, 1).
-    pub fn uniform(&mut self) -> f64 {
-        self.0.f64()
-    }
-
-    /// Standard normal (Box–Muller).
-    pub fn gauss(&mut self) -> f64 {
-        let u = 1.0 - self.uniform();
-        let v = self.uniform();
-        (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
-    }
-
-    pub fn gauss3(&mut self, sigma: f64) -> Vector3<f64> {
-        Vector3::new(self.gauss(), self.gauss(), self.gauss()) * sigma
-    }
-}
+use seamflow_core::rng::{Random, SplitMix64};
 
 /// A sampled surface: points and their analytic outward unit normals.
 pub struct Sampled {
@@ -46,7 +20,7 @@ pub fn cylinder(
     sigma: f64,
     seed: u64,
 ) -> Sampled {
-    let mut rng = Rng::new(seed);
+    let mut rng = SplitMix64::new(seed);
     let na = ((theta.1 - theta.0) * r / step).round().max(1.0) as usize;
     let nx = (length / step).round().max(1.0) as usize;
     let mut s = Sampled {
@@ -57,7 +31,7 @@ pub fn cylinder(
         for ia in 0..na {
             let t = theta.0 + (theta.1 - theta.0) * ia as f64 / na as f64;
             let n = Vector3::new(0.0, t.cos(), t.sin());
-            let p = Point3::new(ix as f64 * step, 0.0, 0.0) + n * r + rng.gauss3(sigma);
+            let p = Point3::new(ix as f64 * step, 0.0, 0.0) + n * r + rng.gaussian3(sigma);
             s.points.push(p.cast::<f32>());
             s.normals.push(n);
         }
@@ -67,7 +41,7 @@ pub fn cylinder(
 
 /// Sphere of radius `r` centred at `c`, about one point per `step`² (Fibonacci lattice).
 pub fn sphere(c: Point3<f64>, r: f64, step: f64, sigma: f64, seed: u64) -> Sampled {
-    let mut rng = Rng::new(seed);
+    let mut rng = SplitMix64::new(seed);
     let n = (4.0 * std::f64::consts::PI * r * r / (step * step)).round() as usize;
     let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
     let mut s = Sampled {
@@ -80,7 +54,7 @@ pub fn sphere(c: Point3<f64>, r: f64, step: f64, sigma: f64, seed: u64) -> Sampl
         let a = golden * i as f64;
         let nrm = Vector3::new(rho * a.cos(), rho * a.sin(), z);
         s.points
-            .push((c + nrm * r + rng.gauss3(sigma)).cast::<f32>());
+            .push((c + nrm * r + rng.gaussian3(sigma)).cast::<f32>());
         s.normals.push(nrm);
     }
     s
@@ -88,12 +62,19 @@ pub fn sphere(c: Point3<f64>, r: f64, step: f64, sigma: f64, seed: u64) -> Sampl
 
 /// The plane z = `z0`, a `size` × `size` grid of spacing `step`, noise `sigma` along z only.
 pub fn plane(size: f64, step: f64, z0: f64, sigma: f64, seed: u64) -> Vec<Point3<f32>> {
-    let mut rng = Rng::new(seed);
+    let mut rng = SplitMix64::new(seed);
     let m = (size / step).round() as usize;
     let mut v = Vec::with_capacity(m * m);
     for i in 0..m {
         for j in 0..m {
-            v.push(Point3::new(i as f64 * step, j as f64 * step, z0 + sigma * rng.gauss()).cast());
+            v.push(
+                Point3::new(
+                    i as f64 * step,
+                    j as f64 * step,
+                    z0 + sigma * rng.gaussian(),
+                )
+                .cast(),
+            );
         }
     }
     v

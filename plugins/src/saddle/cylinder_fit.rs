@@ -34,7 +34,7 @@ use seamflow_core::value::{Cylinder, Metrics, PortType, Value};
 use seamflow_core::{PointCloud, stage_params};
 
 use super::geometry::{axis_angle_deg, axis_distance, closest_params, perp_basis};
-use crate::rng::SplitMix64;
+use seamflow_core::rng::{Random, SplitMix64};
 
 /// Axes closer than this are "parallel": two parallel pipes do not make a saddle joint.
 const MIN_AXIS_ANGLE_DEG: f64 = 5.0;
@@ -1189,7 +1189,7 @@ mod tests {
 
     use super::super::testutil::{Joint, axis_err_deg, scan};
     use super::*;
-    use crate::rng::SplitMix64;
+    use seamflow_core::rng::{Random, SplitMix64};
 
     fn check(j: &Joint, sigma: f64, seed: u64) -> PipeFit {
         let s = scan(j, 1.5, sigma, 0.01, seed);
@@ -1259,9 +1259,9 @@ mod tests {
         let plane: Vec<Point3<f32>> = (0..20_000)
             .map(|_| {
                 Point3::new(
-                    rng.f64() as f32 * 100.0,
-                    rng.f64() as f32 * 100.0,
-                    0.05 * rng.gauss() as f32,
+                    rng.uniform() as f32 * 100.0,
+                    rng.uniform() as f32 * 100.0,
+                    0.05 * rng.gaussian() as f32,
                 )
             })
             .collect();

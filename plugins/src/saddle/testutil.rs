@@ -9,7 +9,7 @@ use seamflow_core::PointCloud;
 use seamflow_core::geom::{Covariance, Pca};
 use seamflow_core::value::Cylinder;
 
-use crate::rng::SplitMix64;
+use seamflow_core::rng::{Random, SplitMix64};
 
 /// Part geometry. Part frame: main axis = x through the origin; the main cross-section is an
 /// ellipse with semi-axes R(1 + ovality) along y and R(1 − ovality) along z; the branch axis
@@ -108,12 +108,17 @@ pub struct Scan {
 }
 
 pub fn random_pose(rng: &mut SplitMix64) -> Isometry3<f64> {
-    let q = nalgebra::Quaternion::new(rng.gauss(), rng.gauss(), rng.gauss(), rng.gauss());
+    let q = nalgebra::Quaternion::new(
+        rng.gaussian(),
+        rng.gaussian(),
+        rng.gaussian(),
+        rng.gaussian(),
+    );
     let rot = UnitQuaternion::from_quaternion(q);
     let t = Translation3::new(
-        rng.f64() * 1000.0 - 500.0,
-        rng.f64() * 1000.0 - 500.0,
-        rng.f64() * 600.0 + 200.0,
+        rng.uniform() * 1000.0 - 500.0,
+        rng.uniform() * 1000.0 - 500.0,
+        rng.uniform() * 600.0 + 200.0,
     );
     Isometry3::from_parts(t, rot)
 }
@@ -133,8 +138,8 @@ pub fn scan(j: &Joint, density: f64, sigma: f64, outliers: f64, seed: u64) -> Sc
     let arc = j.main_arc_deg.to_radians();
     let n_main = (density * 2.0 * j.main_half_len * j.big_r * arc) as usize;
     for _ in 0..n_main {
-        let x = (rng.f64() * 2.0 - 1.0) * j.main_half_len;
-        let th = std::f64::consts::FRAC_PI_2 + (rng.f64() - 0.5) * arc;
+        let x = (rng.uniform() * 2.0 - 1.0) * j.main_half_len;
+        let th = std::f64::consts::FRAC_PI_2 + (rng.uniform() - 0.5) * arc;
         let p = Point3::new(x, a * th.cos(), b * th.sin());
         let w = p - c_b;
         let t = w.dot(&d);
@@ -142,15 +147,15 @@ pub fn scan(j: &Joint, density: f64, sigma: f64, outliers: f64, seed: u64) -> Sc
             continue; // under the branch
         }
         let n = Vector3::new(0.0, p.y / (a * a), p.z / (b * b)).normalize();
-        pts.push(p + n * (sigma * rng.gauss()));
+        pts.push(p + n * (sigma * rng.gaussian()));
         nrm.push(n);
     }
     // branch pipe
     let t_max = j.big_r * 1.05 / (j.angle_deg.to_radians().sin()) + j.r + j.branch_len;
     let n_br = (density * std::f64::consts::TAU * j.r * t_max) as usize;
     for _ in 0..n_br {
-        let phi = rng.f64() * std::f64::consts::TAU;
-        let t = rng.f64() * t_max;
+        let phi = rng.uniform() * std::f64::consts::TAU;
+        let t = rng.uniform() * t_max;
         let radial = u * phi.cos() + v * phi.sin();
         let p = c_b + radial * j.r + d * t;
         if j.inside_main(&p) || p.z < 0.0 {
@@ -165,16 +170,16 @@ pub fn scan(j: &Joint, density: f64, sigma: f64, outliers: f64, seed: u64) -> Sc
         {
             continue;
         }
-        pts.push(p + radial * (sigma * rng.gauss()));
+        pts.push(p + radial * (sigma * rng.gaussian()));
         nrm.push(radial);
     }
     if j.table {
         let z = -b - 3.0;
         let n_t = (0.3 * density * 2.0 * j.main_half_len * 3.0 * j.big_r) as usize;
         for _ in 0..n_t {
-            let x = (rng.f64() * 2.0 - 1.0) * j.main_half_len;
-            let y = (rng.f64() * 2.0 - 1.0) * 1.5 * j.big_r;
-            pts.push(Point3::new(x, y, z + sigma * rng.gauss()));
+            let x = (rng.uniform() * 2.0 - 1.0) * j.main_half_len;
+            let y = (rng.uniform() * 2.0 - 1.0) * 1.5 * j.big_r;
+            pts.push(Point3::new(x, y, z + sigma * rng.gaussian()));
             nrm.push(Vector3::z());
         }
     }
@@ -188,8 +193,9 @@ pub fn scan(j: &Joint, density: f64, sigma: f64, outliers: f64, seed: u64) -> Sc
         ]
         .into_iter()
         .map(|v| {
-            let t = Vector3::new(rng.gauss(), rng.gauss(), rng.gauss()) * j.misreg;
-            let w = Vector3::new(rng.gauss(), rng.gauss(), rng.gauss()) * (j.misreg / 100.0);
+            let t = Vector3::new(rng.gaussian(), rng.gaussian(), rng.gaussian()) * j.misreg;
+            let w =
+                Vector3::new(rng.gaussian(), rng.gaussian(), rng.gaussian()) * (j.misreg / 100.0);
             (v.normalize(), Isometry3::new(t, w))
         })
         .collect();
@@ -214,9 +220,9 @@ pub fn scan(j: &Joint, density: f64, sigma: f64, outliers: f64, seed: u64) -> Sc
     let n_out = (outliers * pts.len() as f64) as usize;
     for _ in 0..n_out {
         pts.push(Point3::new(
-            lo.x + rng.f64() * (hi.x - lo.x),
-            lo.y + rng.f64() * (hi.y - lo.y),
-            lo.z + rng.f64() * (hi.z - lo.z),
+            lo.x + rng.uniform() * (hi.x - lo.x),
+            lo.y + rng.uniform() * (hi.y - lo.y),
+            lo.z + rng.uniform() * (hi.z - lo.z),
         ));
     }
     let world: Vec<Point3<f32>> = pts.iter().map(|p| (pose * p).cast::<f32>()).collect();
@@ -285,7 +291,7 @@ impl Scan {
         let mut tries = 0;
         while added < n && tries < 100 * n {
             tries += 1;
-            let g = Vector3::new(rng.gauss(), rng.gauss(), rng.gauss()).normalize();
+            let g = Vector3::new(rng.gaussian(), rng.gaussian(), rng.gaussian()).normalize();
             let p = c + nb * (g.x * size) + t * (g.y * 1.5 * size) + e3 * (g.z * size);
             if outside_part(&p) {
                 pts.push((self.pose * p).cast::<f32>());

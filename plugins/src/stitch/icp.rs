@@ -696,7 +696,7 @@ mod tests {
     use serde_json::json;
 
     use super::*;
-    use crate::stitch::testing::{Rng, noisy, tee, tee_random};
+    use crate::stitch::testing::{SplitMix64, noisy, tee, tee_random};
 
     fn cloud(samples: &[(Point3<f64>, Vector3<f64>)], moved_by: &Isometry3<f64>) -> PointCloud {
         PointCloud::from_points(samples.iter().map(|(p, _)| (moved_by * p).cast()).collect())
@@ -736,7 +736,7 @@ mod tests {
 
     #[test]
     fn recovers_a_known_motion_noise_free_both_methods() {
-        let mut rng = Rng(3);
+        let mut rng = SplitMix64(3);
         let samples = tee_random(1.0, &mut rng, |_| true);
         let target = cloud(&samples, &Isometry3::identity());
         let source = cloud(&samples, &truth().inverse());
@@ -765,7 +765,7 @@ mod tests {
     /// other (the branch lies in the overlap); independent samples, σ = 0.05 mm on every
     /// coordinate of both clouds.
     fn partial_overlap() -> (PointCloud, PointCloud) {
-        let mut rng = Rng(11);
+        let mut rng = SplitMix64(11);
         let t = tee_random(1.0, &mut rng, |p| p.x <= 26.7);
         let s = tee_random(1.0, &mut rng, |p| p.x >= -26.7);
         (
@@ -849,7 +849,7 @@ mod tests {
 
     #[test]
     fn stage_aligns_the_cloud_and_reports_metrics() {
-        let mut rng = Rng(5);
+        let mut rng = SplitMix64(5);
         let samples = tee_random(1.5, &mut rng, |_| true);
         let (out, ctx) = run_stage(
             json!({"max_correspondence_distance": 15.0}),
@@ -880,7 +880,7 @@ mod tests {
     /// warning say so.
     #[test]
     fn non_convergence_is_reported() {
-        let mut rng = Rng(5);
+        let mut rng = SplitMix64(5);
         let samples = tee_random(1.5, &mut rng, |_| true);
         let (out, ctx) = run_stage(
             json!({"method": "point_to_point", "max_correspondence_distance": 15.0, "max_iterations": 2}),
@@ -904,7 +904,7 @@ mod tests {
 
     #[test]
     fn bad_inputs_and_parameters_are_refused() {
-        let mut rng = Rng(5);
+        let mut rng = SplitMix64(5);
         let samples = tee_random(3.0, &mut rng, |_| true);
         let with_normals = cloud(&samples, &Isometry3::identity());
         let bare = with_normals.without_normals();
@@ -943,7 +943,7 @@ mod tests {
 
     #[test]
     fn low_overlap_is_warned_about() {
-        let mut rng = Rng(8);
+        let mut rng = SplitMix64(8);
         let source = cloud(
             &tee_random(1.0, &mut rng, |p| p.x >= 50.0),
             &Isometry3::identity(),
@@ -998,7 +998,7 @@ mod tests {
     #[test]
     #[ignore]
     fn icp_timing_100k() {
-        let mut rng = Rng(9);
+        let mut rng = SplitMix64(9);
         let t = tee_random(0.5, &mut rng, |_| true);
         let s = tee_random(0.5, &mut rng, |_| true);
         let target = cloud(&noisy(&t, 0.05, 1.0, &mut rng), &Isometry3::identity());

@@ -11,34 +11,9 @@ pub mod transform;
 /// Test data: deterministic random numbers (no `rand` dependency) and a sampled pipe tee.
 #[cfg(test)]
 pub(crate) mod testing {
-    use nalgebra::{Point3, Unit, Vector3};
+    use nalgebra::{Point3, Vector3};
 
-    /// Test data over [`crate::rng`]'s SplitMix64 (the state word is the seed).
-    pub(crate) struct Rng(pub u64);
-
-    impl Rng {
-        pub(crate) fn next_u64(&mut self) -> u64 {
-            crate::rng::step(&mut self.0)
-        }
-        /// Uniform in [lo, hi).
-        pub(crate) fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-            lo + (hi - lo) * ((self.next_u64() >> 11) as f64 / (1u64 << 53) as f64)
-        }
-        /// Standard normal (Box–Muller).
-        pub(crate) fn normal(&mut self) -> f64 {
-            let u1 = self.uniform(f64::MIN_POSITIVE, 1.0);
-            let u2 = self.uniform(0.0, 1.0);
-            (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-        }
-        pub(crate) fn unit_vector(&mut self) -> Unit<Vector3<f64>> {
-            loop {
-                let v = Vector3::new(self.normal(), self.normal(), self.normal());
-                if v.norm() > 1e-3 {
-                    return Unit::new_normalize(v);
-                }
-            }
-        }
-    }
+    pub(crate) use seamflow_core::rng::{Random, SplitMix64};
 
     /// Main pipe radius (axis x) and branch pipe radius (axis z), mm.
     pub(crate) const R_MAIN: f64 = 40.0;
@@ -90,13 +65,12 @@ pub(crate) mod testing {
         samples: &[(Point3<f64>, Vector3<f64>)],
         sigma: f64,
         keep: f64,
-        rng: &mut Rng,
+        rng: &mut SplitMix64,
     ) -> Vec<(Point3<f64>, Vector3<f64>)> {
         let mut out = Vec::new();
         for (p, n) in samples {
-            if rng.uniform(0.0, 1.0) < keep {
-                let e = Vector3::new(rng.normal(), rng.normal(), rng.normal());
-                out.push((p + e * sigma, *n));
+            if rng.uniform() < keep {
+                out.push((p + rng.gaussian3(sigma), *n));
             }
         }
         out
@@ -105,7 +79,7 @@ pub(crate) mod testing {
     /// lattice, so sliding the source by one grid step does not look like a fit.
     pub(crate) fn tee_random(
         h: f64,
-        rng: &mut Rng,
+        rng: &mut SplitMix64,
         keep: impl Fn(&Point3<f64>) -> bool,
     ) -> Vec<(Point3<f64>, Vector3<f64>)> {
         noisy(&tee(h / 2.0, keep), 0.0, 0.25, rng)
@@ -124,7 +98,7 @@ mod tests {
     use seamflow_core::{PointCloud, Value};
     use serde_json::json;
 
-    use super::testing::{Rng, noisy, tee_random};
+    use super::testing::{SplitMix64, noisy, tee_random};
 
     fn run(stage: &str, params: serde_json::Value, inputs: Inputs) -> Outputs {
         let s = Registry::builtin()
@@ -192,7 +166,7 @@ mod tests {
     /// pose is right within 0.03° and 0.03 mm (measured 0.013° and 0.008 mm).
     #[test]
     fn two_frames_are_stitched_despite_hand_eye_error() {
-        let mut rng = Rng(21);
+        let mut rng = SplitMix64(21);
         let a = noisy(
             &tee_random(1.0, &mut rng, |p| p.x <= 20.0),
             0.05,

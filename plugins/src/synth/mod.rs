@@ -28,7 +28,6 @@
 pub mod config;
 pub mod geometry;
 pub mod joints;
-pub mod rng;
 pub mod sensor;
 pub mod stage;
 pub mod suite;
@@ -47,7 +46,7 @@ pub use suite::{quick_suite, suite};
 pub use write::{write_case, write_meta_json, write_suite, write_truth_csv};
 
 use geometry::{SeamPoint, Tack};
-use rng::Rng;
+use seamflow_core::rng::{Random, Xoshiro256pp, stream_seed};
 use sensor::{Rig, Sample, View};
 
 /// One synthetic case: the scan and its ground truth, all in the scanner frame.
@@ -218,7 +217,7 @@ pub fn generate(cfg: &SynthConfig) -> Result<SynthCase, SynthError> {
             "the seam could not be solved all round".into(),
         ));
     }
-    joint.tacks = place_tacks(&joint, cfg, &mut Rng::stream(seed, "tacks"));
+    joint.tacks = place_tacks(&joint, cfg, &mut Xoshiro256pp::stream(seed, "tacks"));
 
     let n_truth = truth.len() as f64;
     let target = Point3::from(truth.iter().map(|s| s.p.coords).sum::<Vector3<f64>>() / n_truth);
@@ -235,8 +234,8 @@ pub fn generate(cfg: &SynthConfig) -> Result<SynthCase, SynthError> {
     let views = sensor::place_views(
         &rig,
         target,
-        &mut Rng::stream(seed, "cameras"),
-        &mut Rng::stream(seed, "misreg"),
+        &mut Xoshiro256pp::stream(seed, "cameras"),
+        &mut Xoshiro256pp::stream(seed, "misreg"),
     );
     for (i, v) in views.iter().enumerate() {
         let below_table = joint.table.is_some_and(|(z, _, _)| v.camera.z <= z);
@@ -261,7 +260,7 @@ pub fn generate(cfg: &SynthConfig) -> Result<SynthCase, SynthError> {
         &rig,
         spacing,
         cfg.noise_sigma,
-        rng::stream_seed(seed, "noise"),
+        stream_seed(seed, "noise"),
     );
     if samples.is_empty() {
         return Err(SynthError::Scene(
@@ -269,7 +268,12 @@ pub fn generate(cfg: &SynthConfig) -> Result<SynthCase, SynthError> {
         ));
     }
     let n_out = (cfg.outlier_fraction * samples.len() as f64).round() as usize;
-    let extra = sensor::outliers(&samples, &views, n_out, &mut Rng::stream(seed, "outliers"));
+    let extra = sensor::outliers(
+        &samples,
+        &views,
+        n_out,
+        &mut Xoshiro256pp::stream(seed, "outliers"),
+    );
 
     let pose = draw_pose(cfg);
 
@@ -339,7 +343,7 @@ pub(crate) fn draw_pose(cfg: &SynthConfig) -> Isometry3<f64> {
     match cfg.pose {
         PoseMode::Identity => Isometry3::identity(),
         PoseMode::Random => {
-            let mut r = Rng::stream(cfg.seed, "pose");
+            let mut r = Xoshiro256pp::stream(cfg.seed, "pose");
             let rot = r.rotation();
             let h = cfg.pose_translation;
             let t = Vector3::new(r.range(-h, h), r.range(-h, h), r.range(-h, h));
@@ -384,7 +388,7 @@ fn pixel_spacing(
 }
 
 /// Tack welds spread evenly round the seam (random start, jitter of ±¼ step), sizes ±20 %.
-fn place_tacks(joint: &Joint, cfg: &SynthConfig, rng: &mut Rng) -> Vec<Tack> {
+fn place_tacks(joint: &Joint, cfg: &SynthConfig, rng: &mut Xoshiro256pp) -> Vec<Tack> {
     let n = cfg.tacks;
     if n == 0 {
         return Vec::new();
@@ -401,7 +405,7 @@ fn place_tacks(joint: &Joint, cfg: &SynthConfig, rng: &mut Rng) -> Vec<Tack> {
             let bis = (s.n_main + s.n_branch).normalize();
             let across = along.cross(&bis).normalize();
             let along = bis.cross(&across);
-            let scale = |rng: &mut Rng| rng.range(0.8, 1.2);
+            let scale = |rng: &mut Xoshiro256pp| rng.range(0.8, 1.2);
             let semi = [
                 0.5 * cfg.tack_length * scale(rng),
                 cfg.tack_height * scale(rng),

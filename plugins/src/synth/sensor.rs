@@ -10,7 +10,7 @@ use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rayon::prelude::*;
 
 use super::geometry::{Joint, Label};
-use super::rng::{Rng, gaussian_from, hash3};
+use seamflow_core::rng::{Random, Xoshiro256pp, gaussian_from, hash3};
 
 /// One camera view in the part frame.
 #[derive(Debug, Clone)]
@@ -82,7 +82,12 @@ impl View {
 
 /// Place the cameras around `target` (up = +z, the table normal) and draw each view's
 /// misregistration. `cams` and `misreg` are independent streams.
-pub fn place_views(rig: &Rig, target: Point3<f64>, cams: &mut Rng, misreg: &mut Rng) -> Vec<View> {
+pub fn place_views(
+    rig: &Rig,
+    target: Point3<f64>,
+    cams: &mut Xoshiro256pp,
+    misreg: &mut Xoshiro256pp,
+) -> Vec<View> {
     let n = rig.views;
     let a0 = cams.range(0.0, 360.0);
     (0..n)
@@ -203,7 +208,12 @@ pub fn scan(
 
 /// Outliers, `count` in all: half uniform in the samples' bounding box grown by 5 mm, half
 /// "mixed pixels" — a random sample displaced 2–20 mm (either way) along its view's ray.
-pub fn outliers(samples: &[Sample], views: &[View], count: usize, rng: &mut Rng) -> Vec<Sample> {
+pub fn outliers(
+    samples: &[Sample],
+    views: &[View],
+    count: usize,
+    rng: &mut Xoshiro256pp,
+) -> Vec<Sample> {
     let camera = |i: usize| {
         let v = &views[samples[i].view as usize];
         v.misreg * v.camera
@@ -234,7 +244,7 @@ pub(crate) fn outlier_points(
     pos: impl Fn(usize) -> Point3<f64>,
     camera: impl Fn(usize) -> Point3<f64>,
     count: usize,
-    rng: &mut Rng,
+    rng: &mut Xoshiro256pp,
 ) -> Vec<OutlierPoint> {
     if n == 0 || count == 0 {
         return Vec::new();

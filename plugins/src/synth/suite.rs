@@ -5,7 +5,7 @@
 //! case does not change when others are added.
 
 use super::config::{PoseMode, SynthConfig};
-use super::rng::stream_seed;
+use seamflow_core::rng::stream_seed;
 
 /// DN100 (114.3 mm OD) main pipe radius.
 const R100: f64 = 57.15;

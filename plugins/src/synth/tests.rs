@@ -378,7 +378,7 @@ fn one_view_sees_only_what_faces_it_and_is_not_hidden() {
         // Completeness: surface points that face the camera, are in its field of view and are
         // not hidden have a scan point within about one pixel footprint.
         let tree = case.scan.kdtree();
-        let mut rng = Rng::new(99);
+        let mut rng = Xoshiro256pp::new(99);
         let target = pt(case.meta.views[0].target);
         let axis = (target - cam).normalize();
         let half_fov = 0.5 * cfg.fov_deg.to_radians();

@@ -118,7 +118,8 @@ mod tests {
     /// Brute force over every combination: the DP's optimum is the true one.
     #[test]
     fn dp_matches_brute_force_and_prefers_fewer_splits() {
-        let mut rng = super::super::tests::Rng::new(3);
+        use seamflow_core::rng::{Random, SplitMix64};
+        let mut rng = SplitMix64::new(3);
         for _ in 0..50 {
             let layers: Vec<Vec<Joints>> = (0..5)
                 .map(|_| {

@@ -2,27 +2,9 @@
 
 use std::f64::consts::PI;
 
+use seamflow_core::rng::{Random, SplitMix64};
+
 use super::model::{BUILTIN, Joints, Robot};
-
-/// A small deterministic generator (SplitMix64) so the tests need no extra crate.
-pub(crate) struct Rng(u64);
-
-impl Rng {
-    pub(crate) fn new(seed: u64) -> Self {
-        Rng(seed)
-    }
-    pub(crate) fn next_f64(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 53) as f64
-    }
-    pub(crate) fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.next_f64()
-    }
-}
 
 fn angle_diff(a: f64, b: f64) -> f64 {
     super::model::wrap(a - b).abs()
@@ -32,7 +14,7 @@ fn angle_diff(a: f64, b: f64) -> f64 {
 fn fk_of_every_ik_solution_is_the_pose_on_random_poses_for_every_model() {
     for (name, _) in BUILTIN {
         let robot = Robot::load(name).unwrap();
-        let mut rng = Rng::new(7);
+        let mut rng = SplitMix64::new(7);
         let (mut total, mut eight, mut worst_mm, mut worst_rad) = (0usize, 0usize, 0.0f64, 0.0f64);
         for _ in 0..2000 {
             let q: Joints = std::array::from_fn(|_| rng.range(-PI, PI));
@@ -428,7 +410,7 @@ fn r2000ib_matches_the_urdf_chain_it_was_read_from() {
             * joint([0.235, 0.0, 0.0], -Vector3::x(), q[5])
     };
     let c = urdf(&[0.0; 6]).rotation.inverse() * robot.fk(&[0.0; 6]).rotation;
-    let mut rng = Rng::new(11);
+    let mut rng = SplitMix64::new(11);
     for _ in 0..500 {
         let q: Joints = std::array::from_fn(|_| rng.range(-PI, PI));
         let (a, b) = (robot.fk(&q), urdf(&q));

@@ -9,7 +9,7 @@ use super::solid::{Solid, Tube};
 use super::{Hit, JointKind, Scene, SurfaceMeta, TruthCurve, label};
 use crate::synth::config::{SynthConfig, SynthError};
 use crate::synth::geometry::Joint;
-use crate::synth::rng::Rng;
+use seamflow_core::rng::Xoshiro256pp;
 
 /// A union of labelled convex solids.
 #[derive(Debug, Clone, Default)]
@@ -154,7 +154,8 @@ fn saddle(cfg: &SynthConfig) -> Result<Built, SynthError> {
             "the seam could not be solved all round".into(),
         ));
     }
-    joint.tacks = crate::synth::place_tacks(&joint, cfg, &mut Rng::stream(cfg.seed, "tacks"));
+    joint.tacks =
+        crate::synth::place_tacks(&joint, cfg, &mut Xoshiro256pp::stream(cfg.seed, "tacks"));
     let p = cfg.visibility_probe;
     let curve = TruthCurve {
         name: "seam".into(),

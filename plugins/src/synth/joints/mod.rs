@@ -50,8 +50,8 @@ use serde::{Deserialize, Serialize};
 
 use super::config::{SynthConfig, SynthError};
 use super::geometry::Joint;
-use super::rng::Rng;
 use super::{GENERATOR, PoseMeta};
+use seamflow_core::rng::{Xoshiro256pp, stream_seed};
 
 pub use write::write_joint_case;
 
@@ -364,14 +364,19 @@ pub fn generate(cfg: &SynthConfig) -> Result<JointCase, SynthError> {
         }
     }
     let scene: &dyn Scene = built.scene.as_ref();
-    let mut shots = sensor::scan(scene, &cams, cfg, super::rng::stream_seed(seed, "noise"));
+    let mut shots = sensor::scan(scene, &cams, cfg, stream_seed(seed, "noise"));
     if shots.is_empty() {
         return Err(SynthError::Scene(
             "the camera sees no surface (check fov_deg, view_distance, view_elevation_deg, view_azimuth_deg)".into(),
         ));
     }
     let n_out = (cfg.outlier_fraction * shots.len() as f64).round() as usize;
-    let extra = sensor::outliers(&shots, &cams, n_out, &mut Rng::stream(seed, "outliers"));
+    let extra = sensor::outliers(
+        &shots,
+        &cams,
+        n_out,
+        &mut Xoshiro256pp::stream(seed, "outliers"),
+    );
     shots.extend(extra);
 
     let mut curves = built.curves;

@@ -16,8 +16,8 @@ use rayon::prelude::*;
 use super::SensorKind;
 use super::{Scene, label};
 use crate::synth::config::{SynthConfig, SynthError};
-use crate::synth::rng::{Rng, gaussian_from, hash3, unit_f64};
 use crate::synth::sensor::{image_axes, outlier_points};
+use seamflow_core::rng::{Xoshiro256pp, gaussian_from, hash3, unit_f64};
 
 /// A camera (part frame).
 #[derive(Debug, Clone)]
@@ -177,7 +177,12 @@ pub fn scan(scene: &dyn Scene, cams: &[Camera], cfg: &SynthConfig, noise_seed: u
 
 /// Outliers as the saddle's sensor makes them ([`outlier_points`]): half in the bounding box,
 /// half mixed pixels along their camera's ray.
-pub fn outliers(shots: &[Shot], cams: &[Camera], count: usize, rng: &mut Rng) -> Vec<Shot> {
+pub fn outliers(
+    shots: &[Shot],
+    cams: &[Camera],
+    count: usize,
+    rng: &mut Xoshiro256pp,
+) -> Vec<Shot> {
     let camera = |i: usize| cams[shots[i].view as usize].centre;
     outlier_points(shots.len(), |i| shots[i].p, camera, count, rng)
         .into_iter()
