@@ -16,11 +16,13 @@
 //!    test).
 //! 3. **Choice.** Models explaining less than `min_explained` of their band are refused (a
 //!    flat strip across a pipe leaves most of the pipe near its "seam" unexplained), and so
-//!    are models whose surfaces fit worse than 5 noise σ (RMSE). Of the rest, the one with
-//!    the most band points on its thinner side wins (a seam needs data on both surfaces: a
-//!    circle on a plate is all plate; a longer seam seen on both is more evidence than a
-//!    short one). Within 2 % the simpler model wins (plates, then a tube on a plate, then two
-//!    pipes).
+//!    are models whose surfaces fit worse than 5 noise σ (RMSE). The right model explains
+//!    90–99 % of its band on synthetic scans (the rest: the corner the normals blur), the
+//!    wrong ones that fit at all 52–88 %. Of the rest, the one with the most band points on
+//!    its thinner side, times its explained fraction, wins (a seam needs data on both
+//!    surfaces: a circle on a plate is all plate; a longer seam seen on both is more
+//!    evidence than a short one). Within 2 % the simpler model wins (plates, then a tube on
+//!    a plate, then two pipes).
 //!
 //! The choice is a fact of the run (`joint` in report.json and on the terminal); with no
 //! model left, the stage fails with each model's reason.
@@ -76,7 +78,7 @@ stage_params! {
         /// the scan's noise (module doc), at least 0.1 mm.
         tolerance: Option<f64> = None, unit "mm",
         /// Fewest of its band's points a model must explain.
-        min_explained: f64 = 0.6, unit "",
+        min_explained: f64 = 0.8, unit "",
         /// Spacing of the pipe models' seam points (their intersection).
         step: f64 = 0.5, unit "mm",
     }
@@ -109,10 +111,12 @@ impl Support {
     fn fraction(&self) -> f64 {
         self.explained() as f64 / self.band.max(1) as f64
     }
-    /// The evidence for the seam: the points on its thinner side. A seam needs data on
-    /// both surfaces; a circle drawn on a plate is all plate.
-    fn score(&self) -> usize {
-        self.main.min(self.branch)
+    /// The evidence for the seam: the points on its thinner side (a seam needs data on
+    /// both surfaces; a circle drawn on a plate is all plate), weighted by the fraction of
+    /// the band explained (a model that leaves a third of its band unexplained is not the
+    /// shape there, however many points it takes).
+    fn score(&self) -> f64 {
+        self.main.min(self.branch) as f64 * self.fraction()
     }
 }
 
@@ -384,7 +388,7 @@ impl Stage for JointFit {
                     continue;
                 }
             }
-            if best.is_none_or(|(_, b)| s.score() as f64 > (1.0 + TIE) * b.score() as f64) {
+            if best.is_none_or(|(_, b)| s.score() > (1.0 + TIE) * b.score()) {
                 best = Some((k, s));
             }
         }
