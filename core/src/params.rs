@@ -1,6 +1,7 @@
 //! The [`stage_params!`](crate::stage_params) macro: one declaration gives a stage its
 //! parameter struct (serde, `deny_unknown_fields`, defaults), its documentation with units, and
-//! its registry entry.
+//! its registry entry (metadata plus the function that makes the stage from JSON parameters), so
+//! a stage is registered in one place.
 
 /// Turns a parameter default as written (`1.0`, `"radius"`, `None`) into the field's type.
 pub trait FromDefault<D> {
@@ -29,7 +30,6 @@ impl FromDefault<&'static str> for String {
 ///         leaf: f64 = 1.0, unit "mm",
 ///     }
 /// }
-/// #[typetag::deserialize]
 /// impl Stage for VoxelGrid { ... }
 /// ```
 /// The stage's name in graph files is the struct's name.

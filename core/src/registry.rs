@@ -1,11 +1,15 @@
 //! Where stage names are looked up: built-in stages (collected at link time) and stages from
 //! shared libraries loaded at run time, through one path.
 //!
-//! typetag's own registry cannot see types from a dynamically loaded library (typetag #94), so
-//! the host owns this table and plugins fill it when they are loaded.
+//! Each built-in stage is registered once, by [`crate::stage_params!`]: its [`BuiltinStage`]
+//! entry carries both its metadata and the function that makes it from JSON parameters. A
+//! link-time registry cannot see types from a dynamically loaded library, so the host owns
+//! this table and plugins fill it when they are loaded.
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
+
+use serde::de::DeserializeOwned;
 
 use crate::stage::{Stage, StageInfo, StageParams};
 
@@ -13,17 +17,28 @@ use crate::stage::{Stage, StageInfo, StageParams};
 pub struct BuiltinStage {
     pub name: &'static str,
     info: fn() -> StageInfo,
+    create: fn(&serde_json::Map<String, serde_json::Value>) -> Result<Box<dyn Stage>, String>,
 }
 
 inventory::collect!(BuiltinStage);
 
 impl BuiltinStage {
-    pub const fn of<T: StageParams + Stage>() -> Self {
+    pub const fn of<T: StageParams + Stage + DeserializeOwned>() -> Self {
         Self {
             name: T::NAME,
             info: builtin_info::<T>,
+            create: builtin_create::<T>,
         }
     }
+}
+
+/// The parameters as the stage's own struct (serde fills defaults, refuses unknown fields).
+fn builtin_create<T: Stage + DeserializeOwned + 'static>(
+    params: &serde_json::Map<String, serde_json::Value>,
+) -> Result<Box<dyn Stage>, String> {
+    serde_json::from_value::<T>(serde_json::Value::Object(params.clone()))
+        .map(|s| Box::new(s) as Box<dyn Stage>)
+        .map_err(|e| e.to_string())
 }
 
 fn builtin_info<T: StageParams + Stage>() -> StageInfo {
@@ -50,6 +65,7 @@ pub trait StageFactory: Send + Sync {
 
 struct Builtin {
     info: StageInfo,
+    create: fn(&serde_json::Map<String, serde_json::Value>) -> Result<Box<dyn Stage>, String>,
 }
 
 impl StageFactory for Builtin {
@@ -60,23 +76,7 @@ impl StageFactory for Builtin {
         &self,
         params: &serde_json::Map<String, serde_json::Value>,
     ) -> Result<Box<dyn Stage>, String> {
-        self.deserialize(params)
-            .map_err(|e| name_the_param(|p| self.deserialize(p).err(), params, e))
-    }
-}
-
-impl Builtin {
-    fn deserialize(
-        &self,
-        params: &serde_json::Map<String, serde_json::Value>,
-    ) -> Result<Box<dyn Stage>, String> {
-        let mut tagged = serde_json::Map::new();
-        tagged.insert(
-            self.info.name.clone(),
-            serde_json::Value::Object(params.clone()),
-        );
-        serde_json::from_value::<Box<dyn Stage>>(serde_json::Value::Object(tagged))
-            .map_err(|e| e.to_string())
+        (self.create)(params).map_err(|e| name_the_param(|p| (self.create)(p).err(), params, e))
     }
 }
 
@@ -137,7 +137,10 @@ impl Registry {
         let stages = inventory::iter::<BuiltinStage>
             .into_iter()
             .map(|b| {
-                let f: Arc<dyn StageFactory> = Arc::new(Builtin { info: (b.info)() });
+                let f: Arc<dyn StageFactory> = Arc::new(Builtin {
+                    info: (b.info)(),
+                    create: b.create,
+                });
                 (b.name.to_string(), f)
             })
             .collect();

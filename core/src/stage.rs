@@ -2,9 +2,9 @@
 //!
 //! A stage declares typed ports ([`PortSpec`]) and parameters ([`ParamSpec`]) up front, so the
 //! planner can check every edge before anything runs (GStreamer's pad templates, in spirit).
-//! Built-in stages are registered with `typetag` (for deserialising parameters) and with
-//! [`crate::registry`] (for metadata); the [`crate::stage_params!`] macro does both halves of
-//! the boilerplate.
+//! Built-in stages are registered once, in [`crate::registry`]: the [`crate::stage_params!`]
+//! macro writes the parameter struct and the entry that both describes the stage and makes it
+//! from its parameters.
 
 use std::collections::BTreeMap;
 use std::fmt;
@@ -118,7 +118,6 @@ pub trait StageMeta {
 }
 
 /// A processing stage: typed ports in, typed ports out.
-#[typetag::deserialize]
 pub trait Stage: StageMeta + Send + Sync + fmt::Debug {
     fn inputs(&self) -> Vec<PortSpec>;
     fn outputs(&self) -> Vec<PortSpec>;

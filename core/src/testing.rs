@@ -18,7 +18,6 @@ stage_params! {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for TestSource {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![]
@@ -52,7 +51,6 @@ stage_params! {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for TestScale {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::cloud("cloud", "in")]
@@ -83,7 +81,6 @@ stage_params! {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for TestSink {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![

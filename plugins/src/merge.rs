@@ -8,7 +8,6 @@ stage_params! {
     pub struct Merge {}
 }
 
-#[typetag::deserialize]
 impl Stage for Merge {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::cloud("clouds", "clouds to merge, any number").many()]

@@ -485,7 +485,6 @@ impl MlsSmooth {
 
 const ORIENT_MODES: [&str; 4] = ["none", "viewpoint", "outward", "mst"];
 
-#[typetag::deserialize]
 impl Stage for MlsSmooth {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::cloud(

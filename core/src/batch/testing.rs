@@ -14,7 +14,6 @@ stage_params! {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for TestWrite {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::cloud("cloud", "in")]
@@ -40,7 +39,6 @@ stage_params! {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for TestLine {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::cloud("cloud", "in")]
@@ -68,7 +66,6 @@ stage_params! {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for TestRead {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![]

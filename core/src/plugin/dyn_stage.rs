@@ -136,10 +136,6 @@ impl StageMeta for DynStage {
 }
 
 impl Stage for DynStage {
-    /// typetag's marker. A `DynStage` is not in typetag's registry (it cannot see plugin stages,
-    /// typetag #94); [`Registry::instantiate`] makes it through its factory instead.
-    fn typetag_deserialize(&self) {}
-
     fn inputs(&self) -> Vec<PortSpec> {
         self.shared.info.inputs.clone()
     }

@@ -209,7 +209,6 @@ impl BetaDetector {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for BetaDetector {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::cloud(

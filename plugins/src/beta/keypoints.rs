@@ -1023,7 +1023,6 @@ fn positive(name: &str, v: f64, unit: &str) -> Result<(), String> {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for SliceKeypoints {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![

@@ -231,7 +231,6 @@ impl BSplineApproximate {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for BSplineApproximate {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::new(

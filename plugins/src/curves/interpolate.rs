@@ -192,7 +192,6 @@ stage_params! {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for BSplineInterpolate {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::new(

@@ -340,7 +340,6 @@ stage_params! {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for ResampleArcLength {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![

@@ -153,7 +153,6 @@ impl EntropyDetector {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for EntropyDetector {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::cloud(

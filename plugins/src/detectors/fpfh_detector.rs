@@ -207,7 +207,6 @@ impl FpfhDetector {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for FpfhDetector {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::cloud(

@@ -135,7 +135,6 @@ impl SurfaceVariationDetector {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for SurfaceVariationDetector {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::cloud(

@@ -40,7 +40,6 @@ impl EvaluateAgainstTruth {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for EvaluateAgainstTruth {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![

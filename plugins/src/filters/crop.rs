@@ -29,7 +29,6 @@ stage_params! {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for CropBox {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::cloud("cloud", "cloud to crop")]

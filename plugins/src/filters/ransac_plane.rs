@@ -160,7 +160,6 @@ impl RansacPlane {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for RansacPlane {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::cloud("cloud", "cloud holding a dominant plane")]

@@ -35,7 +35,6 @@ stage_params! {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for RadiusOutlierRemoval {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::cloud("cloud", "cloud to clean")]

@@ -36,7 +36,6 @@ stage_params! {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for StatisticalOutlierRemoval {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::cloud("cloud", "cloud to clean")]

@@ -47,7 +47,6 @@ stage_params! {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for VoxelGrid {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::cloud("cloud", "cloud to down-sample")]

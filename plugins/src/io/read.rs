@@ -100,7 +100,6 @@ impl ReadCloud {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for ReadCloud {
     fn inputs(&self) -> Vec<PortSpec> {
         Vec::new()

@@ -27,7 +27,6 @@ impl WriteCloud {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for WriteCloud {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::cloud("cloud", "the cloud to write")]

@@ -395,7 +395,6 @@ impl PcaNormals {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for PcaNormals {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::cloud(

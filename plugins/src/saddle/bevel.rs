@@ -415,7 +415,6 @@ impl BevelGroove {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for BevelGroove {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![

@@ -1117,7 +1117,6 @@ fn positive(name: &str, v: f64, unit: &str) -> Result<(), String> {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for CylinderFit {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::cloud(

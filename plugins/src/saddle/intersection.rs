@@ -243,7 +243,6 @@ stage_params! {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for CylinderIntersection {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::new(

@@ -263,7 +263,6 @@ impl PipeOnPlateFit {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for PipeOnPlateFit {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::cloud(

@@ -575,7 +575,6 @@ impl PlatePairFit {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for PlatePairFit {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::cloud(

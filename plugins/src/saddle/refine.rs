@@ -1146,7 +1146,6 @@ impl SeamRefine {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for SeamRefine {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![

@@ -202,7 +202,6 @@ impl Icp {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for Icp {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![

@@ -136,7 +136,6 @@ impl Transform {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for Transform {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![

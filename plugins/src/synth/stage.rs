@@ -78,7 +78,6 @@ impl SynthScan {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for SynthScan {
     fn inputs(&self) -> Vec<PortSpec> {
         Vec::new()

@@ -69,7 +69,6 @@ stage_params! {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for WriteDebugPly {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![

@@ -60,7 +60,6 @@ impl TorchPoses {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for TorchPoses {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::new(

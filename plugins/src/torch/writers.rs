@@ -126,7 +126,6 @@ stage_params! {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for WriteSeamCsv {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::new(
@@ -160,7 +159,6 @@ stage_params! {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for WriteKeypointsCsv {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::new(
@@ -303,7 +301,6 @@ stage_params! {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for WriteTrajectory {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::new(

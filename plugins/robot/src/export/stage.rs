@@ -78,7 +78,6 @@ macro_rules! export_stage {
             }
         }
 
-        #[typetag::deserialize]
         impl seamflow_core::stage::Stage for $name {
             fn inputs(&self) -> Vec<seamflow_core::stage::PortSpec> {
                 $crate::export::stage::inputs()

@@ -184,7 +184,6 @@ impl Reach {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for Reach {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![
