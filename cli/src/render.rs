@@ -123,8 +123,12 @@ pub fn stage_detail(i: &StageInfo) -> String {
         } else {
             format!(" {}", p.unit)
         };
+        let range = match &p.range {
+            Some(r) => format!(", {r}{unit}"),
+            None => String::new(),
+        };
         s.push_str(&format!(
-            "  {:<20} {:<12} = {}{unit}\n      {}\n",
+            "  {:<20} {:<12} = {}{unit}{range}\n      {}\n",
             p.name, p.ty, p.default, p.doc
         ));
     }

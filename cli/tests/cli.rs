@@ -34,6 +34,8 @@ fn stages_lists_and_describes_with_units() {
     let o = seamflow(&["stages", "VoxelGrid"], d.path());
     let (out, _) = text(&o);
     assert!(out.contains("leaf") && out.contains("mm"), "{out}");
+    // the declared range, with its unit
+    assert!(out.contains("= 1.0 mm, > 0 mm"), "{out}");
     let o = seamflow(&["stages", "VoxelGird"], d.path());
     assert_eq!(o.status.code(), Some(2));
     assert!(text(&o).1.contains("did you mean `VoxelGrid`"));

@@ -33,12 +33,14 @@ impl BuiltinStage {
 }
 
 /// The parameters as the stage's own struct (serde fills defaults, refuses unknown fields).
-fn builtin_create<T: Stage + DeserializeOwned + 'static>(
+/// Then the declared ranges, before [`Registry::instantiate`] calls the stage's own `validate`.
+fn builtin_create<T: StageParams + Stage + DeserializeOwned>(
     params: &serde_json::Map<String, serde_json::Value>,
 ) -> Result<Box<dyn Stage>, String> {
-    serde_json::from_value::<T>(serde_json::Value::Object(params.clone()))
-        .map(|s| Box::new(s) as Box<dyn Stage>)
-        .map_err(|e| e.to_string())
+    let stage = serde_json::from_value::<T>(serde_json::Value::Object(params.clone()))
+        .map_err(|e| e.to_string())?;
+    stage.check_ranges()?;
+    Ok(Box::new(stage))
 }
 
 fn builtin_info<T: StageParams + Stage>() -> StageInfo {

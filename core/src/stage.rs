@@ -66,6 +66,9 @@ pub struct ParamSpec {
     pub default: serde_json::Value,
     /// Unit of the value ("mm", "deg", ...); empty for dimensionless values.
     pub unit: String,
+    /// The values allowed, where declared (checked before the stage's own `validate`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub range: Option<crate::params::Range>,
     pub doc: String,
 }
 
@@ -135,6 +138,9 @@ pub trait StageParams: Serialize + Default + 'static {
     const NAME: &'static str;
     fn doc() -> String;
     fn param_specs() -> Vec<ParamSpec>;
+    /// The ranges declared next to the parameters; the message names the parameter, its unit,
+    /// the bound and the value.
+    fn check_ranges(&self) -> Result<(), String>;
 }
 
 impl<T: StageParams> StageMeta for T {

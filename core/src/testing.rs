@@ -14,7 +14,7 @@ stage_params! {
         /// Number of points.
         n: usize = 10, unit "",
         /// Spacing.
-        spacing: f64 = 1.0, unit "mm",
+        spacing: f64 = 1.0, unit "mm" range > 0.0,
     }
 }
 
@@ -24,12 +24,6 @@ impl Stage for TestSource {
     }
     fn outputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::cloud("cloud", "points")]
-    }
-    fn validate(&self) -> Result<(), String> {
-        if self.spacing <= 0.0 {
-            return Err(format!("spacing must be > 0 mm, got {}", self.spacing));
-        }
-        Ok(())
     }
     fn run(&self, _: &Inputs, _: &mut StageContext) -> Result<Outputs, StageError> {
         let pts = (0..self.n)

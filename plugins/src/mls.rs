@@ -363,13 +363,13 @@ stage_params! {
     /// field fitted to its neighbours; normals come from the polynomial.
     pub struct MlsSmooth {
         /// Neighbourhood radius (PCL `setSearchRadius`).
-        radius: f64 = 3.0, unit "mm",
+        radius: f64 = 3.0, unit "mm" range > 0.0,
         /// Polynomial order: 0 = project onto the local plane, 1 = weighted plane fit,
         /// 2 = quadratic (PCL `setPolynomialOrder`).
-        order: usize = 2, unit "",
+        order: usize = 2, unit "" range in 0..=2,
         /// h² of the weight exp(−d²/h²) (PCL `setSqrGaussParam`); default radius², which is
         /// also what PCL ≥ 1.9 uses whatever this is set to (its fit ignores the setting).
-        sqr_gauss_param: Option<f64> = None, unit "mm²",
+        sqr_gauss_param: Option<f64> = None, unit "mm²" range > 0.0,
         /// Replace the normals with the polynomial's normals and add the scalar
         /// `surface_variation` (PCL `setComputeNormals`). Otherwise input normals are kept.
         compute_normals: bool = true, unit "",
@@ -499,22 +499,6 @@ impl Stage for MlsSmooth {
         )]
     }
     fn validate(&self) -> Result<(), String> {
-        if !(self.radius.is_finite() && self.radius > 0.0) {
-            return Err(format!(
-                "`radius` must be a positive length in mm, got {}",
-                self.radius
-            ));
-        }
-        if self.order > 2 {
-            return Err(format!("`order` must be 0, 1 or 2, got {}", self.order));
-        }
-        if let Some(h2) = self.sqr_gauss_param
-            && !(h2.is_finite() && h2 > 0.0)
-        {
-            return Err(format!(
-                "`sqr_gauss_param` must be a positive squared length in mm², got {h2}"
-            ));
-        }
         if !ORIENT_MODES.contains(&self.orient.as_str()) {
             return Err(format!(
                 "`orient` must be one of \"none\", \"viewpoint\", \"outward\", \"mst\", got \"{}\"",

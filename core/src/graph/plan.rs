@@ -632,7 +632,10 @@ mod tests {
             "{all}"
         );
         assert!(all.contains("t.ron:4:"), "{all}");
-        assert!(all.contains("spacing must be > 0 mm"), "{all}");
+        assert!(
+            all.contains("t.ron:4:") && all.contains("parameter `spacing`: must be > 0 mm, got -1"),
+            "{all}"
+        );
         assert!(
             all.contains(
                 "node `d`: input `cloud` comes from `zz.cloud`, but there is no node `zz`"

@@ -413,6 +413,7 @@ pub fn parse_param_specs(json: &str) -> Result<Vec<ParamSpec>, String> {
                 ty: p.ty,
                 default: p.default,
                 unit: p.unit,
+                range: None,
                 doc: p.doc,
             })
         })

@@ -152,7 +152,7 @@ stage_params! {
     pub struct BetaDetector {
         /// Neighbourhood radius R_s of eqs. (1)–(4). About 2–3 voxel leaves; larger widens the
         /// band and lets it see shallower seams, smaller keeps it off curved surfaces.
-        radius: f64 = 2.5, unit "mm",
+        radius: f64 = 2.5, unit "mm" range > 0.0,
         /// Distance weight of eq. (3): "gaussian" (σ = R_s/2) or "linear" (1 − d/R_s).
         kernel: String = "gaussian", unit "",
         /// Edge points have fewer neighbours than this (the point itself excluded) and are
@@ -160,7 +160,7 @@ stage_params! {
         /// with density).
         min_neighbors: usize = 0, unit "",
         /// A fixed T on β (overrides the automatic rule).
-        threshold: Option<f64> = None, unit "rad²",
+        threshold: Option<f64> = None, unit "rad²" range >= 0.0,
         /// T as a quantile of β over the non-edge points, in (0, 1) (e.g. 0.97; overrides the
         /// automatic rule).
         threshold_quantile: Option<f64> = None, unit "",
@@ -172,7 +172,7 @@ stage_params! {
         auto_threshold: String = "median", unit "",
         /// Lower bound on an automatic T. 0.01 rad² is a weighted RMS normal deviation of
         /// 5.7°: well above a smooth scanned surface, well below a seam (dihedral ≥ 20°).
-        min_threshold: f64 = 0.01, unit "rad²",
+        min_threshold: f64 = 0.01, unit "rad²" range >= 0.0,
         /// Normals within this angle of a cluster's mean belong to it (eq. 4). Must exceed the
         /// normals' spread on one smooth surface (≈ R_s / pipe radius + noise) and stay below
         /// the shallowest seam dihedral to be detected.
@@ -221,10 +221,8 @@ impl Stage for BetaDetector {
     }
     fn validate(&self) -> Result<(), String> {
         validate_common(
-            self.radius,
             self.threshold,
             self.threshold_quantile,
-            self.min_threshold,
             self.cluster_angle,
             self.min_cluster_fraction,
         )?;

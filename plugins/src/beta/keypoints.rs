@@ -917,42 +917,42 @@ stage_params! {
     /// the cylinders' outward normals (main n1, branch n2) at each key point.
     pub struct SliceKeypoints {
         /// Number of sectors around the branch axis (72 = 5° each).
-        sectors: usize = 72, unit "",
+        sectors: usize = 72, unit "" range in 4..=3600,
         /// Sectors of equal point count instead of equal angle.
         by_density: bool = false, unit "",
         /// Only band points within this distance of both cylinder surfaces are used.
-        gate: f64 = 6.0, unit "mm",
+        gate: f64 = 6.0, unit "mm" range > 0.0,
         /// RANSAC inlier distance of a line (in the sector's mid-plane).
-        line_threshold: f64 = 0.35, unit "mm",
+        line_threshold: f64 = 0.35, unit "mm" range > 0.0,
         /// RANSAC hypotheses per line.
-        ransac_iterations: usize = 200, unit "",
+        ransac_iterations: usize = 200, unit "" range >= 1,
         /// Fewest inliers a line needs.
-        min_inliers: usize = 6, unit "",
+        min_inliers: usize = 6, unit "" range >= 2,
         /// Seed of the RANSAC samples (each sector draws from its own stream).
         seed: u64 = 0, unit "",
         /// Line pairs meeting at a smaller angle are rejected (ill-defined intersection). The
         /// key point's error grows as 1/sin of the angle: a 0.05 mm bias of one surface's
         /// points (a view's misregistration) moves it by 0.12 mm at 25°, 0.19 mm at 15°, where
         /// the model is better (r → R flanks; METHOD.md §11) — those sectors are bridged.
-        min_line_angle: f64 = 25.0, unit "deg",
+        min_line_angle: f64 = 25.0, unit "deg" range in 0.0..90.0,
         /// Rounds of joint refinement after the greedy pair: each point goes to the nearer
         /// line, both are refitted (0 = off).
         refine_rounds: usize = 3, unit "",
         /// D_T of §3.3: a key point farther than this from every band point is refitted, then
         /// dropped; 0 = auto, twice the band's median point spacing.
-        d_t: f64 = 0.0, unit "mm",
+        d_t: f64 = 0.0, unit "mm" range >= 0.0,
         /// Refits (each without the worst fifth of the inliers) before a key point beyond D_T
         /// is dropped.
         max_refits: usize = 2, unit "",
         /// Key points whose standard error (from the two line fits) exceeds this are dropped;
         /// 0 keeps all. Shallow dihedrals (r → R flanks) amplify the fits' noise by 1/sin.
-        max_sigma: f64 = 0.0, unit "mm",
+        max_sigma: f64 = 0.0, unit "mm" range >= 0.0,
         /// With `points` connected: its points within this distance of a band point are the
         /// ones fitted.
-        band_radius: f64 = 3.0, unit "mm",
+        band_radius: f64 = 3.0, unit "mm" range > 0.0,
         /// Leave-one-out check: largest deviation of a key point from its neighbours (see
         /// `loo_reference`); 0 disables the check.
-        loo_tolerance: f64 = 0.2, unit "mm",
+        loo_tolerance: f64 = 0.2, unit "mm" range >= 0.0,
         /// Leave-one-out check: neighbours used on each side.
         loo_neighbors: usize = 3, unit "",
         /// Leave-one-out check: neighbours farther than this around the axis are not used.
@@ -961,7 +961,7 @@ stage_params! {
         /// when that is larger (noisy scans scatter their key points more); 0 = fixed. 2.5
         /// (≈ 3σ of the key points' scatter) measured better than 4 on the σ 0.14–0.18 mm
         /// scans of a random held-out set, and the same on the 18-case suite.
-        loo_median_factor: f64 = 2.5, unit "",
+        loo_median_factor: f64 = 2.5, unit "" range >= 0.0,
         /// What the leave-one-out check judges: "model" — each key point's offset from the
         /// cylinder intersection, which varies slowly along the loop, so the key points at the
         /// edge of a gap can be judged from one side; "curve" — the key points themselves
@@ -970,7 +970,7 @@ stage_params! {
         /// A sector whose band samples give no key point (too few, one line, beyond D_T) is
         /// refitted with the dense points within this distance of the cylinder model's seam
         /// point (in its mid-plane) added; 0 = off. Needs `points`.
-        gather_radius: f64 = 4.0, unit "mm",
+        gather_radius: f64 = 4.0, unit "mm" range >= 0.0,
         /// Gaps between key points: "model" — bridged with the cylinder intersection, carrying
         /// the neighbouring key points' offsets from it across; "none" — left to the spline
         /// (the paper; it swings freely across a gap).
@@ -1015,14 +1015,6 @@ impl SliceKeypoints {
     }
 }
 
-fn positive(name: &str, v: f64, unit: &str) -> Result<(), String> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(format!("`{name}` must be > 0 {unit}, got {v}"))
-    }
-}
-
 impl Stage for SliceKeypoints {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![
@@ -1054,46 +1046,9 @@ impl Stage for SliceKeypoints {
             ),
         ]
     }
+    /// The single-parameter ranges are declared in `stage_params!`; these involve choices
+    /// among words, angles open at 0, or depend on `loo_tolerance`.
     fn validate(&self) -> Result<(), String> {
-        if !(4..=3600).contains(&self.sectors) {
-            return Err(format!(
-                "`sectors` must be in 4..=3600, got {}",
-                self.sectors
-            ));
-        }
-        positive("gate", self.gate, "mm")?;
-        positive("line_threshold", self.line_threshold, "mm")?;
-        positive("band_radius", self.band_radius, "mm")?;
-        if self.ransac_iterations == 0 {
-            return Err("`ransac_iterations` must be at least 1".into());
-        }
-        if self.min_inliers < 2 {
-            return Err(format!(
-                "`min_inliers` must be at least 2 (a line needs two points), got {}",
-                self.min_inliers
-            ));
-        }
-        if !(self.min_line_angle >= 0.0 && self.min_line_angle < 90.0) {
-            return Err(format!(
-                "`min_line_angle` must be in [0, 90) deg, got {}",
-                self.min_line_angle
-            ));
-        }
-        if !(self.max_sigma.is_finite() && self.max_sigma >= 0.0) {
-            return Err(format!(
-                "`max_sigma` must be ≥ 0 mm (0 = off), got {}",
-                self.max_sigma
-            ));
-        }
-        if !(self.d_t.is_finite() && self.d_t >= 0.0) {
-            return Err(format!("`d_t` must be ≥ 0 mm (0 = auto), got {}", self.d_t));
-        }
-        if !(self.loo_tolerance.is_finite() && self.loo_tolerance >= 0.0) {
-            return Err(format!(
-                "`loo_tolerance` must be ≥ 0 mm (0 = off), got {}",
-                self.loo_tolerance
-            ));
-        }
         if !matches!(self.loo_reference.as_str(), "model" | "curve") {
             return Err(format!(
                 "`loo_reference` must be \"model\" or \"curve\", got {:?}",
@@ -1106,22 +1061,10 @@ impl Stage for SliceKeypoints {
                 self.bridge
             ));
         }
-        if !(self.gather_radius.is_finite() && self.gather_radius >= 0.0) {
-            return Err(format!(
-                "`gather_radius` must be ≥ 0 mm (0 = off), got {}",
-                self.gather_radius
-            ));
-        }
         if !(self.max_gap > 0.0 && self.max_gap <= 360.0) {
             return Err(format!(
                 "`max_gap` must be in (0, 360] deg, got {}",
                 self.max_gap
-            ));
-        }
-        if !(self.loo_median_factor.is_finite() && self.loo_median_factor >= 0.0) {
-            return Err(format!(
-                "`loo_median_factor` must be ≥ 0 (0 = fixed tolerance), got {}",
-                self.loo_median_factor
             ));
         }
         if self.loo_tolerance > 0.0 {

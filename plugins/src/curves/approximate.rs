@@ -210,9 +210,9 @@ stage_params! {
         /// Number of control points; 0 derives it from `spacing`.
         control_points: usize = 0, unit "",
         /// Control-point spacing along the key-point polyline when `control_points` is 0.
-        spacing: f64 = 10.0, unit "mm",
+        spacing: f64 = 10.0, unit "mm" range > 0.0,
         /// Penalty weight λ on the control points' second differences (0 = plain least squares).
-        smoothing: f64 = 1e-4, unit "",
+        smoothing: f64 = 1e-4, unit "" range >= 0.0,
         /// Rounds of parameter correction (project the points onto the curve, refit).
         iterations: usize = 3, unit "",
     }
@@ -253,12 +253,6 @@ impl Stage for BSplineApproximate {
                 "control_points must be 0 (from spacing) or >= 4 (got {})",
                 self.control_points
             ));
-        }
-        if !(self.spacing.is_finite() && self.spacing > 0.0) {
-            return Err(format!("spacing must be > 0 mm (got {})", self.spacing));
-        }
-        if !(self.smoothing.is_finite() && self.smoothing >= 0.0) {
-            return Err(format!("smoothing must be >= 0 (got {})", self.smoothing));
         }
         Ok(())
     }

@@ -336,7 +336,7 @@ stage_params! {
     /// carries the main/branch surface normals over from the key points when connected.
     pub struct ResampleArcLength {
         /// Distance between neighbouring path points along the curve.
-        step: f64 = 1.0, unit "mm",
+        step: f64 = 1.0, unit "mm" range > 0.0,
     }
 }
 
@@ -358,13 +358,6 @@ impl Stage for ResampleArcLength {
             PortType::Polyline,
             "evenly spaced path points (closed flag kept; no repeated end point)",
         )]
-    }
-    fn validate(&self) -> Result<(), String> {
-        if self.step.is_finite() && self.step > 0.0 {
-            Ok(())
-        } else {
-            Err(format!("step must be > 0 mm (got {})", self.step))
-        }
     }
     fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
         let curve = inputs.curve("curve")?;

@@ -412,33 +412,21 @@ pub fn outputs(
         .with("metrics", Value::Metrics(Arc::new(m))))
 }
 
-/// Checks of the parameters every detector (BetaDetector too) has; messages name the parameter.
+/// Checks of the parameters every detector (BetaDetector too) has that their declared ranges
+/// (`radius`, `threshold`, `min_threshold`, `robust_k`) cannot say; messages name the parameter.
 pub fn validate_common(
-    radius: f64,
     threshold: Option<f64>,
     threshold_quantile: Option<f64>,
-    min_threshold: f64,
     cluster_angle: f64,
     min_cluster_fraction: f64,
 ) -> Result<(), String> {
-    if !(radius.is_finite() && radius > 0.0) {
-        return Err(format!("`radius` must be > 0 mm, got {radius}"));
-    }
     if threshold.is_some() && threshold_quantile.is_some() {
         return Err("set at most one of `threshold` and `threshold_quantile`".into());
-    }
-    if let Some(t) = threshold
-        && !(t.is_finite() && t >= 0.0)
-    {
-        return Err(format!("`threshold` must be a finite value ≥ 0, got {t}"));
     }
     if let Some(q) = threshold_quantile
         && !(q > 0.0 && q < 1.0)
     {
         return Err(format!("`threshold_quantile` must be in (0, 1), got {q}"));
-    }
-    if !(min_threshold.is_finite() && min_threshold >= 0.0) {
-        return Err(format!("`min_threshold` must be ≥ 0, got {min_threshold}"));
     }
     if !(cluster_angle > 0.0 && cluster_angle < 90.0) {
         return Err(format!(
@@ -479,20 +467,14 @@ macro_rules! band_params {
                 }
             }
 
-            /// Checks of the shared parameters; messages name the parameter.
+            /// Checks of the shared parameters beyond their declared ranges.
             fn validate_band(&self) -> Result<(), String> {
                 $crate::detectors::common::validate_common(
-                    self.radius,
                     self.threshold,
                     self.threshold_quantile,
-                    self.min_threshold,
                     self.cluster_angle,
                     self.min_cluster_fraction,
-                )?;
-                if !(self.robust_k.is_finite() && self.robust_k > 0.0) {
-                    return Err(format!("`robust_k` must be > 0, got {}", self.robust_k));
-                }
-                Ok(())
+                )
             }
         }
     };

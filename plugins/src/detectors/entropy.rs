@@ -115,23 +115,23 @@ stage_params! {
     /// the scalars `entropy` (bits) and `clusters`.
     pub struct EntropyDetector {
         /// Neighbourhood radius of the histogram, the edge rule and the cluster test.
-        radius: f64 = 2.5, unit "mm",
+        radius: f64 = 2.5, unit "mm" range > 0.0,
         /// Bins over [0°, 90°]. The bin width (90°/bins) must exceed the normals' spread on one
         /// smooth surface (≈ radius / smallest pipe radius, in radians, plus noise) and stay
         /// below the shallowest seam dihedral to detect. 9 bins = 10° each.
-        bins: usize = 9, unit "",
+        bins: usize = 9, unit "" range in 2..=90,
         /// Edge points have fewer neighbours than this (self excluded); 0 = auto,
         /// max(4, ⌈0.2 × median neighbour count⌉).
         min_neighbors: usize = 0, unit "",
         /// A fixed T (overrides the automatic rule).
-        threshold: Option<f64> = None, unit "bits",
+        threshold: Option<f64> = None, unit "bits" range >= 0.0,
         /// T as a quantile of H over the non-edge points, in (0, 1).
         threshold_quantile: Option<f64> = None, unit "",
         /// The automatic rule: T = max(`min_threshold`, median + robust_k × 1.4826 × MAD).
-        robust_k: f64 = 5.0, unit "",
+        robust_k: f64 = 5.0, unit "" range > 0.0,
         /// Floor of the automatic T; the default is h(0.1), the entropy of a neighbourhood with
         /// a tenth of its points on the other surface.
-        min_threshold: f64 = 0.469, unit "bits",
+        min_threshold: f64 = 0.469, unit "bits" range >= 0.0,
         /// The ≥ 2-normal-cluster test on the candidates (BetaDetector's eq. 4).
         cluster_test: bool = true, unit "",
         /// Normals within this angle of a cluster's mean belong to it (eq. 4).
@@ -164,14 +164,7 @@ impl Stage for EntropyDetector {
         output_ports("entropy", "bits")
     }
     fn validate(&self) -> Result<(), String> {
-        self.validate_band()?;
-        if !(2..=90).contains(&self.bins) {
-            return Err(format!(
-                "`bins` must be in 2..=90 (bins of 1° to 45°), got {}",
-                self.bins
-            ));
-        }
-        Ok(())
+        self.validate_band()
     }
     fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
         let cloud = finite_input(inputs.nonempty_cloud("cloud")?, ctx)?;

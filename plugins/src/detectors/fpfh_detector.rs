@@ -161,7 +161,7 @@ stage_params! {
     pub struct FpfhDetector {
         /// FPFH radius, also of the edge rule and the cluster test. Should exceed the normals'
         /// radius (the normals must be settled over it).
-        radius: f64 = 2.5, unit "mm",
+        radius: f64 = 2.5, unit "mm" range > 0.0,
         /// At most this many points per neighbourhood, the query included (Open3D's
         /// `KDTreeSearchParamHybrid`); 0 = no limit (`KDTreeSearchParamRadius`).
         max_nn: usize = 0, unit "",
@@ -174,13 +174,13 @@ stage_params! {
         /// max(4, ⌈0.2 × median neighbour count⌉).
         min_neighbors: usize = 0, unit "",
         /// A fixed T on the distance, in [0, 1] (overrides the automatic rule).
-        threshold: Option<f64> = None, unit "",
+        threshold: Option<f64> = None, unit "" range in 0.0..=1.0,
         /// T as a quantile of the distances over the non-edge points, in (0, 1).
         threshold_quantile: Option<f64> = None, unit "",
         /// The automatic rule: T = max(`min_threshold`, median + robust_k × 1.4826 × MAD).
-        robust_k: f64 = 5.0, unit "",
+        robust_k: f64 = 5.0, unit "" range > 0.0,
         /// Floor of the automatic T (a quarter of each block's mass away from the surface's bins).
-        min_threshold: f64 = 0.25, unit "",
+        min_threshold: f64 = 0.25, unit "" range >= 0.0,
         /// The ≥ 2-normal-cluster test on the candidates (BetaDetector's eq. 4).
         cluster_test: bool = true, unit "",
         /// Normals within this angle of a cluster's mean belong to it (eq. 4).
@@ -226,13 +226,6 @@ impl Stage for FpfhDetector {
             return Err(format!(
                 "`orient` must be \"local\", \"mst\" or \"none\", got \"{}\"",
                 self.orient
-            ));
-        }
-        if let Some(t) = self.threshold
-            && t > 1.0
-        {
-            return Err(format!(
-                "`threshold` must be in [0, 1] (a histogram distance), got {t}"
             ));
         }
         Ok(())

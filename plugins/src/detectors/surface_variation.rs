@@ -98,7 +98,7 @@ stage_params! {
     /// `surface_variation` and `clusters`.
     pub struct SurfaceVariationDetector {
         /// Neighbourhood radius of σ, the edge rule and the cluster test.
-        radius: f64 = 2.5, unit "mm",
+        radius: f64 = 2.5, unit "mm" range > 0.0,
         /// "auto": reuse the cloud's `surface_variation` scalar if it was computed over
         /// `radius` (checked at 64 points); "never": always compute σ here.
         reuse: String = "auto", unit "",
@@ -106,14 +106,14 @@ stage_params! {
         /// max(4, ⌈0.2 × median neighbour count⌉).
         min_neighbors: usize = 0, unit "",
         /// A fixed T on σ, in [0, 1/3] (overrides the automatic rule).
-        threshold: Option<f64> = None, unit "",
+        threshold: Option<f64> = None, unit "" range >= 0.0,
         /// T as a quantile of σ over the non-edge points, in (0, 1).
         threshold_quantile: Option<f64> = None, unit "",
         /// The automatic rule: T = max(`min_threshold`, median + robust_k × 1.4826 × MAD).
-        robust_k: f64 = 5.0, unit "",
+        robust_k: f64 = 5.0, unit "" range > 0.0,
         /// Floor of the automatic T; σ ≈ 0.14 sin²(γ/2) on a dihedral edge of angle γ, so 0.005
         /// admits γ ≳ 22°.
-        min_threshold: f64 = 0.005, unit "",
+        min_threshold: f64 = 0.005, unit "" range >= 0.0,
         /// The ≥ 2-normal-cluster test on the candidates (BetaDetector's eq. 4).
         cluster_test: bool = true, unit "",
         /// Normals within this angle of a cluster's mean belong to it (eq. 4).

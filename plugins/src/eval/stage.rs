@@ -17,13 +17,13 @@ stage_params! {
     /// the true frames').
     pub struct EvaluateAgainstTruth {
         /// Random points on the seam (the paper: 300).
-        samples: usize = 300, unit "",
+        samples: usize = 300, unit "" range >= 1,
         /// Seed of the random points.
         seed: u64 = 1, unit "",
         /// Truth length within this distance of the seam counts as covered.
-        coverage_tolerance: f64 = 1.0, unit "mm",
+        coverage_tolerance: f64 = 1.0, unit "mm" range > 0.0,
         /// Spacing of the dense samples for coverage and Hausdorff (exact to half of it).
-        dense_step: f64 = 0.05, unit "mm",
+        dense_step: f64 = 0.05, unit "mm" range > 0.0,
         /// Truth curve CSV (`x,y,z`), read when the `truth` port is not connected.
         truth_path: String = "", unit "",
     }
@@ -64,24 +64,6 @@ impl Stage for EvaluateAgainstTruth {
             PortType::Metrics,
             "Table-1 figures, 3-D distances, coverage, Hausdorff (mm); pose figures (deg)",
         )]
-    }
-    fn validate(&self) -> Result<(), String> {
-        if self.samples == 0 {
-            return Err("samples must be at least 1".into());
-        }
-        if !(self.coverage_tolerance.is_finite() && self.coverage_tolerance > 0.0) {
-            return Err(format!(
-                "coverage_tolerance must be > 0 mm (got {})",
-                self.coverage_tolerance
-            ));
-        }
-        if !(self.dense_step.is_finite() && self.dense_step > 0.0) {
-            return Err(format!(
-                "dense_step must be > 0 mm (got {})",
-                self.dense_step
-            ));
-        }
-        Ok(())
     }
     fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
         let seam = inputs.polyline("seam")?;

@@ -25,6 +25,7 @@ use std::sync::Arc;
 
 use seamflow_core::PointCloud;
 use seamflow_core::Value;
+use seamflow_core::params::Range;
 use seamflow_core::stage::{Inputs, Outputs, PortSpec, StageContext, StageError};
 
 /// Why a filter could not produce its output.
@@ -124,15 +125,17 @@ pub(crate) fn outlier_outputs(
     Outputs::cloud(kept).with("outliers", Value::Cloud(Arc::new(cloud.select(outliers))))
 }
 
-/// Check that a parameter is a finite number > 0.
-pub(crate) fn positive(param: &'static str, v: f64, unit: &str) -> Result<(), FilterError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(FilterError::param(
-            param,
-            format!("must be a finite number > 0 {unit}, got {v}"),
-        ))
+/// A parameter of a library function against the range its stage declares (the stages are
+/// checked by the registry; direct callers of the functions here by this).
+pub(crate) fn in_range(
+    param: &'static str,
+    v: f64,
+    unit: &str,
+    range: Range,
+) -> Result<(), FilterError> {
+    match range.violation(v, unit) {
+        Some(msg) => Err(FilterError::param(param, msg)),
+        None => Ok(()),
     }
 }
 

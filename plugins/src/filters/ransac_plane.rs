@@ -29,11 +29,12 @@ use std::sync::Arc;
 use nalgebra::{Matrix3, Point3, Unit, Vector3};
 use rayon::prelude::*;
 use seamflow_core::geom::Pca;
+use seamflow_core::params::Range;
 use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
 use seamflow_core::value::{Metrics, PortType};
 use seamflow_core::{PointCloud, Value, stage_params};
 
-use super::{FilterError, SplitMix64, finite_input, positive};
+use super::{FilterError, SplitMix64, finite_input, in_range};
 
 stage_params! {
     /// Dominant plane by seeded RANSAC with adaptive stopping and a least-squares (PCA) refit
@@ -42,9 +43,9 @@ stage_params! {
     /// plane.
     pub struct RansacPlane {
         /// Inlier distance threshold from the plane.
-        distance: f64 = 0.5, unit "mm",
+        distance: f64 = 0.5, unit "mm" range > 0.0,
         /// Upper bound on the number of RANSAC hypotheses.
-        max_iterations: usize = 1000, unit "",
+        max_iterations: usize = 1000, unit "" range >= 1,
         /// Stop once a plane at least this good would have been found with this probability.
         probability: f64 = 0.99, unit "",
         /// Seed of the sample generator; the same seed gives the same plane.
@@ -60,7 +61,7 @@ stage_params! {
         /// "plane" is a curved strip (of a pipe, when there is no table) — "remove" then removes
         /// nothing, with a warning; "keep" fails. Points scattered uniformly through the
         /// ±`distance` band have RMSE = distance/√3; a real plane's is about its noise.
-        max_rmse: f64 = 0.0, unit "mm",
+        max_rmse: f64 = 0.0, unit "mm" range >= 0.0,
     }
 }
 
@@ -106,7 +107,7 @@ impl PlaneFit {
 
 impl RansacPlane {
     fn params(&self) -> Result<RansacParams, FilterError> {
-        positive("distance", self.distance, "mm")?;
+        in_range("distance", self.distance, "mm", Range::gt(0.0))?;
         if self.max_iterations == 0 {
             return Err(FilterError::param("max_iterations", "must be at least 1"));
         }
@@ -182,12 +183,6 @@ impl Stage for RansacPlane {
         ]
     }
     fn validate(&self) -> Result<(), String> {
-        if !(self.max_rmse.is_finite() && self.max_rmse >= 0.0) {
-            return Err(format!(
-                "`max_rmse` must be ≥ 0 mm (0: no flatness test), got {}",
-                self.max_rmse
-            ));
-        }
         self.params().map(|_| ()).map_err(|e| e.to_string())
     }
     fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
@@ -394,7 +389,7 @@ fn iterations_needed(inliers: usize, n: usize, probability: f64) -> f64 {
 
 /// Fit the dominant plane of `cloud` (every point finite) by RANSAC (see the module doc).
 pub fn ransac_plane(cloud: &PointCloud, params: &RansacParams) -> Result<PlaneFit, FilterError> {
-    positive("distance", params.distance, "mm")?;
+    in_range("distance", params.distance, "mm", Range::gt(0.0))?;
     let n = cloud.len();
     if n < 3 {
         return Err(FilterError::data(format!(

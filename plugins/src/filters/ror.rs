@@ -15,11 +15,12 @@
 //! search for it would grow until it reached the rest of the cloud).
 
 use rayon::prelude::*;
+use seamflow_core::params::Range;
 use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
 use seamflow_core::{PointCloud, stage_params};
 
 use super::{
-    FilterError, finite_input, outlier_outputs, outlier_ports, positive, scatter, spatial_order,
+    FilterError, finite_input, in_range, outlier_outputs, outlier_ports, scatter, spatial_order,
     typical_spacing,
 };
 
@@ -29,9 +30,9 @@ stage_params! {
     /// within `radius` of it.
     pub struct RadiusOutlierRemoval {
         /// Search radius (inclusive).
-        radius: f64 = 1.0, unit "mm",
+        radius: f64 = 1.0, unit "mm" range > 0.0,
         /// Neighbours required within the radius, the point itself not counted.
-        min_neighbors: usize = 2, unit "",
+        min_neighbors: usize = 2, unit "" range >= 1,
     }
 }
 
@@ -42,9 +43,6 @@ impl Stage for RadiusOutlierRemoval {
     fn outputs(&self) -> Vec<PortSpec> {
         outlier_ports()
     }
-    fn validate(&self) -> Result<(), String> {
-        check_params(self.radius, self.min_neighbors).map_err(|e| e.to_string())
-    }
     fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
         let cloud = finite_input(inputs, "cloud", ctx)?;
         let (inl, outl) = radius_outliers(&cloud, self.radius, self.min_neighbors)?;
@@ -53,14 +51,8 @@ impl Stage for RadiusOutlierRemoval {
 }
 
 fn check_params(radius: f64, min_neighbors: usize) -> Result<(), FilterError> {
-    positive("radius", radius, "mm")?;
-    if min_neighbors == 0 {
-        return Err(FilterError::param(
-            "min_neighbors",
-            "must be at least 1 (0 would keep every point)",
-        ));
-    }
-    Ok(())
+    in_range("radius", radius, "mm", Range::gt(0.0))?;
+    in_range("min_neighbors", min_neighbors as f64, "", Range::ge(1.0))
 }
 
 /// Indices (ascending) of the points with at least `min_neighbors` other points within

@@ -16,12 +16,13 @@
 //! the sample standard deviation. So Open3D's `nb_neighbors = 21` equals our `mean_k = 20`,
 //! up to exact ties and fully duplicated points (tested below).
 
+use seamflow_core::params::Range;
 use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
 use seamflow_core::{PointCloud, stage_params};
 
 use seamflow_core::knn::KnnGrid;
 
-use super::{FilterError, finite_input, outlier_outputs, outlier_ports};
+use super::{FilterError, finite_input, in_range, outlier_outputs, outlier_ports};
 
 stage_params! {
     /// Statistical outlier removal as PCL's `StatisticalOutlierRemoval`: mean distance to the
@@ -30,9 +31,9 @@ stage_params! {
     /// our `mean_k` + 1.
     pub struct StatisticalOutlierRemoval {
         /// Number of nearest neighbours (excluding the point itself) averaged per point.
-        mean_k: usize = 20, unit "",
+        mean_k: usize = 20, unit "" range >= 1,
         /// Standard-deviation multiplier of the distance threshold.
-        std_ratio: f64 = 2.0, unit "",
+        std_ratio: f64 = 2.0, unit "" range >= 0.0,
     }
 }
 
@@ -42,9 +43,6 @@ impl Stage for StatisticalOutlierRemoval {
     }
     fn outputs(&self) -> Vec<PortSpec> {
         outlier_ports()
-    }
-    fn validate(&self) -> Result<(), String> {
-        check_params(self.mean_k, self.std_ratio).map_err(|e| e.to_string())
     }
     fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
         let cloud = finite_input(inputs, "cloud", ctx)?;
@@ -57,16 +55,8 @@ impl Stage for StatisticalOutlierRemoval {
 }
 
 fn check_params(mean_k: usize, std_ratio: f64) -> Result<(), FilterError> {
-    if mean_k == 0 {
-        return Err(FilterError::param("mean_k", "must be at least 1"));
-    }
-    if !(std_ratio.is_finite() && std_ratio >= 0.0) {
-        return Err(FilterError::param(
-            "std_ratio",
-            format!("must be a finite number ≥ 0, got {std_ratio}"),
-        ));
-    }
-    Ok(())
+    in_range("mean_k", mean_k as f64, "", Range::ge(1.0))?;
+    in_range("std_ratio", std_ratio, "", Range::ge(0.0))
 }
 
 /// The outcome of [`statistical_outliers`].

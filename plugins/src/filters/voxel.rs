@@ -30,10 +30,11 @@
 
 use nalgebra::{Point3, Vector3};
 use rayon::prelude::*;
+use seamflow_core::params::Range;
 use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
 use seamflow_core::{PointCloud, stage_params};
 
-use super::{FilterError, positive, report_non_finite};
+use super::{FilterError, in_range, report_non_finite};
 
 stage_params! {
     /// Voxel-grid down-sampling (PCL `VoxelGrid`): one point per occupied voxel, at the
@@ -41,9 +42,9 @@ stage_params! {
     /// Voxel boundaries at integer multiples of `leaf`; output in PCL's voxel order.
     pub struct VoxelGrid {
         /// Edge length of a cubic voxel.
-        leaf: f64 = 1.0, unit "mm",
+        leaf: f64 = 1.0, unit "mm" range > 0.0,
         /// Voxels with fewer points than this are dropped (PCL `setMinimumPointsNumberPerVoxel`).
-        min_points_per_voxel: usize = 1, unit "",
+        min_points_per_voxel: usize = 1, unit "" range >= 1,
     }
 }
 
@@ -56,9 +57,6 @@ impl Stage for VoxelGrid {
             "cloud",
             "one point per occupied voxel (centroid), in voxel order",
         )]
-    }
-    fn validate(&self) -> Result<(), String> {
-        check_params(self.leaf, self.min_points_per_voxel).map_err(|e| e.to_string())
     }
     fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
         let cloud = inputs.nonempty_cloud("cloud")?;
@@ -74,14 +72,13 @@ impl Stage for VoxelGrid {
 }
 
 fn check_params(leaf: f64, min_points: usize) -> Result<(), FilterError> {
-    positive("leaf", leaf, "mm")?;
-    if min_points == 0 {
-        return Err(FilterError::param(
-            "min_points_per_voxel",
-            "must be at least 1",
-        ));
-    }
-    Ok(())
+    in_range("leaf", leaf, "mm", Range::gt(0.0))?;
+    in_range(
+        "min_points_per_voxel",
+        min_points as f64,
+        "",
+        Range::ge(1.0),
+    )
 }
 
 /// The largest number of cells allowed along one axis (keys and their differences stay far

@@ -198,7 +198,7 @@ stage_params! {
         /// 0 = use `radius`. At least 3 otherwise.
         k: usize = 0, unit "",
         /// Fewest points (the query included) a radius neighbourhood needs; at least 3.
-        min_neighbors: usize = 3, unit "",
+        min_neighbors: usize = 3, unit "" range >= 3,
         /// Points with fewer than `min_neighbors` within `radius`: "knn" = keep them, with the
         /// normal of their `min_neighbors` nearest points; "drop" = remove them;
         /// "fail" = stop with an error. Their number is reported as `sparse_points`.
@@ -213,7 +213,7 @@ stage_params! {
         /// The sensor position for `orient = "viewpoint"`, [x, y, z].
         viewpoint: Vec<f64> = vec![0.0, 0.0, 0.0], unit "mm",
         /// Neighbours per point in the graph of `orient = "mst"`.
-        orient_k: usize = 10, unit "",
+        orient_k: usize = 10, unit "" range >= 1,
     }
 }
 
@@ -418,12 +418,6 @@ impl Stage for PcaNormals {
                 self.k
             ));
         }
-        if self.min_neighbors < 3 {
-            return Err(format!(
-                "`min_neighbors` must be at least 3 (a plane needs 3 points), got {}",
-                self.min_neighbors
-            ));
-        }
         if !SPARSE_MODES.contains(&self.sparse.as_str()) {
             return Err(format!(
                 "`sparse` must be one of {}, got \"{}\"",
@@ -443,9 +437,6 @@ impl Stage for PcaNormals {
                 "`viewpoint` must be three finite coordinates [x, y, z] in mm, got {:?}",
                 self.viewpoint
             ));
-        }
-        if self.orient_k == 0 {
-            return Err("`orient_k` must be at least 1".into());
         }
         Ok(())
     }

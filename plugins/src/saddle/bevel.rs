@@ -389,14 +389,14 @@ stage_params! {
     /// above both surfaces.
     pub struct BevelGroove {
         /// Radius of the neighbourhood gathered around a station.
-        radius: f64 = 5.0, unit "mm",
+        radius: f64 = 5.0, unit "mm" range > 0.0,
         /// Face points lie at least this far inside the branch's outer surface and above the
         /// main pipe in the first fit (raised to 2 × the fits' RMSE for noisy scans).
-        clearance: f64 = 0.3, unit "mm",
+        clearance: f64 = 0.3, unit "mm" range >= 0.0,
         /// Deepest root inset accepted: a bevel deeper than this is not looked for.
-        max_inset: f64 = 4.0, unit "mm",
+        max_inset: f64 = 4.0, unit "mm" range > 0.0,
         /// Fewest face points for a station's own fit.
-        min_points: usize = 12, unit "",
+        min_points: usize = 12, unit "" range >= 3,
         /// Stations on each side whose faces' median is applied (0: each its own).
         window: usize = 3, unit "",
     }
@@ -455,20 +455,6 @@ impl Stage for BevelGroove {
             ),
         ]
     }
-    fn validate(&self) -> Result<(), String> {
-        for (name, v) in [("radius", self.radius), ("max_inset", self.max_inset)] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{name} must be > 0 mm, got {v}"));
-            }
-        }
-        if !(self.clearance.is_finite() && self.clearance >= 0.0) {
-            return Err(format!("clearance must be ≥ 0 mm, got {}", self.clearance));
-        }
-        if self.min_points < 3 {
-            return Err(format!("min_points must be ≥ 3, got {}", self.min_points));
-        }
-        Ok(())
-    }
     fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
         let cloud = inputs.nonempty_cloud("cloud")?;
         let pair = SurfacePair::from_input(inputs, "pipes")?;
@@ -519,7 +505,7 @@ impl Stage for BevelGroove {
 
 #[cfg(test)]
 mod tests {
-    use seamflow_core::stage::Stage;
+    use seamflow_core::stage::StageParams;
     use seamflow_core::value::Polyline;
 
     use super::super::cylinder_fit::{FitOptions, fit_pipes};
@@ -556,7 +542,7 @@ mod tests {
                 ..Default::default()
             },
         ] {
-            assert!(bad.validate().is_err());
+            assert!(bad.check_ranges().is_err());
         }
     }
 }

@@ -29,6 +29,7 @@ use std::sync::Arc;
 use crate::saddle::PipeModel;
 use nalgebra::{Point3, SMatrix, SVector, Unit, Vector3};
 use rayon::prelude::*;
+use seamflow_core::params::Range;
 use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
 use seamflow_core::value::{Cylinder, Metrics, PortType, Value};
 use seamflow_core::{PointCloud, stage_params};
@@ -76,10 +77,14 @@ pub struct FitOptions {
 impl FitOptions {
     /// Every option in range, or what is not (the stages' `validate`).
     pub fn check(&self) -> Result<(), String> {
-        positive("eps", self.eps, "mm")?;
-        positive("radius_tolerance", self.radius_tolerance, "mm")?;
-        positive("min_radius", self.min_radius, "mm")?;
-        positive("max_radius", self.max_radius, "mm")?;
+        for (name, v) in [
+            ("eps", self.eps),
+            ("radius_tolerance", self.radius_tolerance),
+            ("min_radius", self.min_radius),
+            ("max_radius", self.max_radius),
+        ] {
+            Range::gt(0.0).check(name, v, "mm")?;
+        }
         if self.max_radius <= self.min_radius {
             return Err(format!(
                 "max_radius ({}) must exceed min_radius ({}) mm",
@@ -98,9 +103,7 @@ impl FitOptions {
             ("score_points", self.score_points),
             ("refine_points", self.refine_points),
         ] {
-            if v == 0 {
-                return Err(format!("{name} must be > 0"));
-            }
+            Range::ge(1.0).check(name, v as f64, "")?;
         }
         check_hint("main_radius", self.main_radius)?;
         check_hint("branch_radius", self.branch_radius)
@@ -1054,23 +1057,23 @@ stage_params! {
         /// Nominal branch-pipe outer radius, if known (absent or 0: unknown).
         branch_radius: Option<f64> = None, unit "mm",
         /// Hinted radii are accepted within ± this.
-        radius_tolerance: f64 = 2.0, unit "mm",
+        radius_tolerance: f64 = 2.0, unit "mm" range > 0.0,
         /// Smallest radius considered.
-        min_radius: f64 = 2.0, unit "mm",
+        min_radius: f64 = 2.0, unit "mm" range > 0.0,
         /// Largest radius considered (keeps planes and table remnants out).
-        max_radius: f64 = 400.0, unit "mm",
+        max_radius: f64 = 400.0, unit "mm" range > 0.0,
         /// RANSAC inlier band around a hypothesis surface.
-        eps: f64 = 1.0, unit "mm",
+        eps: f64 = 1.0, unit "mm" range > 0.0,
         /// Largest angle between a point's normal and the cylinder's radial direction.
         normal_tolerance: f64 = 20.0, unit "deg",
         /// Hypotheses per RANSAC run.
-        iterations: usize = 200, unit "",
+        iterations: usize = 200, unit "" range >= 1,
         /// Random points RANSAC samples from and refines locally on.
-        sample_points: usize = 30000, unit "",
+        sample_points: usize = 30000, unit "" range >= 1,
         /// Random points each hypothesis is scored on.
-        score_points: usize = 2000, unit "",
+        score_points: usize = 2000, unit "" range >= 1,
         /// At most this many points (strided) in the final least-squares fits.
-        refine_points: usize = 150000, unit "",
+        refine_points: usize = 150000, unit "" range >= 1,
         /// Fewest inlier points for a pipe to count as found.
         min_inliers: usize = 200, unit "",
         /// PRNG seed (the same seed gives the same fit).
@@ -1106,14 +1109,6 @@ pub(super) fn check_hint(name: &str, h: Option<f64>) -> Result<(), String> {
             "{name} must be a radius ≥ 0 mm (0: unknown), got {r}"
         )),
         _ => Ok(()),
-    }
-}
-
-fn positive(name: &str, v: f64, unit: &str) -> Result<(), String> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(format!("{name} must be > 0 {unit}, got {v}"))
     }
 }
 

@@ -239,7 +239,7 @@ stage_params! {
     /// normals per point.
     pub struct CylinderIntersection {
         /// Arc-length spacing of the output points.
-        step: f64 = 0.5, unit "mm",
+        step: f64 = 0.5, unit "mm" range > 0.0,
     }
 }
 
@@ -260,13 +260,6 @@ impl Stage for CylinderIntersection {
             ),
             PortSpec::new("metrics", PortType::Metrics, "seam length"),
         ]
-    }
-    fn validate(&self) -> Result<(), String> {
-        if self.step.is_finite() && self.step > 0.0 {
-            Ok(())
-        } else {
-            Err(format!("step must be > 0 mm, got {}", self.step))
-        }
     }
     fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
         let pipes = JointModel::from_input(inputs, "pipes")?;

@@ -216,19 +216,19 @@ stage_params! {
         /// Nominal tube outer radius, if known (absent or 0: unknown).
         branch_radius: Option<f64> = None, unit "mm",
         /// A hinted radius is accepted within ± this.
-        radius_tolerance: f64 = 2.0, unit "mm",
+        radius_tolerance: f64 = 2.0, unit "mm" range > 0.0,
         /// Smallest tube radius considered.
-        min_radius: f64 = 2.0, unit "mm",
+        min_radius: f64 = 2.0, unit "mm" range > 0.0,
         /// Largest tube radius considered.
-        max_radius: f64 = 400.0, unit "mm",
+        max_radius: f64 = 400.0, unit "mm" range > 0.0,
         /// RANSAC inlier band of the tube's cylinder.
-        eps: f64 = 1.0, unit "mm",
+        eps: f64 = 1.0, unit "mm" range > 0.0,
         /// Largest angle between a point's normal and its surface's normal.
         normal_tolerance: f64 = 20.0, unit "deg",
         /// RANSAC inlier band of the planes (plate, table, fixtures).
-        plane_distance: f64 = 2.0, unit "mm",
+        plane_distance: f64 = 2.0, unit "mm" range > 0.0,
         /// Most planes looked for before the tube.
-        max_planes: usize = 3, unit "",
+        max_planes: usize = 3, unit "" range >= 1,
         /// Smallest plane, as a fraction of the points (and at least 3 × `min_inliers`
         /// points, so that a flat strip of the tube is not taken for a plane).
         min_plane_fraction: f64 = 0.1, unit "",
@@ -288,20 +288,11 @@ impl Stage for PipeOnPlateFit {
     }
     fn validate(&self) -> Result<(), String> {
         self.options().tube.check()?;
-        if !(self.plane_distance.is_finite() && self.plane_distance > 0.0) {
-            return Err(format!(
-                "plane_distance must be > 0 mm, got {}",
-                self.plane_distance
-            ));
-        }
         if !(self.min_plane_fraction > 0.0 && self.min_plane_fraction < 1.0) {
             return Err(format!(
                 "min_plane_fraction must be in (0, 1), got {}",
                 self.min_plane_fraction
             ));
-        }
-        if self.max_planes == 0 {
-            return Err("max_planes must be > 0".into());
         }
         Ok(())
     }

@@ -1075,29 +1075,29 @@ stage_params! {
     /// surfaces cross. Weak, flank and inconsistent stations take their neighbours' offsets.
     pub struct SeamRefine {
         /// Distance between stations along the seam.
-        spacing: f64 = 3.0, unit "mm",
+        spacing: f64 = 3.0, unit "mm" range > 0.0,
         /// Radius of the neighbourhood gathered around a station; `"auto"`: 6 median point
         /// spacings of the cloud, at least 7 mm (a sparse real scan needs the wider disc to hold
         /// `min_points` on each side); `"<k>x"`: k spacings.
         radius: Length = 7.0, unit "mm",
         /// Largest |distance| of a point from its cylinder to be used (the real surface's
         /// deviation must fit inside).
-        band: f64 = 2.0, unit "mm",
+        band: f64 = 2.0, unit "mm" range > 0.0,
         /// Corner zone: a point's foot on its cylinder must lie this far outside the other
         /// cylinder (raised to 3 × the fits' RMSE for noisy scans).
-        corner: f64 = 0.5, unit "mm",
+        corner: f64 = 0.5, unit "mm" range >= 0.0,
         /// Largest angle between a point's normal and its cylinder's normal (90: no test).
         normal_tolerance: f64 = 30.0, unit "deg",
         /// Fewest points on each side for a station to be refined.
-        min_points: usize = 30, unit "",
+        min_points: usize = 30, unit "" range >= 3,
         /// Stations where the surfaces meet at a smaller angle keep the model.
-        min_angle: f64 = 20.0, unit "deg",
+        min_angle: f64 = 20.0, unit "deg" range in 0.0..90.0,
         /// Neighbours on each side in the consistency check along the loop.
-        window: usize = 4, unit "",
+        window: usize = 4, unit "" range >= 1,
         /// Floor of the consistency tolerance on a station's offsets.
-        consistency: f64 = 0.05, unit "mm",
+        consistency: f64 = 0.05, unit "mm" range >= 0.0,
         /// Largest move of a station from the model seam.
-        max_correction: f64 = 3.0, unit "mm",
+        max_correction: f64 = 3.0, unit "mm" range > 0.0,
         /// Fit a tilt of each local surface (else only an offset).
         tilt: bool = true, unit "",
         /// Fewest stations, as a fraction of all, that must be refined from the data; below
@@ -1105,11 +1105,11 @@ stage_params! {
         /// now) accepts the model seam, marked unobserved: a sparse scan (40k points of a
         /// DN100 tee) leaves every station too thin to refine although the fit is right, so
         /// the guard needs to tell "no data" from "data off the model" before it is on.
-        min_observed: f64 = 0.0, unit "",
+        min_observed: f64 = 0.0, unit "" range in 0.0..=1.0,
         /// Bandwidth (Gaussian σ along the seam) of the local-quadratic smoothing of the
         /// stations' offsets; absent: chosen by h-block cross-validation, which may also
         /// choose no correction (the model); 0: each station keeps its own fit.
-        smooth: Option<f64> = None, unit "mm",
+        smooth: Option<f64> = None, unit "mm" range >= 0.0,
         /// Refit the main pipe on the points near the seam, and use that fit where it is
         /// clearly better than the global one (a bent main pipe). Off by default: on exact
         /// and oval pipes the global fit is the better prior (unit tests).
@@ -1181,46 +1181,10 @@ impl Stage for SeamRefine {
     }
     fn validate(&self) -> Result<(), String> {
         self.radius.check().map_err(|e| format!("radius {e}"))?;
-        for (name, v) in [
-            ("spacing", self.spacing),
-            ("band", self.band),
-            ("max_correction", self.max_correction),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{name} must be > 0 mm, got {v}"));
-            }
-        }
-        for (name, v) in [
-            ("corner", self.corner),
-            ("consistency", self.consistency),
-            ("smooth", self.smooth.unwrap_or(0.0)),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("{name} must be ≥ 0 mm, got {v}"));
-            }
-        }
         if !(self.normal_tolerance > 0.0 && self.normal_tolerance <= 90.0) {
             return Err(format!(
                 "normal_tolerance must be in (0, 90] deg, got {}",
                 self.normal_tolerance
-            ));
-        }
-        if !(self.min_angle >= 0.0 && self.min_angle < 90.0) {
-            return Err(format!(
-                "min_angle must be in [0, 90) deg, got {}",
-                self.min_angle
-            ));
-        }
-        if self.min_points < 3 {
-            return Err(format!("min_points must be ≥ 3, got {}", self.min_points));
-        }
-        if self.window == 0 {
-            return Err("window must be ≥ 1".into());
-        }
-        if !(0.0..=1.0).contains(&self.min_observed) {
-            return Err(format!(
-                "min_observed must be a fraction in [0, 1], got {}",
-                self.min_observed
             ));
         }
         Ok(())

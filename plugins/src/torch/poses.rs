@@ -32,7 +32,7 @@ stage_params! {
         /// Warn when neighbouring poses differ by more than this rotation beyond the local
         /// turn rate (the median of the 4 pairs on either side): a steady turn is the
         /// geometry's (57.3°/r per mm on a branch of radius r), a sudden one a glitch.
-        warn_jump: f64 = 5.0, unit "deg",
+        warn_jump: f64 = 5.0, unit "deg" range > 0.0,
         /// Travel direction from the chord between the path points ±window/2 away by arc
         /// length, instead of the 1-point central difference: exact on a circle, and it damps
         /// the lateral wobble of a path through noisy key points, which would spin the torch
@@ -83,14 +83,7 @@ impl Stage for TorchPoses {
         ]
     }
     fn validate(&self) -> Result<(), String> {
-        self.options()?;
-        if !(self.warn_jump.is_finite() && self.warn_jump > 0.0) {
-            return Err(format!(
-                "warn_jump must be > 0 deg (got {})",
-                self.warn_jump
-            ));
-        }
-        Ok(())
+        self.options().map(|_| ())
     }
     fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
         let path = inputs.polyline("path")?;
