@@ -13,11 +13,14 @@ use serde::de::DeserializeOwned;
 
 use crate::stage::{Stage, StageInfo, StageParams};
 
+/// Makes a built-in stage from its JSON parameters.
+type CreateFn = fn(&serde_json::Map<String, serde_json::Value>) -> Result<Box<dyn Stage>, String>;
+
 /// A built-in stage's registry entry, submitted by [`crate::stage_params!`].
 pub struct BuiltinStage {
     pub name: &'static str,
     info: fn() -> StageInfo,
-    create: fn(&serde_json::Map<String, serde_json::Value>) -> Result<Box<dyn Stage>, String>,
+    create: CreateFn,
 }
 
 inventory::collect!(BuiltinStage);
@@ -67,7 +70,7 @@ pub trait StageFactory: Send + Sync {
 
 struct Builtin {
     info: StageInfo,
-    create: fn(&serde_json::Map<String, serde_json::Value>) -> Result<Box<dyn Stage>, String>,
+    create: CreateFn,
 }
 
 impl StageFactory for Builtin {
