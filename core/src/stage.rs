@@ -2,9 +2,9 @@
 //!
 //! A stage declares typed ports ([`PortSpec`]) and parameters ([`ParamSpec`]) up front, so the
 //! planner can check every edge before anything runs (GStreamer's pad templates, in spirit).
-//! Built-in stages are registered with `typetag` (for deserialising parameters) and with
-//! [`crate::registry`] (for metadata); the [`crate::stage_params!`] macro does both halves of
-//! the boilerplate.
+//! Built-in stages are registered once, in [`crate::registry`]: the [`crate::stage_params!`]
+//! macro writes the parameter struct and the entry that both describes the stage and makes it
+//! from its parameters.
 
 use std::collections::BTreeMap;
 use std::fmt;
@@ -66,6 +66,9 @@ pub struct ParamSpec {
     pub default: serde_json::Value,
     /// Unit of the value ("mm", "deg", ...); empty for dimensionless values.
     pub unit: String,
+    /// The values allowed, where declared (checked before the stage's own `validate`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub range: Option<crate::params::Range>,
     pub doc: String,
 }
 
@@ -118,7 +121,6 @@ pub trait StageMeta {
 }
 
 /// A processing stage: typed ports in, typed ports out.
-#[typetag::deserialize]
 pub trait Stage: StageMeta + Send + Sync + fmt::Debug {
     fn inputs(&self) -> Vec<PortSpec>;
     fn outputs(&self) -> Vec<PortSpec>;
@@ -136,6 +138,9 @@ pub trait StageParams: Serialize + Default + 'static {
     const NAME: &'static str;
     fn doc() -> String;
     fn param_specs() -> Vec<ParamSpec>;
+    /// The ranges declared next to the parameters; the message names the parameter, its unit,
+    /// the bound and the value.
+    fn check_ranges(&self) -> Result<(), String>;
 }
 
 impl<T: StageParams> StageMeta for T {

@@ -14,23 +14,16 @@ stage_params! {
         /// Number of points.
         n: usize = 10, unit "",
         /// Spacing.
-        spacing: f64 = 1.0, unit "mm",
+        spacing: f64 = 1.0, unit "mm" range > 0.0,
     }
 }
 
-#[typetag::deserialize]
 impl Stage for TestSource {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![]
     }
     fn outputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::cloud("cloud", "points")]
-    }
-    fn validate(&self) -> Result<(), String> {
-        if self.spacing <= 0.0 {
-            return Err(format!("spacing must be > 0 mm, got {}", self.spacing));
-        }
-        Ok(())
     }
     fn run(&self, _: &Inputs, _: &mut StageContext) -> Result<Outputs, StageError> {
         let pts = (0..self.n)
@@ -52,7 +45,6 @@ stage_params! {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for TestScale {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::cloud("cloud", "in")]
@@ -83,7 +75,6 @@ stage_params! {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for TestSink {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![

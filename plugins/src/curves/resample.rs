@@ -341,7 +341,7 @@ stage_params! {
     /// carries the main/branch surface normals over from the key points when connected.
     pub struct ResampleArcLength {
         /// Distance between neighbouring path points along the curve.
-        step: f64 = 1.0, unit "mm",
+        step: f64 = 1.0, unit "mm" range > 0.0,
         /// Path points the data do not support on both surfaces (`observed` = 0): "bridge"
         /// keeps them (on the model, marked), "omit" outputs only the observed stretches, each
         /// a `segment` (0, 1, 2 ...) welded as its own pass.
@@ -349,7 +349,6 @@ stage_params! {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for ResampleArcLength {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![
@@ -370,12 +369,7 @@ impl Stage for ResampleArcLength {
         )]
     }
     fn validate(&self) -> Result<(), String> {
-        Unobserved::parse(&self.unobserved)?;
-        if self.step.is_finite() && self.step > 0.0 {
-            Ok(())
-        } else {
-            Err(format!("step must be > 0 mm (got {})", self.step))
-        }
+        Unobserved::parse(&self.unobserved).map(|_| ())
     }
     fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
         let curve = inputs.curve("curve")?;

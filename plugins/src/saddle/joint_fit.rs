@@ -33,7 +33,9 @@ use std::sync::Arc;
 use nalgebra::Point3;
 use seamflow_core::geom::Pca;
 use seamflow_core::spacing::{Length, median_spacing};
-use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
+use seamflow_core::stage::{
+    Inputs, Outputs, PortSpec, Stage, StageContext, StageError, StageParams,
+};
 use seamflow_core::value::{Metrics, Polyline, PortType, Surfaces, Value};
 use seamflow_core::{PointCloud, stage_params};
 
@@ -76,11 +78,11 @@ stage_params! {
         band: Length = Length::Auto, unit "mm",
         /// A band point within this distance of either surface is explained; absent: 3 ×
         /// the scan's noise (module doc), at least 0.1 mm.
-        tolerance: Option<f64> = None, unit "mm",
+        tolerance: Option<f64> = None, unit "mm" range > 0.0,
         /// Fewest of its band's points a model must explain.
         min_explained: f64 = 0.8, unit "",
         /// Spacing of the pipe models' seam points (their intersection).
-        step: f64 = 0.5, unit "mm",
+        step: f64 = 0.5, unit "mm" range > 0.0,
     }
 }
 
@@ -239,7 +241,6 @@ fn noise_sigma(cloud: &PointCloud) -> Option<f64> {
     crate::stats::median(&mut sig)
 }
 
-#[typetag::deserialize]
 impl Stage for JointFit {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::cloud(
@@ -277,25 +278,26 @@ impl Stage for JointFit {
                 ));
             }
         }
-        self.pipes.validate().map_err(|e| format!("pipes: {e}"))?;
-        self.on_plate
-            .validate()
-            .map_err(|e| format!("on_plate: {e}"))?;
-        self.plates.validate().map_err(|e| format!("plates: {e}"))?;
+        // the nested fits' own declared ranges and checks
+        let nested = |name: &str, r: Result<(), String>| r.map_err(|e| format!("{name}: {e}"));
+        nested(
+            "pipes",
+            self.pipes.check_ranges().and(self.pipes.validate()),
+        )?;
+        nested(
+            "on_plate",
+            self.on_plate.check_ranges().and(self.on_plate.validate()),
+        )?;
+        nested(
+            "plates",
+            self.plates.check_ranges().and(self.plates.validate()),
+        )?;
         self.band.check().map_err(|e| format!("band: {e}"))?;
-        if let Some(t) = self.tolerance
-            && !(t.is_finite() && t > 0.0)
-        {
-            return Err(format!("tolerance must be > 0 mm, got {t}"));
-        }
         if !(self.min_explained > 0.0 && self.min_explained <= 1.0) {
             return Err(format!(
                 "min_explained must be a fraction in (0, 1], got {}",
                 self.min_explained
             ));
-        }
-        if !(self.step.is_finite() && self.step > 0.0) {
-            return Err(format!("step must be > 0 mm, got {}", self.step));
         }
         Ok(())
     }

@@ -136,7 +136,6 @@ stage_params! {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for WriteSeamCsv {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::new(
@@ -170,7 +169,6 @@ stage_params! {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for WriteKeypointsCsv {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::new(
@@ -340,7 +338,6 @@ stage_params! {
     }
 }
 
-#[typetag::deserialize]
 impl Stage for WriteTrajectory {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::new(
