@@ -24,6 +24,9 @@ const COVERAGE: f64 = 0.98;
 const OBSERVED_ME_MM: f64 = 0.8;
 const GRAPH: &str = "auto.ron";
 
+/// A case: its name, its synth settings, the joint auto must name.
+type Case = (&'static str, Vec<(&'static str, serde_json::Value)>, &'static str);
+
 fn config(base: serde_json::Value, set: &[(&str, serde_json::Value)]) -> SynthConfig {
     let mut v = base;
     for (k, x) in set {
@@ -126,7 +129,7 @@ fn auto_recognises_each_joint_in_real_like_single_views() {
     .unwrap();
     let base: serde_json::Value = serde_json::from_str(&text).unwrap();
     // (name, settings, the joint auto must name); a saddle has no base plate to clamp
-    let cases: [(&str, Vec<(&str, serde_json::Value)>, &str); 4] = [
+    let cases: [Case; 4] = [
         (
             "saddle",
             vec![
