@@ -25,7 +25,11 @@ const OBSERVED_ME_MM: f64 = 0.8;
 const GRAPH: &str = "auto.ron";
 
 /// A case: its name, its synth settings, the joint auto must name.
-type Case = (&'static str, Vec<(&'static str, serde_json::Value)>, &'static str);
+type Case = (
+    &'static str,
+    Vec<(&'static str, serde_json::Value)>,
+    &'static str,
+);
 
 fn config(base: serde_json::Value, set: &[(&str, serde_json::Value)]) -> SynthConfig {
     let mut v = base;

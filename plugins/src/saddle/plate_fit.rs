@@ -8,8 +8,8 @@
 //! 2. The tube: one cylinder ([`fit_tube`]) on what no plane explains, its axis within 60° of
 //!    the largest plane's normal (the plate, or the table under it, parallel to it): a
 //!    standing tube, not the rolled edge of a plate.
-//! 3. The plate is the plane the tube stands on, not the biggest one: of the planes the tube
-//!    axis crosses at 30° or more, that reaches beyond the tube's radius (not its end face),
+//! 3. The plate is the plane the tube stands on, not the biggest one: of the flat planes (a
+//!    pipe's flat strip bends: `plate_pair::curved`) the tube axis crosses at 30° or more, that reaches beyond the tube's radius (not its end face),
 //!    the one nearly all tube points lie on one side of, and whose nearest tube points are
 //!    nearest (the tube's foot). A table 10 mm under the plate, or a
 //!    wall beside it, loses on that test. The plate's normal is turned towards the tube and the
@@ -27,6 +27,7 @@ use seamflow_core::{PointCloud, stage_params};
 use super::cylinder_fit::{CylinderFit, FitError, FitOptions, fit_tube};
 use super::pipes::JointModel;
 use super::planes::{PlaneSearch, find_planes};
+use super::plate_pair::curved;
 
 /// The tube axis must cross the plate at least this steeply (deg from the plate's plane).
 const MIN_AXIS_TO_PLATE_DEG: f64 = 30.0;
@@ -128,6 +129,16 @@ pub fn fit_pipe_on_plate(
     let mut why = Vec::new();
     let min_sine = MIN_AXIS_TO_PLATE_DEG.to_radians().sin();
     for (k, pl) in planes.iter().enumerate() {
+        // a flat strip of a pipe (a saddle's main pipe under its branch) is not a plate
+        if let Some(b) = curved(pl, pts) {
+            why.push(format!(
+                "plane {} is curved (radius {:.0} mm across its {:.0} mm): a pipe's side",
+                k + 1,
+                b.radius,
+                b.width
+            ));
+            continue;
+        }
         let nd = pl.normal.dot(&a).abs();
         if nd < min_sine {
             why.push(format!(

@@ -325,10 +325,10 @@ fn refit(pl: &mut PlaneCandidate, pts: &[Point3<f32>]) {
 /// curved direction, the data's width in that direction (mm), and the sagitta that curvature
 /// makes over that width (mm).
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct Bend {
-    radius: f64,
-    width: f64,
-    sag: f64,
+pub(crate) struct Bend {
+    pub(crate) radius: f64,
+    pub(crate) width: f64,
+    pub(crate) sag: f64,
 }
 
 /// The [`Bend`] of a plane's inliers: their heights over the plane fitted by a quadric
@@ -387,7 +387,7 @@ fn bend(pl: &PlaneCandidate, pts: &[Point3<f32>]) -> Option<Bend> {
 
 /// A plane is a pipe's side, not a plate, when it bends over less than [`FLAT_RADII`] of its
 /// width and its sagitta stands out of the noise ([`FLAT_SAG_RMSE`] × its RMSE).
-fn curved(pl: &PlaneCandidate, pts: &[Point3<f32>]) -> Option<Bend> {
+pub(crate) fn curved(pl: &PlaneCandidate, pts: &[Point3<f32>]) -> Option<Bend> {
     bend(pl, pts).filter(|b| b.radius < FLAT_RADII * b.width && b.sag > FLAT_SAG_RMSE * pl.rmse)
 }
 
