@@ -13,10 +13,9 @@ use std::path::{Path, PathBuf};
 use nalgebra::Point3;
 use seamflow_core::PointCloud;
 use seamflow_core::io::{WriteFormat, encode};
-use seamflow_plugins::eval::{EvalOptions, EvalReport, eval_files};
 use seamflow_plugins::synth::SynthConfig;
-use seamflow_plugins::synth::joints::{JointCase, generate, handles, write_joint_case};
-use seamflow_tests::{run_graph_file_with, write_synth_case};
+use seamflow_plugins::synth::joints::{JointCase, handles};
+use seamflow_tests::{nearest_truth, run_graph_file_with, write_joint_case, write_synth_case};
 
 const ME_MM: f64 = 0.30;
 const RMSE_MM: f64 = 0.10;
@@ -46,27 +45,12 @@ fn write(root: &Path, name: &str, cfg: &SynthConfig) -> (PathBuf, Vec<PathBuf>, 
         let c = write_synth_case(root, name, cfg);
         return (c.files.scan, vec![c.files.truth], None);
     }
-    let case = generate(cfg).unwrap_or_else(|e| panic!("{name}: {e}"));
-    let files = write_joint_case(&root.join(name), &case).unwrap();
-    let truths = case
-        .meta
-        .curves
-        .iter()
-        .map(|c| root.join(name).join(&c.file))
-        .collect();
-    (files[0].clone(), truths, Some(case))
+    let (case, scan, truths) = write_joint_case(root, name, cfg);
+    (scan, truths, Some(case))
 }
 
 fn worst(v: &seamflow_plugins::eval::Axes) -> f64 {
     v.x.max(v.y).max(v.z)
-}
-
-fn nearest_truth(truths: &[PathBuf], seam: &Path) -> EvalReport {
-    truths
-        .iter()
-        .map(|t| eval_files(t, seam, &EvalOptions::default()).unwrap())
-        .min_by(|a, b| a.mean_3d_mm.total_cmp(&b.mean_3d_mm))
-        .unwrap()
 }
 
 /// The joint `fit` chose, from the run's report.
@@ -105,7 +89,7 @@ fn auto_recognises_each_joint_and_meets_its_targets_multi_view() {
             }
         };
         let got = chosen(&r);
-        let e = nearest_truth(&truths, &out.join("seam.csv"));
+        let (_, e) = nearest_truth(&truths, &out.join("seam.csv"));
         let (me, rmse) = (worst(&e.me_mm), worst(&e.rmse_mm));
         println!(
             "{name:<14} joint {got:<14} ME {me:.3} mm  RMSE {rmse:.3} mm  coverage {:.3}",
@@ -173,7 +157,7 @@ fn auto_recognises_each_joint_in_real_like_single_views() {
             }
         };
         let got = chosen(&r);
-        let e = nearest_truth(&truths, &out.join("seam.csv"));
+        let (_, e) = nearest_truth(&truths, &out.join("seam.csv"));
         let o = e
             .observed
             .as_ref()

@@ -12,10 +12,10 @@
 
 use std::path::{Path, PathBuf};
 
-use seamflow_plugins::eval::{EvalOptions, EvalReport, eval_files};
+use seamflow_plugins::eval::{EvalOptions, eval_files};
 use seamflow_plugins::synth::SynthConfig;
-use seamflow_plugins::synth::joints::{JointCase, generate, write_joint_case};
-use seamflow_tests::run_graph_file_with;
+use seamflow_plugins::synth::joints::JointCase;
+use seamflow_tests::{nearest_truth, run_graph_file_with, write_joint_case};
 
 const ME_MM: f64 = 0.30;
 const RMSE_MM: f64 = 0.10;
@@ -34,29 +34,11 @@ fn config(base: serde_json::Value, set: &[(&str, serde_json::Value)]) -> SynthCo
 
 /// Write the case; its scan file and the truth files by curve name.
 fn write(root: &Path, name: &str, cfg: &SynthConfig) -> (JointCase, PathBuf, Vec<PathBuf>) {
-    let case = generate(cfg).unwrap_or_else(|e| panic!("{name}: {e}"));
-    let files = write_joint_case(&root.join(name), &case).unwrap();
-    let truths = case
-        .meta
-        .curves
-        .iter()
-        .map(|c| root.join(name).join(&c.file))
-        .collect();
-    (case, files[0].clone(), truths)
+    write_joint_case(root, name, cfg)
 }
 
 fn worst(v: &seamflow_plugins::eval::Axes) -> f64 {
     v.x.max(v.y).max(v.z)
-}
-
-/// The truth curve nearest to the seam (a T has two) and its evaluation.
-fn nearest_truth(truths: &[PathBuf], seam: &Path) -> (usize, EvalReport) {
-    truths
-        .iter()
-        .enumerate()
-        .map(|(k, t)| (k, eval_files(t, seam, &EvalOptions::default()).unwrap()))
-        .min_by(|a, b| a.1.mean_3d_mm.total_cmp(&b.1.mean_3d_mm))
-        .unwrap()
 }
 
 #[test]

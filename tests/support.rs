@@ -102,3 +102,40 @@ pub fn run_graph_file_vars(
     )
     .map_err(|e| e.to_string())
 }
+
+/// Generate the joint case `cfg` (pipe on plate, plate joints, single views) and write it
+/// under `root/name`: the case, its scan file and its truth files (a T has two seams).
+pub fn write_joint_case(
+    root: &Path,
+    name: &str,
+    cfg: &seamflow_plugins::synth::SynthConfig,
+) -> (
+    seamflow_plugins::synth::joints::JointCase,
+    PathBuf,
+    Vec<PathBuf>,
+) {
+    use seamflow_plugins::synth::joints::{generate, write_joint_case};
+    let case = generate(cfg).unwrap_or_else(|e| panic!("{name}: {e}"));
+    let files = write_joint_case(&root.join(name), &case).unwrap();
+    let truths = case
+        .meta
+        .curves
+        .iter()
+        .map(|c| root.join(name).join(&c.file))
+        .collect();
+    (case, files[0].clone(), truths)
+}
+
+/// The truth curve nearest to `seam` (by mean 3-D error) and its evaluation.
+pub fn nearest_truth(
+    truths: &[PathBuf],
+    seam: &Path,
+) -> (usize, seamflow_plugins::eval::EvalReport) {
+    use seamflow_plugins::eval::{EvalOptions, eval_files};
+    truths
+        .iter()
+        .enumerate()
+        .map(|(k, t)| (k, eval_files(t, seam, &EvalOptions::default()).unwrap()))
+        .min_by(|a, b| a.1.mean_3d_mm.total_cmp(&b.1.mean_3d_mm))
+        .unwrap()
+}
