@@ -446,3 +446,37 @@ impl Stage for JointFit {
             .with("metrics", Value::Metrics(Arc::new(metrics))))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use seamflow_core::registry::Registry;
+
+    #[test]
+    fn bad_joints_and_nested_parameters_are_named() {
+        let reg = Registry::builtin();
+        let make = |params: serde_json::Value| {
+            let serde_json::Value::Object(p) = params else {
+                unreachable!()
+            };
+            reg.instantiate("JointFit", &p).map(|_| ())
+        };
+        assert!(make(serde_json::json!({})).is_ok());
+        let e = make(serde_json::json!({"joints": ["pipe_on_pipe", "butt"]}))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("unknown joint \"butt\""), "{e}");
+        let e = make(serde_json::json!({"joints": []}))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("name at least one"), "{e}");
+        // a nested fit's declared range, named with its fit
+        let e = make(serde_json::json!({"plates": {"min_leg": -1.0}}))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("plates:") && e.contains("min_leg"), "{e}");
+        let e = make(serde_json::json!({"min_explained": 1.5}))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("min_explained"), "{e}");
+    }
+}
