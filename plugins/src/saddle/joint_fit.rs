@@ -209,15 +209,6 @@ fn support(cloud: &PointCloud, c: &Candidate, band: f64, tol: f64) -> Support {
 /// The scan's noise (mm): the median RMS thickness √λ₀ of the [`NOISE_K_NEIGHBOURS`]-point
 /// neighbourhoods of up to [`NOISE_SAMPLES`] points spread over the cloud. On a surface
 /// whose curvature is small over a neighbourhood, λ₀ is the noise's variance.
-fn rmse(p: &seamflow_core::value::Primitive) -> f64 {
-    use seamflow_core::value::Primitive;
-    match p {
-        Primitive::Plane(p) => p.rmse,
-        Primitive::Cylinder(c) => c.rmse,
-        Primitive::Cone(c) => c.rmse,
-    }
-}
-
 fn noise_sigma(cloud: &PointCloud) -> Option<f64> {
     let pts = cloud.points();
     if pts.len() <= NOISE_K_NEIGHBOURS {
@@ -376,7 +367,7 @@ impl Stage for JointFit {
                 continue;
             }
             if let Some(n) = noise {
-                let worst = rmse(&c.pair.main).max(rmse(&c.pair.branch));
+                let worst = c.pair.main_rmse().max(c.pair.branch_rmse());
                 if worst > RMSE_NOISE * n.max(MIN_TOLERANCE / NOISE_K) {
                     let why = format!(
                         "its surfaces ({}) fit with an RMSE of {worst:.2} mm, {:.1} × the scan's \
