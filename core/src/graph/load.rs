@@ -461,7 +461,9 @@ fn apply_variant(
     }
 }
 
-/// `node.param` = value.
+/// `node.param` = value; `node.param.sub[.sub…]` sets inside a nested parameter table (a
+/// stage that runs other stages nests their parameters: `fit.plates.seam=1` for
+/// `JointFit(plates: (seam: 1))`), making the tables that are not there yet.
 pub fn set_param(g: &mut GraphDef, key: &str, value: serde_json::Value) -> Result<(), String> {
     let (id, param) = key
         .split_once('.')
@@ -474,8 +476,45 @@ pub fn set_param(g: &mut GraphDef, key: &str, value: serde_json::Value) -> Resul
             None => format!("no node `{id}`"),
         }
     })?;
-    node.stage.params.insert(param.to_string(), value);
+    let mut path = param.split('.');
+    let first = path.next().unwrap_or_default();
+    let rest: Vec<&str> = path.collect();
+    if first.is_empty() || rest.iter().any(|k| k.is_empty()) {
+        return Err(format!(
+            "expected `node.param` or `node.param.sub`, got `{key}`"
+        ));
+    }
+    let Some((last, tables)) = rest.split_last() else {
+        node.stage.params.insert(first.to_string(), value);
+        return Ok(());
+    };
+    let mut at = node
+        .stage
+        .params
+        .entry(first.to_string())
+        .or_insert_with(|| serde_json::Value::Object(Default::default()));
+    let mut name = first.to_string();
+    for k in tables {
+        at = table(at, &name)?
+            .entry(k.to_string())
+            .or_insert_with(|| serde_json::Value::Object(Default::default()));
+        name = format!("{name}.{k}");
+    }
+    table(at, &name)?.insert(last.to_string(), value);
     Ok(())
+}
+
+/// `v` as a table of parameters, or an error naming it (`name`).
+fn table<'a>(
+    v: &'a mut serde_json::Value,
+    name: &str,
+) -> Result<&'a mut serde_json::Map<String, serde_json::Value>, String> {
+    match v {
+        serde_json::Value::Object(m) => Ok(m),
+        other => Err(format!(
+            "`{name}` is {other}, not a table of parameters: `{name}.…` cannot be set inside it"
+        )),
+    }
 }
 
 fn rewire(g: &mut GraphDef, key: &str, sources: Sources) -> Result<(), String> {
@@ -683,6 +722,33 @@ mod tests {
         );
         assert_eq!(g.def.nodes[1].stage.params["leaf"], serde_json::json!(0.5));
         assert_eq!(g.def.vars["input"], "scan.ply");
+    }
+
+    #[test]
+    fn nested_parameters_are_set_inside_their_table() {
+        let mut g = LoadedGraph::from_text(BASE, Path::new("base.ron")).unwrap();
+        let mut o = Overrides::default();
+        for kv in [
+            "voxel.fit.plates.seam=1",
+            "voxel.fit.pipes=3",
+            "voxel.fit.plates.step=0.5",
+        ] {
+            o.set.push(Overrides::parse_set(kv).unwrap());
+        }
+        g.apply(&o).unwrap();
+        assert_eq!(
+            g.def.nodes[1].stage.params["fit"],
+            serde_json::json!({"plates": {"seam": 1, "step": 0.5}, "pipes": 3})
+        );
+        let mut o = Overrides::default();
+        o.set
+            .push(Overrides::parse_set("voxel.fit.pipes.eps=2").unwrap());
+        let e = g.apply(&o).unwrap_err().to_string();
+        assert!(e.contains("`fit.pipes` is 3, not a table"), "{e}");
+        let mut o = Overrides::default();
+        o.set
+            .push(Overrides::parse_set("voxel.fit..eps=2").unwrap());
+        assert!(g.apply(&o).is_err());
     }
 
     #[test]
