@@ -20,6 +20,18 @@ impl FromDefault<&'static str> for String {
     }
 }
 
+impl FromDefault<f64> for crate::spacing::Length {
+    fn from_default(d: f64) -> Self {
+        Self::Mm(d)
+    }
+}
+
+impl FromDefault<&'static str> for crate::spacing::Length {
+    fn from_default(d: &'static str) -> Self {
+        crate::spacing::parse(d).unwrap_or(Self::Auto)
+    }
+}
+
 /// The values a numeric parameter may take, declared next to it in [`crate::stage_params!`]
 /// (`range > 0.0`, `range >= 1`, `range in 0.0..=1.0`, `range in 0.0..90.0`) and shown by `seamflow stages`.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]

@@ -141,19 +141,8 @@ impl fmt::Display for Length {
     }
 }
 
-impl crate::params::FromDefault<f64> for Length {
-    fn from_default(d: f64) -> Self {
-        Length::Mm(d)
-    }
-}
-
-impl crate::params::FromDefault<&'static str> for Length {
-    fn from_default(d: &'static str) -> Self {
-        parse(d).unwrap_or(Length::Auto)
-    }
-}
-
-fn parse(s: &str) -> Result<Length, String> {
+/// Parse a length as graph files write it: `"auto"`, `"<k>x"` or a number of mm.
+pub fn parse(s: &str) -> Result<Length, String> {
     let t = s.trim();
     if t.eq_ignore_ascii_case("auto") {
         return Ok(Length::Auto);
