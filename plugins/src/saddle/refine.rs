@@ -46,6 +46,7 @@ use crate::saddle::SurfacePair;
 use nalgebra::{Matrix3, Point3, Vector3};
 use rayon::prelude::*;
 use seamflow_core::spacing::{Length, median_spacing};
+use seamflow_core::spatial::KdIndex;
 use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
 use seamflow_core::value::attributes::OBSERVED;
 use seamflow_core::value::{Cylinder, Metrics, Polyline, PortType, Primitive, Value};
@@ -178,6 +179,12 @@ impl SideData {
         self.d.clear();
         self.x.clear();
         self.y.clear();
+    }
+
+    fn push(&mut self, d: f64, x: f64, y: f64) {
+        self.d.push(d);
+        self.x.push(x);
+        self.y.push(y);
     }
 }
 
@@ -709,7 +716,8 @@ fn fit_cylinder_irls(pts: &[Point3<f64>], init: &Cylinder) -> Option<Cylinder> {
 }
 
 /// Refine the `prior` seam on `cloud` around the joint `pipes` — two pipes, or a branch on a
-/// plate (module doc for the method).
+/// plate (module doc for the method): stations along the prior, a measurement at each, the
+/// consistency check along the loop, the offsets applied, the keypoints.
 pub fn refine_seam(
     cloud: &PointCloud,
     pipes: impl Into<SurfacePair>,
@@ -719,38 +727,9 @@ pub fn refine_seam(
     let pipes = pipes.into();
     check_pair(&pipes).map_err(RefineError::BadModel)?;
     let mut notes = Vec::new();
-    let pts: Vec<Point3<f64>> = prior
-        .points
-        .iter()
-        .copied()
-        .filter(|p| p.coords.iter().all(|c| c.is_finite()))
-        .collect();
-    if pts.len() < 3 {
-        return Err(RefineError::ShortPrior(pts.len()));
-    }
-    let closed = prior.closed;
-    let n = pts.len();
-    let segs = if closed { n } else { n - 1 };
-    let mut cum = vec![0.0; segs + 1];
-    for k in 0..segs {
-        cum[k + 1] = cum[k] + (pts[(k + 1) % n] - pts[k]).norm();
-    }
-    let total = cum[segs];
-    if total.is_nan() || total <= 2.0 * opts.spacing {
-        return Err(RefineError::TinyPrior(total, opts.spacing));
-    }
-    let ns = if closed {
-        ((total / opts.spacing).round() as usize).max(8)
-    } else {
-        ((total / opts.spacing).round() as usize).max(7) + 1
-    };
-    let step = if closed {
-        total / ns as f64
-    } else {
-        total / (ns - 1) as f64
-    };
+    let grid = StationGrid::along(prior, opts.spacing)?;
     let local = if opts.local_main {
-        local_main(cloud, &pipes, &pts, opts)
+        local_main(cloud, &pipes, &grid.pts, opts)
     } else {
         None
     };
@@ -763,148 +742,281 @@ pub fn refine_seam(
     };
 
     let noise = pipes.main_rmse().min(pipes.branch_rmse());
-    let corner = opts.corner.max(3.0 * noise.min(0.5));
-    let cos_tol = if opts.normal_tolerance_deg >= 90.0 {
-        None
-    } else {
-        Some(opts.normal_tolerance_deg.to_radians().cos())
-    };
     let tree = cloud.kdtree();
-    let cpts = cloud.points();
-    let cnrm = cloud.normals();
-
+    let measure = Measure {
+        pipes,
+        opts,
+        grid: &grid,
+        corner: opts.corner.max(3.0 * noise.min(0.5)),
+        cos_tol: if opts.normal_tolerance_deg >= 90.0 {
+            None
+        } else {
+            Some(opts.normal_tolerance_deg.to_radians().cos())
+        },
+        tree: &tree,
+        cpts: cloud.points(),
+        cnrm: cloud.normals(),
+    };
     // --- per-station measurement, in parallel
-    struct Scratch {
-        idx: Vec<u32>,
-        main: SideData,
-        branch: SideData,
-        tmp: Vec<f64>,
-    }
-    let mut stations: Vec<Station> = (0..ns)
+    let mut stations: Vec<Station> = (0..grid.ns)
         .into_par_iter()
-        .map_init(
-            || Scratch {
-                idx: Vec::new(),
-                main: SideData::default(),
-                branch: SideData::default(),
-                tmp: Vec::new(),
-            },
-            |sc, i| {
-                let (p0, dir) = at_length(&pts, &cum, closed, step * i as f64);
-                let mut st = Station {
-                    model: p0,
-                    tangent: dir,
-                    status: StationStatus::OffModel,
-                    offsets: [0.0; 2],
-                    applied: [0.0; 2],
-                    points: [0; 2],
-                    refined: p0,
-                };
-                let zero = LocalOffset::ZERO;
-                let Some(p) = solve_two_surfaces(pipes, &p0, &dir, &zero, &zero, 10.0) else {
-                    return st;
-                };
-                let (Some((_, n1)), Some((_, n2))) = (
-                    surface_radial(&pipes.main, &p),
-                    surface_radial(&pipes.branch, &p),
-                ) else {
-                    return st;
-                };
-                let Some(mut t) = n1.cross(&n2).try_normalize(1e-9) else {
-                    return st;
-                };
-                if t.dot(&dir) < 0.0 {
-                    t = -t;
-                }
-                st.model = p;
-                st.refined = p;
-                st.tangent = t;
-                st.status = StationStatus::Weak;
-                // tangent-plane bases of each surface at the station
-                let (m1, m2) = (t, n1.cross(&t));
-                let (k1, k2) = (t, n2.cross(&t));
-                tree.within(&p.cast::<f32>(), opts.radius as f32, &mut sc.idx);
-                // Two passes: the split is made relative to the locally offset surfaces
-                // found by the previous pass (none in the first), so that a large real
-                // offset (ovality) does not skew which points count as near the corner.
-                let mut fits: Option<(SideFit, SideFit)> = None;
-                for _pass in 0..2 {
-                    let zero = LocalOffset::ZERO;
-                    let (o1, o2) = fits.map_or((zero, zero), |(a, b)| (a.off, b.off));
-                    let s1 = |x: &Point3<f64>| o1.offset + o1.tilt.dot(&(x - p));
-                    let s2 = |x: &Point3<f64>| o2.offset + o2.tilt.dot(&(x - p));
-                    sc.main.clear();
-                    sc.branch.clear();
-                    for &j in &sc.idx {
-                        let q = cpts[j as usize].cast::<f64>();
-                        let (Some((d1, e1)), Some((d2, e2))) = (
-                            surface_radial(&pipes.main, &q),
-                            surface_radial(&pipes.branch, &q),
-                        ) else {
-                            continue;
-                        };
-                        let normal_ok = |e: &Vector3<f64>| match (cos_tol, cnrm) {
-                            (Some(c), Some(nn)) => {
-                                let nv = nn[j as usize].cast::<f64>();
-                                let len = nv.norm();
-                                len > 0.5 && nv.dot(e).abs() >= c * len
-                            }
-                            _ => true,
-                        };
-                        // distances from the (offset) surfaces
-                        let (r1, r2) = (d1 - s1(&q), d2 - s2(&q));
-                        let rel = q - p;
-                        if r1.abs() <= opts.band && r1.abs() < r2.abs() {
-                            let foot = q - e1 * r1;
-                            let clear = pipes.branch.signed_distance(&foot) - s2(&foot);
-                            if clear >= corner && normal_ok(&e1) {
-                                sc.main.d.push(d1);
-                                sc.main.x.push(rel.dot(&m1));
-                                sc.main.y.push(rel.dot(&m2));
-                            }
-                        } else if r2.abs() <= opts.band && r2.abs() < r1.abs() {
-                            let foot = q - e2 * r2;
-                            let clear = pipes.main.signed_distance(&foot) - s1(&foot);
-                            if clear >= corner && normal_ok(&e2) {
-                                sc.branch.d.push(d2);
-                                sc.branch.x.push(rel.dot(&k1));
-                                sc.branch.y.push(rel.dot(&k2));
-                            }
-                        }
-                    }
-                    st.points = [sc.main.d.len(), sc.branch.d.len()];
-                    let fm = fit_side(&sc.main, &m1, &m2, opts, &mut sc.tmp);
-                    let fb = fit_side(&sc.branch, &k1, &k2, opts, &mut sc.tmp);
-                    match (fm, fb) {
-                        (Some(a), Some(b)) => fits = Some((a, b)),
-                        _ => {
-                            fits = None;
-                            break;
-                        }
-                    }
-                }
-                let Some((fm, fb)) = fits else {
-                    return st;
-                };
-                st.points = [fm.n, fb.n];
-                st.offsets = [fm.off.offset, fb.off.offset];
-                if surface_angle_deg(pipes, &p).unwrap_or(0.0) < opts.min_angle_deg {
-                    st.status = StationStatus::Flank;
-                    return st;
-                }
-                match solve_two_surfaces(pipes, &p, &t, &fm.off, &fb.off, opts.max_correction) {
-                    Some(x) => {
-                        st.refined = x;
-                        st.status = StationStatus::Refined;
-                    }
-                    None => st.status = StationStatus::Weak,
-                }
-                st
-            },
-        )
+        .map_init(Scratch::default, |sc, i| measure.station(sc, i))
         .collect();
+    mark_inconsistent(&mut stations, grid.closed, opts);
+    let smoothing = apply_offsets(&mut stations, pipes, &grid, opts, &mut notes);
+    Ok(RefineResult {
+        keypoints: keypoints_of(&stations, pipes, grid.closed),
+        smoothing,
+        stations,
+        notes,
+    })
+}
 
-    // --- consistency along the loop: leave-one-out median of the neighbours, two passes
+/// The prior's arc-length parametrisation and the stations on it, `step` apart.
+struct StationGrid {
+    pts: Vec<Point3<f64>>,
+    cum: Vec<f64>,
+    closed: bool,
+    total: f64,
+    ns: usize,
+    step: f64,
+}
+
+impl StationGrid {
+    /// Stations about `spacing` apart along the finite points of `prior`.
+    fn along(prior: &Polyline, spacing: f64) -> Result<Self, RefineError> {
+        let pts: Vec<Point3<f64>> = prior
+            .points
+            .iter()
+            .copied()
+            .filter(|p| p.coords.iter().all(|c| c.is_finite()))
+            .collect();
+        if pts.len() < 3 {
+            return Err(RefineError::ShortPrior(pts.len()));
+        }
+        let closed = prior.closed;
+        let n = pts.len();
+        let segs = if closed { n } else { n - 1 };
+        let mut cum = vec![0.0; segs + 1];
+        for k in 0..segs {
+            cum[k + 1] = cum[k] + (pts[(k + 1) % n] - pts[k]).norm();
+        }
+        let total = cum[segs];
+        if total.is_nan() || total <= 2.0 * spacing {
+            return Err(RefineError::TinyPrior(total, spacing));
+        }
+        let ns = if closed {
+            ((total / spacing).round() as usize).max(8)
+        } else {
+            ((total / spacing).round() as usize).max(7) + 1
+        };
+        let step = if closed {
+            total / ns as f64
+        } else {
+            total / (ns - 1) as f64
+        };
+        Ok(Self {
+            pts,
+            cum,
+            closed,
+            total,
+            ns,
+            step,
+        })
+    }
+
+    /// Station `i`'s point on the prior and the prior's direction there.
+    fn at(&self, i: usize) -> (Point3<f64>, Vector3<f64>) {
+        at_length(&self.pts, &self.cum, self.closed, self.step * i as f64)
+    }
+}
+
+/// A station's working buffers (one per rayon worker).
+#[derive(Default)]
+struct Scratch {
+    idx: Vec<u32>,
+    main: SideData,
+    branch: SideData,
+    tmp: Vec<f64>,
+}
+
+/// What measuring a station needs: the surfaces, the options and the cloud.
+#[derive(Clone, Copy)]
+struct Measure<'a> {
+    pipes: &'a SurfacePair,
+    opts: &'a RefineOptions,
+    grid: &'a StationGrid,
+    /// Points this close to the other surface are left out (the corner zone).
+    corner: f64,
+    /// Cosine of the normal tolerance; None when normals are not checked.
+    cos_tol: Option<f64>,
+    tree: &'a KdIndex,
+    cpts: &'a [Point3<f32>],
+    cnrm: Option<&'a [Vector3<f32>]>,
+}
+
+/// The model seam at a station: its point, the seam tangent and each surface's tangent-plane
+/// basis there.
+struct Frame {
+    p: Point3<f64>,
+    t: Vector3<f64>,
+    /// The main surface's tangent plane: (t, n₁ × t).
+    main: [Vector3<f64>; 2],
+    /// The branch surface's tangent plane: (t, n₂ × t).
+    branch: [Vector3<f64>; 2],
+}
+
+impl Measure<'_> {
+    /// Station `i` (steps 1–4 of the module doc): its model point and tangent, robust local
+    /// fits of both surfaces' offsets, and the point where the offset surfaces cross.
+    fn station(&self, sc: &mut Scratch, i: usize) -> Station {
+        let (p0, dir) = self.grid.at(i);
+        let mut st = Station {
+            model: p0,
+            tangent: dir,
+            status: StationStatus::OffModel,
+            offsets: [0.0; 2],
+            applied: [0.0; 2],
+            points: [0; 2],
+            refined: p0,
+        };
+        let Some(f) = self.frame(&p0, &dir) else {
+            return st;
+        };
+        st.model = f.p;
+        st.refined = f.p;
+        st.tangent = f.t;
+        st.status = StationStatus::Weak;
+        let (fits, points) = self.fit_sides(sc, &f);
+        st.points = points;
+        let Some((fm, fb)) = fits else {
+            return st;
+        };
+        st.points = [fm.n, fb.n];
+        st.offsets = [fm.off.offset, fb.off.offset];
+        if surface_angle_deg(self.pipes, &f.p).unwrap_or(0.0) < self.opts.min_angle_deg {
+            st.status = StationStatus::Flank;
+            return st;
+        }
+        match solve_two_surfaces(
+            self.pipes,
+            &f.p,
+            &f.t,
+            &fm.off,
+            &fb.off,
+            self.opts.max_correction,
+        ) {
+            Some(x) => {
+                st.refined = x;
+                st.status = StationStatus::Refined;
+            }
+            None => st.status = StationStatus::Weak,
+        }
+        st
+    }
+
+    /// Step 1: the prior point `p0` projected onto the model seam, with T = n₁ × n₂ oriented
+    /// along the prior's direction `dir`; None off the model.
+    fn frame(&self, p0: &Point3<f64>, dir: &Vector3<f64>) -> Option<Frame> {
+        let pipes = self.pipes;
+        let zero = LocalOffset::ZERO;
+        let p = solve_two_surfaces(pipes, p0, dir, &zero, &zero, 10.0)?;
+        let (_, n1) = surface_radial(&pipes.main, &p)?;
+        let (_, n2) = surface_radial(&pipes.branch, &p)?;
+        let mut t = n1.cross(&n2).try_normalize(1e-9)?;
+        if t.dot(dir) < 0.0 {
+            t = -t;
+        }
+        Some(Frame {
+            p,
+            t,
+            main: [t, n1.cross(&t)],
+            branch: [t, n2.cross(&t)],
+        })
+    }
+
+    /// Steps 2–3, twice: the split is made relative to the locally offset surfaces found by
+    /// the previous pass (none in the first), so that a large real offset (ovality) does not
+    /// skew which points count as near the corner. Returns both sides' fits (None when a side
+    /// has too few points) and the last pass's point counts.
+    fn fit_sides(&self, sc: &mut Scratch, f: &Frame) -> (Option<(SideFit, SideFit)>, [usize; 2]) {
+        self.tree
+            .within(&f.p.cast::<f32>(), self.opts.radius as f32, &mut sc.idx);
+        let mut fits: Option<(SideFit, SideFit)> = None;
+        let mut points = [0; 2];
+        for _pass in 0..2 {
+            let zero = LocalOffset::ZERO;
+            let (o1, o2) = fits.map_or((zero, zero), |(a, b)| (a.off, b.off));
+            self.split(sc, f, &o1, &o2);
+            points = [sc.main.d.len(), sc.branch.d.len()];
+            let [m1, m2] = &f.main;
+            let [k1, k2] = &f.branch;
+            let fm = fit_side(&sc.main, m1, m2, self.opts, &mut sc.tmp);
+            let fb = fit_side(&sc.branch, k1, k2, self.opts, &mut sc.tmp);
+            match (fm, fb) {
+                (Some(a), Some(b)) => fits = Some((a, b)),
+                _ => return (None, points),
+            }
+        }
+        (fits, points)
+    }
+
+    /// Step 2: the points of the station's disc (`sc.idx`) split into `sc.main` and
+    /// `sc.branch` by their distances to the surfaces offset by `o1`, `o2`, the corner zone
+    /// and points far from both left out.
+    fn split(&self, sc: &mut Scratch, f: &Frame, o1: &LocalOffset, o2: &LocalOffset) {
+        let (pipes, opts, p) = (self.pipes, self.opts, f.p);
+        let s1 = |x: &Point3<f64>| o1.offset + o1.tilt.dot(&(x - p));
+        let s2 = |x: &Point3<f64>| o2.offset + o2.tilt.dot(&(x - p));
+        let [m1, m2] = &f.main;
+        let [k1, k2] = &f.branch;
+        sc.main.clear();
+        sc.branch.clear();
+        for &j in &sc.idx {
+            let q = self.cpts[j as usize].cast::<f64>();
+            let (Some((d1, e1)), Some((d2, e2))) = (
+                surface_radial(&pipes.main, &q),
+                surface_radial(&pipes.branch, &q),
+            ) else {
+                continue;
+            };
+            // distances from the (offset) surfaces
+            let (r1, r2) = (d1 - s1(&q), d2 - s2(&q));
+            let rel = q - p;
+            if r1.abs() <= opts.band && r1.abs() < r2.abs() {
+                let foot = q - e1 * r1;
+                let clear = pipes.branch.signed_distance(&foot) - s2(&foot);
+                if clear >= self.corner && self.normal_ok(j, &e1) {
+                    sc.main.push(d1, rel.dot(m1), rel.dot(m2));
+                }
+            } else if r2.abs() <= opts.band && r2.abs() < r1.abs() {
+                let foot = q - e2 * r2;
+                let clear = pipes.main.signed_distance(&foot) - s1(&foot);
+                if clear >= self.corner && self.normal_ok(j, &e2) {
+                    sc.branch.push(d2, rel.dot(k1), rel.dot(k2));
+                }
+            }
+        }
+    }
+
+    /// Whether cloud point `j`'s normal agrees with the surface normal `e` within the
+    /// tolerance (always, when normals are not checked or the cloud has none).
+    fn normal_ok(&self, j: u32, e: &Vector3<f64>) -> bool {
+        match (self.cos_tol, self.cnrm) {
+            (Some(c), Some(nn)) => {
+                let nv = nn[j as usize].cast::<f64>();
+                let len = nv.norm();
+                len > 0.5 && nv.dot(e).abs() >= c * len
+            }
+            _ => true,
+        }
+    }
+}
+
+/// Consistency along the loop: a refined station whose offsets stray from the leave-one-out
+/// median of its neighbours becomes `Inconsistent` (two passes).
+fn mark_inconsistent(stations: &mut [Station], closed: bool, opts: &RefineOptions) {
+    let ns = stations.len();
     let mut nb = Vec::new();
     for _pass in 0..2 {
         let ok: Vec<bool> = stations
@@ -959,9 +1071,19 @@ pub fn refine_seam(
             break;
         }
     }
+}
 
-    // --- the offsets applied at every station: the good stations' measurements, smoothed
-    // along the loop (local-linear Gaussian kernel), interpolated across gaps
+/// The offsets applied at every station: the good stations' measurements, smoothed along the
+/// loop (local-linear Gaussian kernel), interpolated across gaps; each station's point where
+/// the offset surfaces cross.
+fn apply_offsets(
+    stations: &mut [Station],
+    pipes: &SurfacePair,
+    grid: &StationGrid,
+    opts: &RefineOptions,
+    notes: &mut Vec<String>,
+) -> Smoothing {
+    let (ns, step, closed, total) = (grid.ns, grid.step, grid.closed, grid.total);
     let good: Vec<usize> = (0..ns)
         .filter(|&i| stations[i].status == StationStatus::Refined)
         .collect();
@@ -975,18 +1097,7 @@ pub fn refine_seam(
         .map(|&g| (step * g as f64, stations[g].offsets))
         .collect();
     let period = closed.then_some(total);
-    let smoothing = match opts.smooth {
-        Some(h) if h > 0.0 => Smoothing::Kernel(h),
-        Some(_) => Smoothing::Own,
-        None => choose_smoothing(&data, period, 2.0 * opts.radius, total),
-    };
-    if smoothing == Smoothing::Model && !good.is_empty() {
-        notes.push(
-            "the scan agrees with the fitted surfaces within its noise (cross-validation): \
-             the output is the model seam"
-                .to_string(),
-        );
-    }
+    let smoothing = smoothing_of(&data, period, total, opts, notes);
     let flat = |o: f64| LocalOffset {
         offset: o,
         tilt: Vector3::zeros(),
@@ -1040,6 +1151,36 @@ pub fn refine_seam(
              narrower smoothing than the loop's {smoothing:?}"
         ));
     }
+    smoothing
+}
+
+/// The smoothing of the measured offsets `data`: the user's, or chosen by cross-validation
+/// (noted when it is the model itself).
+fn smoothing_of(
+    data: &[(f64, [f64; 2])],
+    period: Option<f64>,
+    total: f64,
+    opts: &RefineOptions,
+    notes: &mut Vec<String>,
+) -> Smoothing {
+    let smoothing = match opts.smooth {
+        Some(h) if h > 0.0 => Smoothing::Kernel(h),
+        Some(_) => Smoothing::Own,
+        None => choose_smoothing(data, period, 2.0 * opts.radius, total),
+    };
+    if smoothing == Smoothing::Model && !data.is_empty() {
+        notes.push(
+            "the scan agrees with the fitted surfaces within its noise (cross-validation): \
+             the output is the model seam"
+                .to_string(),
+        );
+    }
+    smoothing
+}
+
+/// The refined points with both surfaces' normals, each marked observed when it was refined
+/// from data on both surfaces.
+fn keypoints_of(stations: &[Station], pipes: &SurfacePair, closed: bool) -> Polyline {
     let points: Vec<Point3<f64>> = stations.iter().map(|s| s.refined).collect();
     let n1 = points
         .iter()
@@ -1059,12 +1200,7 @@ pub fn refine_seam(
             .map(|s| f64::from(u8::from(s.status == StationStatus::Refined)))
             .collect(),
     );
-    Ok(RefineResult {
-        keypoints,
-        smoothing,
-        stations,
-        notes,
-    })
+    keypoints
 }
 
 stage_params! {
