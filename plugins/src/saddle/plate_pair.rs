@@ -445,18 +445,21 @@ pub fn fit_plate_pair(
     let bent: Vec<Option<Bend>> = planes.iter().map(|p| curved(p, pts)).collect();
     let band = opts.max_gap;
     let mut seams = Vec::new();
-    let mut rejected: Vec<String> = bent
+    let mut misses: Vec<Miss> = bent
         .iter()
         .enumerate()
         .filter_map(|(k, b)| {
             b.map(|b| {
-                format!(
-                    "plane {} is curved (radius {:.0} mm across its {:.0} mm, a {:.1} mm sag): a \
-                     pipe's side, not a plate",
-                    k + 1,
-                    b.radius,
-                    b.width,
-                    b.sag
+                Miss::new(
+                    Step::Curved,
+                    format!(
+                        "plane {} is curved (radius {:.0} mm across its {:.0} mm, a {:.1} mm \
+                         sag): a pipe's side, not a plate",
+                        k + 1,
+                        b.radius,
+                        b.width,
+                        b.sag
+                    ),
                 )
             })
         })
@@ -472,7 +475,7 @@ pub fn fit_plate_pair(
             }
             let angle = a.normal.dot(&b.normal).clamp(-1.0, 1.0).acos().to_degrees();
             if angle < opts.min_angle_deg || angle > opts.max_angle_deg {
-                rejected.push(format!("{name}: {angle:.0}° apart"));
+                misses.push(Miss::angle(&name, angle, opts));
                 continue;
             }
             let mid = Point3::from(
@@ -484,28 +487,46 @@ pub fn fit_plate_pair(
             };
             let (la, lb) = (leg(a, b, pts, &o, &d, band), leg(b, a, pts, &o, &d, band));
             if la.concave < CONCAVE || lb.concave < CONCAVE {
-                rejected.push(format!(
-                    "{name}: a convex edge, not a joint ({:.0} % / {:.0} % of the nearest \
-                     points on the other plate's open side)",
-                    100.0 * la.concave,
-                    100.0 * lb.concave
+                misses.push(Miss::new(
+                    Step::Convex,
+                    format!(
+                        "{name}: a convex edge, not a joint ({:.0} % / {:.0} % of the nearest \
+                         points on the other plate's open side)",
+                        100.0 * la.concave,
+                        100.0 * lb.concave
+                    ),
                 ));
                 continue;
             }
             if la.reach > opts.max_gap || lb.reach > opts.max_gap {
-                rejected.push(format!(
-                    "{name}: the plates stop {:.1} / {:.1} mm short of their common line (max_gap \
-                     {:.1} mm)",
-                    la.reach, lb.reach, opts.max_gap
-                ));
+                misses.push(
+                    Miss::new(
+                        Step::Gap,
+                        format!(
+                            "{name} ({angle:.0}° apart): the plates stop {:.1} / {:.1} mm short \
+                             of their common line (max_gap {:.1} mm)",
+                            la.reach, lb.reach, opts.max_gap
+                        ),
+                    )
+                    .off_by(la.reach.max(lb.reach)),
+                );
                 continue;
             }
             let span = [la.span[0].max(lb.span[0]), la.span[1].min(lb.span[1])];
             if span[1] - span[0] < opts.min_length {
-                rejected.push(format!(
-                    "{name}: they share {:.1} mm of line (min_length {:.1} mm)",
-                    (span[1] - span[0]).max(0.0),
-                    opts.min_length
+                let shared = span[1] - span[0];
+                let step = if shared > 0.0 {
+                    Step::Length
+                } else {
+                    Step::Apart
+                };
+                misses.push(Miss::new(
+                    step,
+                    format!(
+                        "{name}: they share {:.1} mm of line (min_length {:.1} mm)",
+                        (span[1] - span[0]).max(0.0),
+                        opts.min_length
+                    ),
                 ));
                 continue;
             }
@@ -514,9 +535,12 @@ pub fn fit_plate_pair(
                 leg_length(b, a, pts, &o, &d, span),
             ];
             if legs[0].min(legs[1]) < opts.min_leg {
-                rejected.push(format!(
-                    "{name}: legs of {:.1} and {:.1} mm (min_leg {:.1} mm)",
-                    legs[0], legs[1], opts.min_leg
+                misses.push(Miss::new(
+                    Step::Leg,
+                    format!(
+                        "{name}: legs of {:.1} and {:.1} mm (min_leg {:.1} mm)",
+                        legs[0], legs[1], opts.min_leg
+                    ),
                 ));
                 continue;
             }
@@ -539,9 +563,13 @@ pub fn fit_plate_pair(
             let legs = if swap { [legs[1], legs[0]] } else { legs };
             let on_support = support[i] || support[j];
             if on_support && !opts.allow_support {
-                rejected.push(format!(
-                    "{name}: a corner on the support plane (everything else lies above it: a \
-                     part resting on a table or fixture; set `support: true` if it is the weld)"
+                misses.push(Miss::new(
+                    Step::Support,
+                    format!(
+                        "{name}: a corner on the support plane (everything else lies above it: \
+                         a part resting on a table or fixture; set `support: true` if it is the \
+                         weld)"
+                    ),
                 ));
                 continue;
             }
@@ -563,21 +591,9 @@ pub fn fit_plate_pair(
         }
     }
     if seams.is_empty() {
-        let mut why = if rejected.is_empty() {
-            "no two of them are oriented and intersect".to_string()
-        } else {
-            rejected.join("; ")
-        };
-        if rejected.iter().any(|r| r.contains("convex")) {
-            why.push_str(
-                ". Convex edges where a joint was expected mean normals facing away from the \
-                 sensor: orient them toward it (PcaNormals(orient: \"viewpoint\", viewpoint: \
-                 [x, y, z]) with the sensor position in the scan's frame, mm)",
-            );
-        }
         return Err(PlatePairError::NoJoint {
             planes: planes.len(),
-            why,
+            why: explain(&misses, opts),
         });
     }
     seams.sort_by(|x, y| x.rank(y));
@@ -585,8 +601,141 @@ pub fn fit_plate_pair(
         seams,
         planes,
         unoriented,
-        rejected,
+        rejected: misses.into_iter().map(|m| m.text).collect(),
     })
+}
+
+/// How far a pair of planes got through the checks of step 3 before it was refused: a later
+/// step is nearer a joint. Its order is the order of the checks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum Step {
+    /// A plane of the pair is curved (checked per plane, before any pair).
+    Curved,
+    /// Parallel faces (under [`PARALLEL_DEG`]): a plate's two sides, a table and the plate on
+    /// it, fragments of one bowed plate. Listed together, never "nearest".
+    Parallel,
+    Angle,
+    Convex,
+    /// The plates' data share no stretch of the line at all.
+    Apart,
+    Gap,
+    Length,
+    Leg,
+    Support,
+}
+
+/// Pairs under this angle are parallel faces, not a joint seen at a bad angle.
+const PARALLEL_DEG: f64 = 20.0;
+/// A pair this near the angle range may be a joint whose plate fitted off its plane.
+const NEAR_ANGLE_DEG: f64 = 15.0;
+
+/// Why a plane or a pair is no seam.
+#[derive(Debug, Clone)]
+struct Miss {
+    step: Step,
+    /// Within a step, how far from passing (deg or mm; smaller is nearer).
+    off: f64,
+    text: String,
+}
+
+impl Miss {
+    fn new(step: Step, text: String) -> Self {
+        Miss {
+            step,
+            off: 0.0,
+            text,
+        }
+    }
+
+    fn off_by(mut self, off: f64) -> Self {
+        self.off = off;
+        self
+    }
+
+    fn angle(name: &str, angle: f64, opts: &PlatePairOptions) -> Self {
+        if angle < PARALLEL_DEG {
+            return Miss::new(Step::Parallel, format!("{name}: {angle:.0}°"));
+        }
+        let (bound, off) = if angle < opts.min_angle_deg {
+            (
+                format!("under min_angle {:.0}°", opts.min_angle_deg),
+                opts.min_angle_deg - angle,
+            )
+        } else {
+            (
+                format!("over max_angle {:.0}°", opts.max_angle_deg),
+                angle - opts.max_angle_deg,
+            )
+        };
+        Miss::new(Step::Angle, format!("{name}: {angle:.0}° apart ({bound})")).off_by(off)
+    }
+}
+
+/// The reason of [`PlatePairError::NoJoint`]: the pair that came nearest a joint first, with
+/// what its refusal means for the scan, then the other refusals, the parallel pairs last in
+/// one clause — a user reads the cause and what to change before the list.
+fn explain(misses: &[Miss], opts: &PlatePairOptions) -> String {
+    if misses.is_empty() {
+        return "no two of them are oriented and intersect".to_string();
+    }
+    // the latest step reached; the first such (largest planes first) on a tie
+    let nearest = misses
+        .iter()
+        .enumerate()
+        .filter(|(_, m)| m.step != Step::Parallel)
+        .max_by(|(i, a), (j, b)| {
+            a.step
+                .cmp(&b.step)
+                .then(b.off.total_cmp(&a.off))
+                .then(j.cmp(i))
+        })
+        .map(|(k, _)| k);
+    let mut parts = Vec::new();
+    if let Some(m) = nearest.map(|k| &misses[k]) {
+        let what = match m.step {
+            Step::Gap => format!(
+                ": the corner itself is not in the scan (a shadow, the view's edge, or a plate \
+                 seen at a grazing angle whose points stop short of it) — scan with the corner \
+                 in view; `max_gap` ({:.1} mm) is how far a plate's data may stop short of the \
+                 line",
+                opts.max_gap
+            ),
+            Step::Convex => ". Convex edges where a joint was expected mean normals facing away \
+                 from the sensor: orient them toward it (PcaNormals(orient: \"viewpoint\", \
+                 viewpoint: [x, y, z]) with the sensor position in the scan's frame, mm)"
+                .to_string(),
+            Step::Angle if m.off <= NEAR_ANGLE_DEG => ": no pair of plates at a joint's angle — \
+                 a plate seen at a grazing angle fits a few degrees off its true plane; \
+                 `min_angle` / `max_angle` bound the angle between the plates' normals"
+                .to_string(),
+            Step::Angle => {
+                ": no two plates at a joint's angle (is the joint in the view?)".to_string()
+            }
+            Step::Curved => ": no flat plate beside the curved faces — a pipe or a rolled part \
+                 (graph `pipe_on_plate.ron` or `saddle.ron`), or a bowed plate"
+                .to_string(),
+            _ => String::new(),
+        };
+        parts.push(format!("nearest: {}{what}", m.text));
+    }
+    for (k, m) in misses.iter().enumerate() {
+        if Some(k) != nearest && m.step != Step::Parallel {
+            parts.push(m.text.clone());
+        }
+    }
+    let parallel: Vec<&str> = misses
+        .iter()
+        .filter(|m| m.step == Step::Parallel)
+        .map(|m| m.text.as_str())
+        .collect();
+    if !parallel.is_empty() {
+        parts.push(format!(
+            "parallel faces (under {PARALLEL_DEG:.0}° apart: a plate's sides, a plate on a \
+             table, one bowed plate in pieces): {}",
+            parallel.join(", ")
+        ));
+    }
+    parts.join("; ")
 }
 
 /// The model seam of `s`: its line over the common span every `step` mm, open, with both
@@ -928,6 +1077,48 @@ mod tests {
     }
 
     #[test]
+    fn the_pair_nearest_a_joint_leads_the_reason_and_parallel_faces_come_last() {
+        let o = opts();
+        let misses = vec![
+            Miss::angle("planes 1+2", 1.0, &o),
+            Miss::angle("planes 1+3", 48.0, &o),
+            Miss::new(Step::Gap, "planes 1+4 (88° apart): the plates stop".into()),
+            Miss::new(Step::Gap, "planes 2+4 (87° apart): the plates stop".into()),
+            Miss::angle("planes 2+3", 3.0, &o),
+        ];
+        let why = explain(&misses, &o);
+        assert!(
+            why.starts_with("nearest: planes 1+4 (88° apart): the plates stop: the corner itself"),
+            "{why}"
+        );
+        let angle = why
+            .find("planes 1+3: 48° apart (under min_angle 60°)")
+            .expect(&why);
+        let other_gap = why.find("planes 2+4").expect(&why);
+        let parallel = why.find("parallel faces").expect(&why);
+        assert!(angle < other_gap && other_gap < parallel, "{why}");
+        assert!(why.ends_with("planes 1+2: 1°, planes 2+3: 3°"), "{why}");
+        // among pairs at a wrong angle, the one nearest the range; a grazing-angle hint only
+        // when it is near
+        let angles = [
+            Miss::angle("planes 1+2", 21.0, &o),
+            Miss::angle("planes 1+3", 52.0, &o),
+        ];
+        let why = explain(&angles, &o);
+        assert!(why.starts_with("nearest: planes 1+3: 52°"), "{why}");
+        assert!(why.contains("grazing angle"), "{why}");
+        let why = explain(&angles[..1], &o);
+        assert!(why.contains("is the joint in the view?"), "{why}");
+        // nothing but parallel faces: no "nearest"
+        let why = explain(&misses[..1], &o);
+        assert!(!why.contains("nearest"), "{why}");
+        assert_eq!(
+            explain(&[], &o),
+            "no two of them are oriented and intersect"
+        );
+    }
+
+    #[test]
     fn plates_apart_do_not_make_a_seam() {
         // the web moved 30 mm off the base's end: the planes still meet, the plates do not
         let c = l_joint(100, 1.0);
@@ -947,6 +1138,12 @@ mod tests {
             .unwrap();
         let e = fit_plate_pair(&c, &opts()).unwrap_err();
         assert!(e.to_string().contains("short of their common line"), "{e}");
+        assert!(e.to_string().contains("nearest: planes 1+2"), "{e}");
+        assert!(
+            e.to_string()
+                .contains("the corner itself is not in the scan"),
+            "{e}"
+        );
     }
 
     /// A plane candidate refit on `pts` (all its inliers).
