@@ -3,12 +3,13 @@
 //! Statistical outlier removal, k-NN normals and the like ask for the k nearest neighbours of
 //! *every* point with one k: a batch problem. One kd-tree query per point (kiddo's
 //! `nearest_n`, ~8 µs for k = 21 on a 1M-point scan) spends its time walking the tree and
-//! keeping a heap. Here the points are sorted into cubic cells whose edge is about the k-NN
-//! radius (chosen from the cloud's density, see [`KnnGrid::new`]); for each occupied cell the
-//! points of the 3 × 3 × 3 cells around it are copied once into structure-of-arrays buffers,
-//! and every query point of the cell computes its squared distances to all of them in a
-//! vectorised loop, keeping the k best by sorted insertion into a fixed array (k ≤ 64 is
-//! typical: a few dozen insertions per query). No allocation per query.
+//! keeping a heap. Here the points are sorted into the cells of the [`crate::grid`], whose
+//! edge is about the k-NN radius (chosen from the cloud's density, see [`KnnGrid::new`]); for
+//! each occupied cell the points of the 3 × 3 × 3 cells around it are copied once into
+//! structure-of-arrays buffers, and every query point of the cell computes its squared
+//! distances to all of them in a vectorised loop, keeping the k best by sorted insertion into
+//! a fixed array (k ≤ 64 is typical: a few dozen insertions per query). No allocation per
+//! query.
 //!
 //! Exactness: the k found in the 27-cell block are the true k nearest when the k-th distance
 //! does not exceed the distance from the query to the block's faces (faces beyond the data's
@@ -26,6 +27,8 @@
 use nalgebra::Point3;
 use rayon::prelude::*;
 
+use crate::grid::{AXIS_BITS, Cell, CellGrid, LANES, MAX_CELLS, bounds, finite, morton};
+
 /// One neighbour: its index in the input and its squared distance (f32, as computed).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Neighbour {
@@ -33,61 +36,17 @@ pub struct Neighbour {
     pub d2: f32,
 }
 
-/// Bits per axis of a Morton key: at most 2²¹ cells per axis (63-bit keys).
-const AXIS_BITS: u32 = 21;
-const MAX_CELLS: u64 = 1 << AXIS_BITS;
-/// Vector width of the distance scan (8 × f32: one AVX register).
-const LANES: usize = 8;
 /// Points per occupied cell the cell size aims at, per neighbour asked for.
 const TARGET_FILL: f64 = 0.5;
 /// Relative margin on the f32 squared distances in the exactness test (a few ulps).
 const REL: f64 = 2e-6;
 
-#[derive(Debug, Clone, Copy)]
-struct Cell {
-    key: u64,
-    start: u32,
-    end: u32,
-    coord: [u32; 3],
-}
-
 /// The points of a cloud sorted into cells, ready for [`KnnGrid::map`].
 pub struct KnnGrid {
     k: usize,
-    /// Cell edge (mm).
-    h: f64,
-    origin: [f64; 3],
-    dims: [u64; 3],
+    grid: CellGrid,
     /// Absolute slack for the f64 cell geometry.
     eps: f64,
-    xs: Vec<f32>,
-    ys: Vec<f32>,
-    zs: Vec<f32>,
-    /// Sorted position → input index.
-    order: Vec<u32>,
-    cells: Vec<Cell>,
-    table: CellTable,
-    /// Input indices of non-finite points (no neighbours, nobody's neighbour).
-    non_finite: Vec<u32>,
-    len: usize,
-}
-
-fn finite(p: &Point3<f32>) -> bool {
-    p.x.is_finite() && p.y.is_finite() && p.z.is_finite()
-}
-
-/// Insert two zero bits between each of the low 21 bits of `v`.
-fn spread(v: u64) -> u64 {
-    let mut x = v & (MAX_CELLS - 1);
-    x = (x | (x << 32)) & 0x001f_0000_0000_ffff;
-    x = (x | (x << 16)) & 0x001f_0000_ff00_00ff;
-    x = (x | (x << 8)) & 0x100f_00f0_0f00_f00f;
-    x = (x | (x << 4)) & 0x10c3_0c30_c30c_30c3;
-    (x | (x << 2)) & 0x1249_2492_4924_9249
-}
-
-fn morton(c: [u64; 3]) -> u64 {
-    spread(c[0]) | (spread(c[1]) << 1) | (spread(c[2]) << 2)
 }
 
 impl KnnGrid {
@@ -97,9 +56,6 @@ impl KnnGrid {
     /// scanned surface): found by counting occupied cells at two or three trial sizes.
     pub fn new(points: &[Point3<f32>], k: usize) -> Self {
         let k = k.max(1);
-        let non_finite: Vec<u32> = (0..points.len() as u32)
-            .filter(|&i| !finite(&points[i as usize]))
-            .collect();
         let (lo, hi) = bounds(points);
         // Only finite points enter the bounds: no NaN here.
         let empty = lo[0] > hi[0];
@@ -121,51 +77,10 @@ impl KnnGrid {
         };
         let dims: [u64; 3] =
             std::array::from_fn(|a| (((hi[a] - lo[a]) / h) as u64 + 1).min(MAX_CELLS));
-        let inv = 1.0 / h;
-        let coord = |p: &Point3<f32>| -> [u64; 3] {
-            std::array::from_fn(|a| (((f64::from(p[a]) - lo[a]) * inv) as u64).min(dims[a] - 1))
-        };
-        let mut keyed: Vec<(u64, u32)> = points
-            .par_iter()
-            .enumerate()
-            .filter(|(_, p)| finite(p))
-            .map(|(i, p)| (morton(coord(p)), i as u32))
-            .collect();
-        let key_bits = 3 * (64 - (dims.iter().max().copied().unwrap_or(1) - 1).leading_zeros());
-        crate::sort::sort_keyed(&mut keyed, key_bits);
-        let order: Vec<u32> = keyed.par_iter().map(|&(_, i)| i).collect();
-        let xs = order.par_iter().map(|&i| points[i as usize].x).collect();
-        let ys = order.par_iter().map(|&i| points[i as usize].y).collect();
-        let zs = order.par_iter().map(|&i| points[i as usize].z).collect();
-        let mut cells = Vec::new();
-        let mut start = 0usize;
-        for i in 1..=keyed.len() {
-            if i == keyed.len() || keyed[i].0 != keyed[start].0 {
-                let c = coord(&points[keyed[start].1 as usize]);
-                cells.push(Cell {
-                    key: keyed[start].0,
-                    start: start as u32,
-                    end: i as u32,
-                    coord: c.map(|v| v as u32),
-                });
-                start = i;
-            }
-        }
-        let table = CellTable::new(&cells);
         Self {
             k,
-            h,
-            origin: lo,
-            dims,
+            grid: CellGrid::build(points, lo, h, dims),
             eps: 1e-9 * (scale + extent + h),
-            xs,
-            ys,
-            zs,
-            order,
-            cells,
-            table,
-            non_finite,
-            len: points.len(),
         }
     }
 
@@ -176,7 +91,7 @@ impl KnnGrid {
 
     /// The cell edge chosen (mm).
     pub fn cell_size(&self) -> f64 {
-        self.h
+        self.grid.h
     }
 
     /// `f(scratch, i, neighbours)` for every input point `i` (results in input order), where
@@ -190,18 +105,13 @@ impl KnnGrid {
         I: Fn() -> S + Sync + Send,
         F: Fn(&mut S, usize, &[Neighbour]) -> R + Sync + Send,
     {
-        let n = self.xs.len();
+        let g = &self.grid;
+        let n = g.sorted_len();
         let kk = self.k.min(n);
         let mut by_sorted = vec![R::default(); n];
-        let mut slices: Vec<&mut [R]> = Vec::with_capacity(self.cells.len());
-        let mut rest: &mut [R] = &mut by_sorted;
-        for c in &self.cells {
-            let (head, tail) = rest.split_at_mut((c.end - c.start) as usize);
-            slices.push(head);
-            rest = tail;
-        }
+        let slices = g.split_by_cell(&mut by_sorted);
         // Queries the 27-cell block could not settle: (sorted position, k-th d² found or ∞).
-        let slow: Vec<(u32, f32)> = self
+        let slow: Vec<(u32, f32)> = g
             .cells
             .par_iter()
             .zip(slices.into_par_iter())
@@ -211,12 +121,12 @@ impl KnnGrid {
                     self.gather_block(cell, &mut sc.cand);
                     for (t, slot) in out.iter_mut().enumerate() {
                         let pos = cell.start as usize + t;
-                        let q = [self.xs[pos], self.ys[pos], self.zs[pos]];
+                        let q = [g.xs[pos], g.ys[pos], g.zs[pos]];
                         sc.select(q, kk, None);
                         let cert = self.certified(q, cell.coord, 0);
                         let kth = sc.best.last().map_or(f32::INFINITY, |b| b.d2);
                         if sc.best.len() == kk && settled(kth, cert) {
-                            *slot = f(&mut user, self.order[pos] as usize, &sc.best);
+                            *slot = f(&mut user, g.order[pos] as usize, &sc.best);
                         } else {
                             let d = if sc.best.len() == kk {
                                 kth
@@ -236,8 +146,8 @@ impl KnnGrid {
             });
         tracing::debug!(
             points = n,
-            cells = self.cells.len(),
-            cell_size = self.h,
+            cells = g.cells.len(),
+            cell_size = g.h,
             slow = slow.len(),
             "knn grid"
         );
@@ -247,7 +157,7 @@ impl KnnGrid {
                 || (Scratch::new(kk), init()),
                 |(sc, user), &(pos, kth)| {
                     self.exact(pos as usize, kth, kk, sc);
-                    let r = f(user, self.order[pos as usize] as usize, &sc.best);
+                    let r = f(user, g.order[pos as usize] as usize, &sc.best);
                     (pos, r)
                 },
             )
@@ -255,13 +165,10 @@ impl KnnGrid {
         for (pos, r) in fixed {
             by_sorted[pos as usize] = r;
         }
-        let mut result = vec![R::default(); self.len];
-        for (r, &i) in by_sorted.into_iter().zip(&self.order) {
-            result[i as usize] = r;
-        }
-        if !self.non_finite.is_empty() {
+        let mut result = g.to_input_order(by_sorted);
+        if !g.non_finite.is_empty() {
             let mut user = init();
-            for &i in &self.non_finite {
+            for &(i, _) in &g.non_finite {
                 result[i as usize] = f(&mut user, i as usize, &[]);
             }
         }
@@ -278,12 +185,7 @@ impl KnnGrid {
         for dz in -1..=1i64 {
             for dy in -1..=1i64 {
                 for dx in -1..=1i64 {
-                    let cc = [x + dx, y + dy, z + dz];
-                    if (0..3).any(|a| cc[a] < 0 || cc[a] as u64 >= self.dims[a]) {
-                        continue;
-                    }
-                    if let Some(j) = self.table.get(morton(cc.map(|v| v as u64))) {
-                        let o = &self.cells[j as usize];
+                    if let Some(o) = self.grid.cell_at([x + dx, y + dy, z + dz]) {
                         runs[n] = (o.start, o.end);
                         n += 1;
                     }
@@ -300,7 +202,7 @@ impl KnnGrid {
                 e = runs[i].1;
                 i += 1;
             }
-            c.extend(self, s as usize, e as usize);
+            c.extend(&self.grid, s as usize, e as usize);
         }
     }
 
@@ -308,17 +210,17 @@ impl KnnGrid {
     /// h·2^level) around the cell `coord` (level-0 coordinates), less the slack; faces beyond
     /// the data's bounds do not count (no point lies there).
     fn certified(&self, q: [f32; 3], coord: [u32; 3], level: u32) -> f64 {
-        let edge = self.h * (1u64 << level) as f64;
+        let edge = self.grid.h * (1u64 << level) as f64;
         let mut best = f64::INFINITY;
         for a in 0..3 {
             let c = u64::from(coord[a]) >> level;
-            let last = (self.dims[a] - 1) >> level;
+            let last = (self.grid.dims[a] - 1) >> level;
             let v = f64::from(q[a]);
             if c >= 2 {
-                best = best.min(v - (self.origin[a] + (c - 1) as f64 * edge));
+                best = best.min(v - (self.grid.origin[a] + (c - 1) as f64 * edge));
             }
             if c + 1 < last {
-                best = best.min(self.origin[a] + (c + 2) as f64 * edge - v);
+                best = best.min(self.grid.origin[a] + (c + 2) as f64 * edge - v);
             }
         }
         (best - self.eps).max(0.0)
@@ -329,35 +231,39 @@ impl KnnGrid {
         let shift = 3 * level;
         let lo = u128::from(morton(c)) << shift;
         let hi = (u128::from(morton(c)) + 1) << shift;
-        let a = self.cells.partition_point(|x| u128::from(x.key) < lo);
-        let b = self.cells.partition_point(|x| u128::from(x.key) < hi);
+        let a = self.grid.cells.partition_point(|x| u128::from(x.key) < lo);
+        let b = self.grid.cells.partition_point(|x| u128::from(x.key) < hi);
         if a == b {
             (0, 0)
         } else {
-            (self.cells[a].start as usize, self.cells[b - 1].end as usize)
+            (
+                self.grid.cells[a].start as usize,
+                self.grid.cells[b - 1].end as usize,
+            )
         }
     }
 
     /// The exact k nearest of the point at sorted position `pos`, into `sc.best`, given an
     /// upper bound `kth` on its k-th squared distance (∞ if none is known yet).
     fn exact(&self, pos: usize, mut kth: f32, kk: usize, sc: &mut Scratch) {
-        let q = [self.xs[pos], self.ys[pos], self.zs[pos]];
-        let inv = 1.0 / self.h;
+        let q = [self.grid.xs[pos], self.grid.ys[pos], self.grid.zs[pos]];
+        let inv = 1.0 / self.grid.h;
         let coord: [u32; 3] = std::array::from_fn(|a| {
-            (((f64::from(q[a]) - self.origin[a]) * inv) as u64).min(self.dims[a] - 1) as u32
+            (((f64::from(q[a]) - self.grid.origin[a]) * inv) as u64).min(self.grid.dims[a] - 1)
+                as u32
         });
         if !kth.is_finite() {
             // Coarser and coarser blocks until one holds k points.
             let mut level = 1;
             loop {
                 sc.cand.clear();
-                let last: [u64; 3] = std::array::from_fn(|a| (self.dims[a] - 1) >> level);
+                let last: [u64; 3] = std::array::from_fn(|a| (self.grid.dims[a] - 1) >> level);
                 let c: [u64; 3] = std::array::from_fn(|a| u64::from(coord[a]) >> level);
                 for z in c[2].saturating_sub(1)..=(c[2] + 1).min(last[2]) {
                     for y in c[1].saturating_sub(1)..=(c[1] + 1).min(last[1]) {
                         for x in c[0].saturating_sub(1)..=(c[0] + 1).min(last[0]) {
                             let (s, e) = self.coarse_range([x, y, z], level);
-                            sc.cand.extend(self, s, e);
+                            sc.cand.extend(&self.grid, s, e);
                         }
                     }
                 }
@@ -376,13 +282,13 @@ impl KnnGrid {
         // ball's bounding box, less those whose box lies farther than the radius.
         let r = f64::from(kth).sqrt() * (1.0 + REL) + self.eps;
         let mut level = 0;
-        while level < AXIS_BITS && self.h * ((1u64 << level) as f64) < r {
+        while level < AXIS_BITS && self.grid.h * ((1u64 << level) as f64) < r {
             level += 1;
         }
-        let edge = self.h * (1u64 << level) as f64;
-        let last: [u64; 3] = std::array::from_fn(|a| (self.dims[a] - 1) >> level);
+        let edge = self.grid.h * (1u64 << level) as f64;
+        let last: [u64; 3] = std::array::from_fn(|a| (self.grid.dims[a] - 1) >> level);
         let range: [(u64, u64); 3] = std::array::from_fn(|a| {
-            let v = f64::from(q[a]) - self.origin[a];
+            let v = f64::from(q[a]) - self.grid.origin[a];
             let lo = ((v - r) / edge).floor().max(0.0) as u64;
             let hi = (((v + r) / edge).floor().max(0.0) as u64).min(last[a]);
             (lo.min(last[a]), hi)
@@ -394,7 +300,7 @@ impl KnnGrid {
                     let c = [x, y, z];
                     let gap2: f64 = (0..3)
                         .map(|a| {
-                            let v = f64::from(q[a]) - self.origin[a];
+                            let v = f64::from(q[a]) - self.grid.origin[a];
                             let (b0, b1) = (c[a] as f64 * edge, (c[a] + 1) as f64 * edge);
                             let g = (b0 - v).max(v - b1).max(0.0);
                             g * g
@@ -404,7 +310,7 @@ impl KnnGrid {
                         continue;
                     }
                     let (s, e) = self.coarse_range(c, level);
-                    sc.cand.extend(self, s, e);
+                    sc.cand.extend(&self.grid, s, e);
                 }
             }
         }
@@ -418,30 +324,6 @@ impl KnnGrid {
 #[inline]
 fn settled(kth: f32, cert: f64) -> bool {
     f64::from(kth) * (1.0 + REL) <= cert * cert
-}
-
-fn bounds(points: &[Point3<f32>]) -> ([f64; 3], [f64; 3]) {
-    points
-        .par_iter()
-        .filter(|p| finite(p))
-        .fold(
-            || ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
-            |(lo, hi), p| {
-                (
-                    std::array::from_fn(|a| lo[a].min(f64::from(p[a]))),
-                    std::array::from_fn(|a| hi[a].max(f64::from(p[a]))),
-                )
-            },
-        )
-        .reduce(
-            || ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
-            |a, b| {
-                (
-                    std::array::from_fn(|i| a.0[i].min(b.0[i])),
-                    std::array::from_fn(|i| a.1[i].max(b.1[i])),
-                )
-            },
-        )
 }
 
 /// Occupied cells at edge `h`, estimated by linear counting (Whang et al. 1990) of hashed cell
@@ -615,7 +497,7 @@ impl Candidates {
         self.z.resize(n, f32::NAN);
     }
 
-    fn extend(&mut self, g: &KnnGrid, s: usize, e: usize) {
+    fn extend(&mut self, g: &CellGrid, s: usize, e: usize) {
         self.x.extend_from_slice(&g.xs[s..e]);
         self.y.extend_from_slice(&g.ys[s..e]);
         self.z.extend_from_slice(&g.zs[s..e]);
@@ -703,55 +585,6 @@ fn scan_impl(c: &Candidates, q: [f32; 3], t: f32, d2: &mut [f32], keys: &mut Vec
             let l = mask.trailing_zeros() as usize;
             keys.push((u64::from(out[l].to_bits()) << 32) | (ci * LANES + l) as u64);
             mask &= mask - 1;
-        }
-    }
-}
-
-/// Open-addressing map from a cell's Morton key to its index in the cell list.
-struct CellTable {
-    slots: Vec<(u64, u32)>,
-    shift: u32,
-}
-
-impl CellTable {
-    const EMPTY: u64 = u64::MAX;
-
-    fn new(cells: &[Cell]) -> Self {
-        let cap = (cells.len() * 2).next_power_of_two().max(16);
-        let bits = cap.trailing_zeros();
-        let mut slots = vec![(Self::EMPTY, 0u32); cap];
-        let mask = cap - 1;
-        for (i, c) in cells.iter().enumerate() {
-            let mut s = Self::slot(c.key, 64 - bits);
-            while slots[s].0 != Self::EMPTY {
-                s = (s + 1) & mask;
-            }
-            slots[s] = (c.key, i as u32);
-        }
-        Self {
-            slots,
-            shift: 64 - bits,
-        }
-    }
-
-    #[inline]
-    fn slot(key: u64, shift: u32) -> usize {
-        (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> shift) as usize
-    }
-
-    #[inline]
-    fn get(&self, key: u64) -> Option<u32> {
-        let mask = self.slots.len() - 1;
-        let mut s = Self::slot(key, self.shift);
-        loop {
-            let (k, v) = self.slots[s];
-            if k == key {
-                return Some(v);
-            }
-            if k == Self::EMPTY {
-                return None;
-            }
-            s = (s + 1) & mask;
         }
     }
 }

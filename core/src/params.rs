@@ -21,7 +21,8 @@ impl FromDefault<&'static str> for String {
 }
 
 /// The values a numeric parameter may take, declared next to it in [`crate::stage_params!`]
-/// (`range > 0.0`, `range >= 1`, `range in 0.0..=1.0`, `range in 0.0..90.0`) and shown by `seamflow stages`.
+/// (`range > 0.0`, `range >= 1`, `range in 0.0..=1.0`, `range in 0.0..90.0`, `range > 0.0 and
+/// <= 90.0`, `range >= 3 or 0`) and shown by `seamflow stages`.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct Range {
     pub min: Option<f64>,
@@ -30,6 +31,9 @@ pub struct Range {
     pub max: Option<f64>,
     /// `max` itself is excluded (`< max`).
     pub max_exclusive: bool,
+    /// One value allowed besides the interval (`0` of "0 = off, else ≥ 3").
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub or: Option<f64>,
 }
 
 impl Range {
@@ -38,6 +42,7 @@ impl Range {
         min_exclusive: false,
         max: None,
         max_exclusive: false,
+        or: None,
     };
     pub const fn gt(min: f64) -> Self {
         Range {
@@ -83,8 +88,25 @@ impl Range {
         }
     }
 
+    /// Both bounds: `self`'s lower one and `upper`'s upper one (`range > 0.0 and < 90.0`).
+    pub const fn and(self, upper: Range) -> Self {
+        Range {
+            max: upper.max,
+            max_exclusive: upper.max_exclusive,
+            ..self
+        }
+    }
+
+    /// The interval or the one value `v` (`range >= 3 or 0`).
+    pub const fn or(self, v: f64) -> Self {
+        Range { or: Some(v), ..self }
+    }
+
     /// Whether `v` is inside (NaN and infinities never are: no parameter means them).
     pub fn contains(&self, v: f64) -> bool {
+        if self.or == Some(v) {
+            return true;
+        }
         v.is_finite()
             && self
                 .min
@@ -116,6 +138,9 @@ impl Range {
 
 impl std::fmt::Display for Range {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if let Some(v) = self.or {
+            write!(f, "{v} or ")?;
+        }
         match (self.min, self.max) {
             (Some(lo), Some(hi)) => {
                 let l = if self.min_exclusive { '(' } else { '[' };
@@ -183,6 +208,14 @@ macro_rules! __param_range {
     (in $lo:literal .. $hi:literal) => {
         $crate::params::Range::below($lo as f64, $hi as f64)
     };
+    // `> 0.0 and < 90.0`: a lower and an upper bound.
+    ($op:tt $lo:literal and $op2:tt $hi:literal) => {
+        $crate::__param_range!($op $lo).and($crate::__param_range!($op2 $hi))
+    };
+    // `>= 3 or 0`: the interval or one value.
+    ($op:tt $lo:literal or $v:literal) => {
+        $crate::__param_range!($op $lo).or($v as f64)
+    };
 }
 
 /// Declare a stage's parameters.
@@ -197,13 +230,20 @@ macro_rules! __param_range {
 ///         min_points_per_voxel: usize = 1, unit "" range >= 1,
 ///         /// Share of points kept (only when set).
 ///         keep: Option<f64> = None, unit "" range in 0.0..=1.0,
+///         /// Open at both ends.
+///         angle: f64 = 15.0, unit "deg" range > 0.0 and < 90.0,
+///         /// 0 turns it off.
+///         k: usize = 0, unit "" range >= 3 or 0,
 ///     }
 /// }
 /// impl Stage for VoxelGrid { ... }
 /// ```
 /// The stage's name in graph files is the struct's name. A `range` (`> x`, `>= x`, `< x`,
-/// `<= x`, `in lo..=hi`, `in lo..hi`) is checked when the stage is made, before its own `validate` (which
-/// keeps the checks that involve several parameters); NaN and infinities are always out.
+/// `<= x`, `in lo..=hi`, `in lo..hi`; a lower and an upper bound as `> lo and <= hi`; one
+/// value besides as `>= 3 or 0`) is checked when the stage is made, before its own `validate`
+/// (which keeps the checks that involve several parameters); NaN and infinities are always
+/// out. [`Length`](crate::spacing::Length) values are checked in mm (`"auto"` always passes,
+/// `"<k>x"` needs k > 0).
 #[macro_export]
 macro_rules! stage_params {
     (
@@ -212,7 +252,8 @@ macro_rules! stage_params {
             $(
                 $(#[doc = $fdoc:literal])*
                 $field:ident : $ty:ty = $default:expr, unit $unit:literal
-                $(range $op:tt $lo:literal $(..= $hi:literal)? $(.. $hx:literal)?)?
+                $(range $op:tt $lo:literal $(..= $hi:literal)? $(.. $hx:literal)?
+                    $(and $op2:tt $hi2:literal)? $(or $also:literal)?)?
             ),* $(,)?
         }
     ) => {
@@ -247,7 +288,9 @@ macro_rules! stage_params {
                                 .unwrap_or($crate::__private::serde_json::Value::Null),
                             unit: $unit.to_string(),
                             range: $crate::params::declared(&[
-                                $( $crate::__param_range!($op $lo $(..= $hi)? $(.. $hx)?) )?
+                                $( $crate::__param_range!(
+                                    $op $lo $(..= $hi)? $(.. $hx)? $(and $op2 $hi2)? $(or $also)?
+                                ) )?
                             ]),
                             doc: $crate::params::join_doc(&[$($fdoc),*]),
                         },
@@ -260,7 +303,9 @@ macro_rules! stage_params {
                         &self.$field,
                         stringify!($field),
                         $unit,
-                        $crate::__param_range!($op $lo $(..= $hi)? $(.. $hx)?),
+                        $crate::__param_range!(
+                            $op $lo $(..= $hi)? $(.. $hx)? $(and $op2 $hi2)? $(or $also)?
+                        ),
                     )?;
                 )?)*
                 Ok(())
@@ -305,6 +350,26 @@ mod tests {
         assert!(Range::between(0.0, 1.0).contains(1.0));
         assert!(!Range::between(0.0, 1.0).contains(1.5));
         assert!(!Range::lt(1.0).contains(1.0) && Range::le(1.0).contains(1.0));
+    }
+
+    #[test]
+    fn two_bounds_and_one_value_besides() {
+        let open = crate::__param_range!(> 0.0 and < 90.0);
+        assert!(open.contains(45.0) && !open.contains(0.0) && !open.contains(90.0));
+        assert_eq!(
+            open.violation(90.0, "deg").as_deref(),
+            Some("must be in (0, 90) deg, got 90")
+        );
+        let half = crate::__param_range!(> 0.0 and <= 1.0);
+        assert!(half.contains(1.0) && !half.contains(0.0));
+        assert_eq!(half.to_string(), "in (0, 1]");
+        let floor = crate::__param_range!(>= 3 or 0);
+        assert!(floor.contains(0.0) && floor.contains(3.0) && !floor.contains(2.0));
+        assert_eq!(
+            2usize.check_range("k", "", floor),
+            Err("parameter `k`: must be 0 or ≥ 3, got 2".to_string())
+        );
+        assert!(!floor.contains(f64::NAN));
     }
 
     #[test]

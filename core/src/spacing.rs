@@ -131,6 +131,21 @@ impl Length {
     }
 }
 
+/// A range declared on a `Length` parameter bounds its mm value; `"auto"` always passes and
+/// `"<k>x"` needs k > 0 (a multiple of a spacing cannot be compared with mm).
+impl crate::params::InRange for Length {
+    fn check_range(&self, name: &str, unit: &str, range: crate::params::Range) -> Result<(), String> {
+        match *self {
+            Length::Mm(v) => range.check(name, v, unit),
+            Length::Auto => Ok(()),
+            Length::Spacings(k) if k.is_finite() && k > 0.0 => Ok(()),
+            Length::Spacings(k) => Err(format!(
+                "parameter `{name}`: must be > 0 spacings, got \"{k}x\""
+            )),
+        }
+    }
+}
+
 impl fmt::Display for Length {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {

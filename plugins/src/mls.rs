@@ -21,8 +21,8 @@
 //! all-f64 version to ~1e-9 mm here); the weight uses a vectorised exponential (relative error
 //! < 3e-7); and PCL treats order 1 as "plane only" while here order 1 fits a weighted plane.
 //!
-//! Speed: neighbourhoods come from the same cell grid as `PcaNormals` ([`RadiusGrid`]); on
-//! 1M points with ~710 neighbours each this takes about 10 CPU-seconds
+//! Speed: neighbourhoods come from the one neighbour grid, as for `PcaNormals`
+//! ([`RadiusGrid`]); on 1M points with ~710 neighbours each this takes about 10 CPU-seconds
 //! (`examples/bench_normals.rs`); PCL takes 63.5 s wall.
 
 use nalgebra::{Matrix6, Point3, Vector3, Vector6};
@@ -30,8 +30,8 @@ use seamflow_core::PointCloud;
 use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
 use seamflow_core::stage_params;
 
-use crate::normals::grid::{self, Candidates, Neighbours, RadiusGrid};
 use crate::normals::orient;
+use seamflow_core::radius::{self, Candidates, Neighbours, RadiusGrid};
 
 /// Settings of [`smooth`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -86,7 +86,7 @@ fn smooth_one(
     // Pass 1: the local plane from the moments of the neighbours (relative to q).
     let r2 = (s.radius * s.radius) as f32;
     let rq = cands.relative(&q);
-    let m = grid::moments(cands, rq, r2);
+    let m = radius::moments(cands, rq, r2);
     if m.n < 3.0 {
         return MlsPoint {
             point: q,
@@ -114,7 +114,7 @@ fn smooth_one(
 
     // Pass 2: weighted least squares for the height field in the Darboux frame at o, with
     // tangent coordinates scaled by 1/radius.
-    grid::gather_within(cands, rq, r2, nbrs);
+    radius::gather_within(cands, rq, r2, nbrs);
     let (ua, va) = tangent_frame(&n);
     let frame = Frame {
         o: o.cast(),
@@ -191,11 +191,11 @@ fn poly_moments_avx2(nb: &Neighbours, f: &Frame) -> PolyMoments {
 }
 
 /// The products are formed in f32 lanes and summed per block of 256 neighbours, then in f64
-/// (as [`grid::moments`]); u, v ≤ 1 after scaling, so the f32 terms carry ~1e-7 relative
+/// (as [`radius::moments`]); u, v ≤ 1 after scaling, so the f32 terms carry ~1e-7 relative
 /// error, far below the noise of any scan.
 #[inline(always)]
 fn poly_moments_impl(nb: &Neighbours, fr: &Frame) -> PolyMoments {
-    const L: usize = grid::LANES;
+    const L: usize = radius::LANES;
     const BLOCK: usize = 256 / L;
     let mut mom = [0.0f64; 15];
     let mut rhs = [0.0f64; 6];

@@ -163,7 +163,7 @@ stage_params! {
         threshold: Option<f64> = None, unit "rad²" range >= 0.0,
         /// T as a quantile of β over the non-edge points, in (0, 1) (e.g. 0.97; overrides the
         /// automatic rule).
-        threshold_quantile: Option<f64> = None, unit "",
+        threshold_quantile: Option<f64> = None, unit "" range > 0.0 and < 1.0,
         /// The rule when neither `threshold` nor `threshold_quantile` is set: "median"
         /// (T = 20 × median β, which follows the scan's noise level) or "otsu" (Otsu's split of
         /// log β; the seam band is only a few percent of a scan, and Otsu then tends to split
@@ -176,9 +176,10 @@ stage_params! {
         /// Normals within this angle of a cluster's mean belong to it (eq. 4). Must exceed the
         /// normals' spread on one smooth surface (≈ R_s / pipe radius + noise) and stay below
         /// the shallowest seam dihedral to be detected.
-        cluster_angle: f64 = 15.0, unit "deg",
-        /// Clusters smaller than this share of the neighbourhood are ignored (eq. 4).
-        min_cluster_fraction: f64 = 0.1, unit "",
+        cluster_angle: f64 = 15.0, unit "deg" range > 0.0 and < 90.0,
+        /// Clusters smaller than this share of the neighbourhood are ignored (eq. 4); under
+        /// 0.5, so that two clusters fit.
+        min_cluster_fraction: f64 = 0.1, unit "" range > 0.0 and < 0.5,
     }
 }
 
@@ -220,12 +221,8 @@ impl Stage for BetaDetector {
         output_ports("beta", "rad²")
     }
     fn validate(&self) -> Result<(), String> {
-        validate_common(
-            self.threshold,
-            self.threshold_quantile,
-            self.cluster_angle,
-            self.min_cluster_fraction,
-        )?;
+        // Beyond the declared ranges: one threshold rule at most, and the string choices.
+        validate_common(self.threshold, self.threshold_quantile)?;
         if !KERNELS.contains(&self.kernel.as_str()) {
             return Err(format!(
                 "`kernel` must be \"gaussian\" or \"linear\", got \"{}\"",

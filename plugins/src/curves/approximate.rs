@@ -208,7 +208,7 @@ stage_params! {
         /// "auto" follows the input polyline's closed flag; "open" or "closed" force it.
         closed: String = "auto", unit "",
         /// Number of control points; 0 derives it from `spacing`.
-        control_points: usize = 0, unit "",
+        control_points: usize = 0, unit "" range >= 4 or 0,
         /// Control-point spacing along the key-point polyline when `control_points` is 0.
         spacing: f64 = 10.0, unit "mm" range > 0.0,
         /// Penalty weight λ on the control points' second differences (0 = plain least squares).
@@ -247,14 +247,8 @@ impl Stage for BSplineApproximate {
         )]
     }
     fn validate(&self) -> Result<(), String> {
-        super::check_closed_mode(&self.closed)?;
-        if self.control_points != 0 && self.control_points < 4 {
-            return Err(format!(
-                "control_points must be 0 (from spacing) or >= 4 (got {})",
-                self.control_points
-            ));
-        }
-        Ok(())
+        // Beyond the declared ranges: the choice of `closed`.
+        super::check_closed_mode(&self.closed)
     }
     fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
         let poly = inputs.polyline("points")?;

@@ -412,31 +412,14 @@ pub fn outputs(
         .with("metrics", Value::Metrics(Arc::new(m))))
 }
 
-/// Checks of the parameters every detector (BetaDetector too) has that their declared ranges
-/// (`radius`, `threshold`, `min_threshold`, `robust_k`) cannot say; messages name the parameter.
+/// The one check of the parameters every detector (BetaDetector too) has that their declared
+/// ranges cannot say, as it involves two parameters: at most one fixed threshold rule.
 pub fn validate_common(
     threshold: Option<f64>,
     threshold_quantile: Option<f64>,
-    cluster_angle: f64,
-    min_cluster_fraction: f64,
 ) -> Result<(), String> {
     if threshold.is_some() && threshold_quantile.is_some() {
         return Err("set at most one of `threshold` and `threshold_quantile`".into());
-    }
-    if let Some(q) = threshold_quantile
-        && !(q > 0.0 && q < 1.0)
-    {
-        return Err(format!("`threshold_quantile` must be in (0, 1), got {q}"));
-    }
-    if !(cluster_angle > 0.0 && cluster_angle < 90.0) {
-        return Err(format!(
-            "`cluster_angle` must be in (0, 90) deg, got {cluster_angle}"
-        ));
-    }
-    if !(min_cluster_fraction > 0.0 && min_cluster_fraction < 0.5) {
-        return Err(format!(
-            "`min_cluster_fraction` must be in (0, 0.5) (two clusters must fit), got {min_cluster_fraction}"
-        ));
     }
     Ok(())
 }
@@ -467,14 +450,9 @@ macro_rules! band_params {
                 }
             }
 
-            /// Checks of the shared parameters beyond their declared ranges.
+            /// The cross-parameter check of the shared parameters (the rest are ranges).
             fn validate_band(&self) -> Result<(), String> {
-                $crate::detectors::common::validate_common(
-                    self.threshold,
-                    self.threshold_quantile,
-                    self.cluster_angle,
-                    self.min_cluster_fraction,
-                )
+                $crate::detectors::common::validate_common(self.threshold, self.threshold_quantile)
             }
         }
     };

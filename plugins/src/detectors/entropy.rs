@@ -126,7 +126,7 @@ stage_params! {
         /// A fixed T (overrides the automatic rule).
         threshold: Option<f64> = None, unit "bits" range >= 0.0,
         /// T as a quantile of H over the non-edge points, in (0, 1).
-        threshold_quantile: Option<f64> = None, unit "",
+        threshold_quantile: Option<f64> = None, unit "" range > 0.0 and < 1.0,
         /// The automatic rule: T = max(`min_threshold`, median + robust_k × 1.4826 × MAD).
         robust_k: f64 = 5.0, unit "" range > 0.0,
         /// Floor of the automatic T; the default is h(0.1), the entropy of a neighbourhood with
@@ -135,9 +135,10 @@ stage_params! {
         /// The ≥ 2-normal-cluster test on the candidates (BetaDetector's eq. 4).
         cluster_test: bool = true, unit "",
         /// Normals within this angle of a cluster's mean belong to it (eq. 4).
-        cluster_angle: f64 = 15.0, unit "deg",
-        /// Clusters smaller than this share of the neighbourhood are ignored (eq. 4).
-        min_cluster_fraction: f64 = 0.1, unit "",
+        cluster_angle: f64 = 15.0, unit "deg" range > 0.0 and < 90.0,
+        /// Clusters smaller than this share of the neighbourhood are ignored (eq. 4); under
+        /// 0.5, so that two clusters fit.
+        min_cluster_fraction: f64 = 0.1, unit "" range > 0.0 and < 0.5,
     }
 }
 

@@ -164,7 +164,7 @@ stage_params! {
         radius: f64 = 2.5, unit "mm" range > 0.0,
         /// At most this many points per neighbourhood, the query included (Open3D's
         /// `KDTreeSearchParamHybrid`); 0 = no limit (`KDTreeSearchParamRadius`).
-        max_nn: usize = 0, unit "",
+        max_nn: usize = 0, unit "" range >= 2 or 0,
         /// FPFH depends on the normals' signs: "local" flips each neighbour's normal to the
         /// query's side inside FPFH (no orientation pass); "mst" orients the cloud by a minimum
         /// spanning tree first, then Open3D's FPFH exactly; "none" uses the normals as given
@@ -176,7 +176,7 @@ stage_params! {
         /// A fixed T on the distance, in [0, 1] (overrides the automatic rule).
         threshold: Option<f64> = None, unit "" range in 0.0..=1.0,
         /// T as a quantile of the distances over the non-edge points, in (0, 1).
-        threshold_quantile: Option<f64> = None, unit "",
+        threshold_quantile: Option<f64> = None, unit "" range > 0.0 and < 1.0,
         /// The automatic rule: T = max(`min_threshold`, median + robust_k × 1.4826 × MAD).
         robust_k: f64 = 5.0, unit "" range > 0.0,
         /// Floor of the automatic T (a quarter of each block's mass away from the surface's bins).
@@ -184,9 +184,10 @@ stage_params! {
         /// The ≥ 2-normal-cluster test on the candidates (BetaDetector's eq. 4).
         cluster_test: bool = true, unit "",
         /// Normals within this angle of a cluster's mean belong to it (eq. 4).
-        cluster_angle: f64 = 15.0, unit "deg",
-        /// Clusters smaller than this share of the neighbourhood are ignored (eq. 4).
-        min_cluster_fraction: f64 = 0.1, unit "",
+        cluster_angle: f64 = 15.0, unit "deg" range > 0.0 and < 90.0,
+        /// Clusters smaller than this share of the neighbourhood are ignored (eq. 4); under
+        /// 0.5, so that two clusters fit.
+        min_cluster_fraction: f64 = 0.1, unit "" range > 0.0 and < 0.5,
     }
 }
 
@@ -217,11 +218,9 @@ impl Stage for FpfhDetector {
     fn outputs(&self) -> Vec<PortSpec> {
         output_ports("fpfh_distance", "0–1")
     }
+    /// Beyond the declared ranges: one threshold rule at most, and the choice of `orient`.
     fn validate(&self) -> Result<(), String> {
         self.validate_band()?;
-        if self.max_nn == 1 {
-            return Err("`max_nn` must be 0 (no limit) or at least 2, got 1".into());
-        }
         if !["local", "mst", "none"].contains(&self.orient.as_str()) {
             return Err(format!(
                 "`orient` must be \"local\", \"mst\" or \"none\", got \"{}\"",

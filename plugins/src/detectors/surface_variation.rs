@@ -108,7 +108,7 @@ stage_params! {
         /// A fixed T on σ, in [0, 1/3] (overrides the automatic rule).
         threshold: Option<f64> = None, unit "" range >= 0.0,
         /// T as a quantile of σ over the non-edge points, in (0, 1).
-        threshold_quantile: Option<f64> = None, unit "",
+        threshold_quantile: Option<f64> = None, unit "" range > 0.0 and < 1.0,
         /// The automatic rule: T = max(`min_threshold`, median + robust_k × 1.4826 × MAD).
         robust_k: f64 = 5.0, unit "" range > 0.0,
         /// Floor of the automatic T; σ ≈ 0.14 sin²(γ/2) on a dihedral edge of angle γ, so 0.005
@@ -117,9 +117,10 @@ stage_params! {
         /// The ≥ 2-normal-cluster test on the candidates (BetaDetector's eq. 4).
         cluster_test: bool = true, unit "",
         /// Normals within this angle of a cluster's mean belong to it (eq. 4).
-        cluster_angle: f64 = 15.0, unit "deg",
-        /// Clusters smaller than this share of the neighbourhood are ignored (eq. 4).
-        min_cluster_fraction: f64 = 0.1, unit "",
+        cluster_angle: f64 = 15.0, unit "deg" range > 0.0 and < 90.0,
+        /// Clusters smaller than this share of the neighbourhood are ignored (eq. 4); under
+        /// 0.5, so that two clusters fit.
+        min_cluster_fraction: f64 = 0.1, unit "" range > 0.0 and < 0.5,
     }
 }
 
@@ -145,6 +146,8 @@ impl Stage for SurfaceVariationDetector {
     fn outputs(&self) -> Vec<PortSpec> {
         output_ports("surface_variation", "λ0/Σλ")
     }
+    /// Beyond the declared ranges: one threshold rule at most, the choice of `reuse`, and
+    /// `threshold` ≤ 1/3 (σ never exceeds 1/3; a decimal literal of 1/3 would not read).
     fn validate(&self) -> Result<(), String> {
         self.validate_band()?;
         if !["auto", "never"].contains(&self.reuse.as_str()) {
@@ -156,9 +159,7 @@ impl Stage for SurfaceVariationDetector {
         if let Some(t) = self.threshold
             && t > 1.0 / 3.0
         {
-            return Err(format!(
-                "`threshold` must be in [0, 1/3] (σ never exceeds 1/3), got {t}"
-            ));
+            return Err(format!("parameter `threshold`: must be in [0, 1/3], got {t}"));
         }
         Ok(())
     }

@@ -39,6 +39,7 @@ impl Stage for CropBox {
             "points inside the box (outside with `negative`), in input order",
         )]
     }
+    /// Across parameters: `min` below `max` on every axis (and three finite numbers each).
     fn validate(&self) -> Result<(), String> {
         Aabb::new(&self.min, &self.max)
             .map(|_| ())

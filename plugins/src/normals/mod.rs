@@ -7,7 +7,8 @@
 //! the scalar `surface_variation`.
 //!
 //! Speed: with a radius every point is a query with the same radius, so the work is done
-//! per cell of a uniform grid ([`grid`]): the candidates of a cell are copied once into
+//! per cell of the one neighbour grid ([`seamflow_core::grid`], queries of
+//! [`seamflow_core::radius`]): the candidates of a cell are copied once into
 //! structure-of-arrays buffers and every query point of the cell scans them with vectorised,
 //! branch-free arithmetic, accumulating first and second moments relative to the query point
 //! (products in f32 lanes, sums in f64 per block: no `E[xx'] − mm'` cancellation), then a
@@ -15,7 +16,6 @@
 //! 2 CPU-seconds (`examples/bench_normals.rs`); PCL takes 33.6 s and Open3D 22.3 s wall.
 //! With `k`, the neighbourhoods of all points come at once from a [`KnnGrid`].
 
-pub mod grid;
 pub mod orient;
 #[cfg(test)]
 pub(crate) mod synth;
@@ -27,6 +27,7 @@ use rayon::prelude::*;
 use seamflow_core::PointCloud;
 use seamflow_core::geom::{Covariance, Pca};
 use seamflow_core::knn::KnnGrid;
+use seamflow_core::radius::{self, RadiusGrid};
 use seamflow_core::spacing::{Length, median_spacing};
 use seamflow_core::spatial::KdIndex;
 use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
@@ -57,7 +58,7 @@ pub struct PcaEstimate {
 /// A point whose neighbourhood is degenerate (a single point, or collinear points) still gets
 /// a unit vector, but it is arbitrary; callers check `neighbors`.
 ///
-/// Radius neighbourhoods of the whole cloud are computed on a [`grid::RadiusGrid`] (all points
+/// Radius neighbourhoods of the whole cloud are computed on a [`RadiusGrid`] (all points
 /// are queries with one radius: a batch problem, several times faster than per-point kd-tree
 /// queries, and no kd-tree is built); k-NN neighbourhoods come from a [`KnnGrid`] likewise.
 pub fn estimate(cloud: &PointCloud, hood: Neighborhood) -> PcaEstimate {
@@ -97,13 +98,13 @@ fn estimate_knn_grid(points: &[Point3<f32>], k: usize) -> PcaEstimate {
 }
 
 fn estimate_radius_grid(points: &[Point3<f32>], r: f32) -> PcaEstimate {
-    let grid = grid::RadiusGrid::new(points, r);
+    let grid = RadiusGrid::new(points, r);
     let r2 = r * r;
     let (normals, (surface_variation, neighbors)) = grid
         .map(
             || (),
             |_, cands, q| {
-                let m = grid::moments(cands, cands.relative(q), r2);
+                let m = radius::moments(cands, cands.relative(q), r2);
                 let plane = m.plane();
                 (
                     plane.normal.cast::<f32>(),
@@ -192,11 +193,11 @@ stage_params! {
     pub struct PcaNormals {
         /// Neighbourhood radius, used when `k` = 0: mm, or "auto" (4 × the input's median
         /// point spacing, about 50 neighbours on a regular grid) or "<k>x" (k spacings);
-        /// the radius used is reported as the metric `radius`.
-        radius: Length = 3.0, unit "mm",
+        /// the radius used is reported as the metric `radius`. Checked even when `k` is set.
+        radius: Length = 3.0, unit "mm" range > 0.0,
         /// Use the k nearest neighbours (the point itself included) instead of a radius;
-        /// 0 = use `radius`. At least 3 otherwise.
-        k: usize = 0, unit "",
+        /// 0 = use `radius`. At least 3 otherwise (a plane needs 3 points).
+        k: usize = 0, unit "" range >= 3 or 0,
         /// Fewest points (the query included) a radius neighbourhood needs; at least 3.
         min_neighbors: usize = 3, unit "" range >= 3,
         /// Points with fewer than `min_neighbors` within `radius`: "knn" = keep them, with the
@@ -408,16 +409,9 @@ impl Stage for PcaNormals {
             "the points with normals and the scalar `surface_variation`",
         )]
     }
+    /// Beyond the declared ranges: the choices of the string parameters and the shape of
+    /// `viewpoint` (no range can say these).
     fn validate(&self) -> Result<(), String> {
-        if self.k == 0 {
-            self.radius.check().map_err(|e| format!("`radius` {e}"))?;
-        }
-        if self.k != 0 && self.k < 3 {
-            return Err(format!(
-                "`k` must be 0 (use `radius`) or at least 3 (a plane needs 3 points), got {}",
-                self.k
-            ));
-        }
         if !SPARSE_MODES.contains(&self.sparse.as_str()) {
             return Err(format!(
                 "`sparse` must be one of {}, got \"{}\"",

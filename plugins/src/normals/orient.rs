@@ -178,7 +178,7 @@ fn spanning_forest(
     let k = k.min(n.saturating_sub(1)).max(1);
     // Every point's k nearest others (u32::MAX where fewer exist), with the edge weights.
     // Rows are filled in Morton order of their points (warm caches); Kruskal ignores order.
-    let order = super::grid::morton_order(points);
+    let order = seamflow_core::grid::morton_order(points);
     let mut edges = vec![(f32::INFINITY, u32::MAX, u32::MAX); n * k];
     edges
         .par_chunks_mut(k)

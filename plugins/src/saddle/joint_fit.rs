@@ -75,12 +75,12 @@ stage_params! {
         plates: PlatePairFit = PlatePairFit::default(), unit "",
         /// Half-width of the band around each model seam whose points are counted: mm, or
         /// "auto" (6 point spacings, at least 10 mm).
-        band: Length = Length::Auto, unit "mm",
+        band: Length = Length::Auto, unit "mm" range > 0.0,
         /// A band point within this distance of either surface is explained; absent: 3 ×
         /// the scan's noise (module doc), at least 0.1 mm.
         tolerance: Option<f64> = None, unit "mm" range > 0.0,
         /// Fewest of its band's points a model must explain.
-        min_explained: f64 = 0.8, unit "",
+        min_explained: f64 = 0.8, unit "" range > 0.0 and <= 1.0,
         /// Spacing of the pipe models' seam points (their intersection).
         step: f64 = 0.5, unit "mm" range > 0.0,
     }
@@ -283,13 +283,6 @@ impl Stage for JointFit {
             "plates",
             self.plates.check_ranges().and(self.plates.validate()),
         )?;
-        self.band.check().map_err(|e| format!("band: {e}"))?;
-        if !(self.min_explained > 0.0 && self.min_explained <= 1.0) {
-            return Err(format!(
-                "min_explained must be a fraction in (0, 1], got {}",
-                self.min_explained
-            ));
-        }
         Ok(())
     }
     fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {

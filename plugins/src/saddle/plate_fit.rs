@@ -263,13 +263,13 @@ stage_params! {
         max_planes: usize = 3, unit "" range >= 1,
         /// Smallest plane, as a fraction of the points (and at least 3 × `min_inliers`
         /// points, so that a flat strip of the tube is not taken for a plane).
-        min_plane_fraction: f64 = 0.1, unit "",
+        min_plane_fraction: f64 = 0.1, unit "" range > 0.0 and < 1.0,
         /// Fewest inlier points for the tube.
         min_inliers: usize = 200, unit "",
         /// Largest distance of the tube's foot from the plate it stands on (a fillet bead,
         /// a fit-up gap, a sparse scan's last rows): mm, or "auto" (6 point spacings, at
         /// least 10 mm).
-        max_foot_gap: Length = Length::Auto, unit "mm",
+        max_foot_gap: Length = Length::Auto, unit "mm" range > 0.0,
         /// PRNG seed (the same seed gives the same fit).
         seed: u64 = 1, unit "",
     }
@@ -336,16 +336,8 @@ impl Stage for PipeOnPlateFit {
         ]
     }
     fn validate(&self) -> Result<(), String> {
-        self.options().tube.check()?;
-        if !(self.min_plane_fraction > 0.0 && self.min_plane_fraction < 1.0) {
-            return Err(format!(
-                "min_plane_fraction must be in (0, 1), got {}",
-                self.min_plane_fraction
-            ));
-        }
-        self.max_foot_gap
-            .check()
-            .map_err(|e| format!("max_foot_gap {e}"))
+        // Beyond the declared ranges: the tube fit's checks across its parameters.
+        self.options().tube.check()
     }
     fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
         let cloud = inputs.nonempty_cloud("cloud")?;

@@ -611,29 +611,30 @@ stage_params! {
     /// (base) and `branch` planes and their line, open where either plate's data end.
     pub struct PlatePairFit {
         /// RANSAC inlier band of the planes.
-        plane_distance: f64 = 2.0, unit "mm",
+        plane_distance: f64 = 2.0, unit "mm" range > 0.0,
         /// Largest angle between a point's normal and its plane's.
-        normal_tolerance: f64 = 20.0, unit "deg",
-        /// Most planes looked for (plates, table, clamp faces).
-        max_planes: usize = 8, unit "",
+        normal_tolerance: f64 = 20.0, unit "deg" range > 0.0 and < 90.0,
+        /// Most planes looked for (plates, table, clamp faces); at least 2 (a joint has two
+        /// plates).
+        max_planes: usize = 8, unit "" range >= 2,
         /// Smallest plane, as a fraction of the points.
-        min_plane_fraction: f64 = 0.005, unit "",
+        min_plane_fraction: f64 = 0.005, unit "" range > 0.0 and < 0.5,
         /// Smallest plane, in points.
         min_plane_points: usize = 100, unit "",
         /// Smallest angle between the plates' normals: 60° is a 120° opening, the widest
         /// usual fillet; flatter creases are plate bends or noise, and their line is
         /// ill-conditioned.
-        min_angle: f64 = 60.0, unit "deg",
+        min_angle: f64 = 60.0, unit "deg" range >= 0.0,
         /// Largest angle between the plates' normals.
-        max_angle: f64 = 150.0, unit "deg",
+        max_angle: f64 = 150.0, unit "deg" range <= 180.0,
         /// Largest distance from the line to each plate's nearest data (the corner the
         /// normals blur, a weld bead, a fit-up gap): mm, or "auto" (6 point spacings, at
         /// least 10 mm).
-        max_gap: Length = Length::Auto, unit "mm",
+        max_gap: Length = Length::Auto, unit "mm" range > 0.0,
         /// Each plate stands at least this far off the line.
-        min_leg: f64 = 3.0, unit "mm",
+        min_leg: f64 = 3.0, unit "mm" range > 0.0,
         /// The plates share at least this much line.
-        min_length: f64 = 10.0, unit "mm",
+        min_length: f64 = 10.0, unit "mm" range > 0.0,
         /// Also weld corners on a support plane (one with all the data on its outward
         /// side): off, a plate's end on the table is not a weld; on for a lone L or T with
         /// nothing below its base in view.
@@ -641,7 +642,7 @@ stage_params! {
         /// Which seam (0 = the longest, best supported; the metrics list them all).
         seam: usize = 0, unit "",
         /// Spacing of the model seam's points.
-        step: f64 = 0.5, unit "mm",
+        step: f64 = 0.5, unit "mm" range > 0.0,
         /// PRNG seed (the same seed gives the same fit).
         seed: u64 = 1, unit "",
     }
@@ -699,38 +700,14 @@ impl Stage for PlatePairFit {
         ]
     }
     fn validate(&self) -> Result<(), String> {
-        for (name, v) in [
-            ("plane_distance", self.plane_distance),
-            ("min_leg", self.min_leg),
-            ("min_length", self.min_length),
-            ("step", self.step),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{name} must be > 0 mm, got {v}"));
-            }
-        }
-        if !(self.normal_tolerance > 0.0 && self.normal_tolerance < 90.0) {
+        // Beyond the declared ranges: the angle window must not be empty (two parameters).
+        if self.min_angle >= self.max_angle {
             return Err(format!(
-                "normal_tolerance must be in (0, 90) deg, got {}",
-                self.normal_tolerance
-            ));
-        }
-        if !(self.min_angle >= 0.0 && self.min_angle < self.max_angle && self.max_angle <= 180.0) {
-            return Err(format!(
-                "need 0 ≤ min_angle < max_angle ≤ 180 deg, got {} and {}",
+                "parameter `max_angle`: must be > `min_angle` = {} deg, got {}",
                 self.min_angle, self.max_angle
             ));
         }
-        if !(self.min_plane_fraction > 0.0 && self.min_plane_fraction < 0.5) {
-            return Err(format!(
-                "min_plane_fraction must be in (0, 0.5), got {}",
-                self.min_plane_fraction
-            ));
-        }
-        if self.max_planes < 2 {
-            return Err("max_planes must be ≥ 2 (a joint has two plates)".into());
-        }
-        self.max_gap.check().map_err(|e| format!("max_gap {e}"))
+        Ok(())
     }
     fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
         let cloud = inputs.nonempty_cloud("cloud")?;

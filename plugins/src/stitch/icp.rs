@@ -44,20 +44,20 @@ stage_params! {
         /// "point_to_point".
         method: String = "point_to_plane", unit "",
         /// Pairs farther apart than this are not correspondences.
-        max_correspondence_distance: f64 = 2.0, unit "mm",
+        max_correspondence_distance: f64 = 2.0, unit "mm" range > 0.0,
         /// Upper bound on iterations; reaching it without meeting the criteria is reported as
         /// not converged.
-        max_iterations: usize = 30, unit "",
+        max_iterations: usize = 30, unit "" range >= 1,
         /// Stop when the fitness changes by less than this between iterations (Open3D's
         /// `relative_fitness`, an absolute change of a share in [0, 1]).
-        relative_fitness: f64 = 1e-6, unit "",
+        relative_fitness: f64 = 1e-6, unit "" range >= 0.0,
         /// ... and the inlier RMSE changes by less than this (Open3D's `relative_rmse`, an
         /// absolute change in the cloud's units).
-        relative_rmse: f64 = 1e-6, unit "mm",
+        relative_rmse: f64 = 1e-6, unit "mm" range >= 0.0,
         /// Trimmed ICP: discard this share of the correspondences, the farthest ones, before
         /// each update, in [0, 1). Point-to-point on partially overlapping clouds needs it
         /// (0.2–0.3); point-to-plane rarely does. Omit for none.
-        trim_ratio: Option<f64> = None, unit "",
+        trim_ratio: Option<f64> = None, unit "" range in 0.0..1.0,
     }
 }
 
@@ -167,33 +167,12 @@ pub enum IcpError {
 impl Icp {
     /// The checked options.
     pub fn options(&self) -> Result<IcpOptions, String> {
+        // The numbers' ranges are declared (checked before `validate`); left: the method.
         let method = IcpMethod::parse(&self.method)?;
-        let d = self.max_correspondence_distance;
-        if !(d.is_finite() && d > 0.0) {
-            return Err(format!(
-                "`max_correspondence_distance` must be > 0 mm, got {d}"
-            ));
-        }
-        if self.max_iterations == 0 {
-            return Err("`max_iterations` must be at least 1".into());
-        }
-        for (name, v) in [
-            ("relative_fitness", self.relative_fitness),
-            ("relative_rmse", self.relative_rmse),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("`{name}` must be ≥ 0, got {v}"));
-            }
-        }
         let trim_ratio = self.trim_ratio.unwrap_or(0.0);
-        if !(0.0..1.0).contains(&trim_ratio) {
-            return Err(format!(
-                "`trim_ratio` must be in [0, 1) (the share of pairs discarded), got {trim_ratio}"
-            ));
-        }
         Ok(IcpOptions {
             method,
-            max_correspondence_distance: d,
+            max_correspondence_distance: self.max_correspondence_distance,
             max_iterations: self.max_iterations,
             relative_fitness: self.relative_fitness,
             relative_rmse: self.relative_rmse,

@@ -34,11 +34,11 @@ stage_params! {
         /// R = Rz(yaw)·Ry(pitch)·Rx(roll) (URDF/ROS rpy; Fanuc W,P,R; KUKA A,B,C is [C, B, A]).
         rpy_deg: Vec<f64> = Vec::new(), unit "deg",
         /// Factor applied to the pose's translation, e.g. 1000 for a pose given in metres.
-        translation_scale: f64 = 1.0, unit "",
+        translation_scale: f64 = 1.0, unit "" range > 0.0,
         /// Hand-eye matrix flange_T_camera, 16 values row-major; composed as `pose * hand_eye`.
         hand_eye: Vec<f64> = Vec::new(), unit "",
         /// Factor for the hand-eye translation; defaults to `translation_scale`.
-        hand_eye_translation_scale: Option<f64> = None, unit "",
+        hand_eye_translation_scale: Option<f64> = None, unit "" range > 0.0,
         /// Project slightly non-orthonormal matrices (rounded printouts, deviation up to 1e-2)
         /// onto the nearest rotation instead of refusing them.
         orthonormalize: bool = false, unit "",
@@ -47,13 +47,9 @@ stage_params! {
 
 impl Transform {
     /// The transform given by the parameters (before the optional input port).
+    /// (The scales' ranges are declared; the checks here are of the vectors' shapes and of
+    /// which of them are given together.)
     pub fn param_transform(&self) -> Result<Isometry3<f64>, String> {
-        if !(self.translation_scale.is_finite() && self.translation_scale > 0.0) {
-            return Err(format!(
-                "`translation_scale` must be a positive number, got {}",
-                self.translation_scale
-            ));
-        }
         let pose = self.pose()?;
         if self.hand_eye.is_empty() {
             return Ok(pose);
@@ -61,11 +57,6 @@ impl Transform {
         let scale = self
             .hand_eye_translation_scale
             .unwrap_or(self.translation_scale);
-        if !(scale.is_finite() && scale > 0.0) {
-            return Err(format!(
-                "`hand_eye_translation_scale` must be a positive number, got {scale}"
-            ));
-        }
         let he = isometry_from_row_major(&self.hand_eye, scale, self.rigid_tolerance())
             .map_err(|e| self.rigid_hint("hand_eye", e))?;
         Ok(pose * he)

@@ -16,27 +16,28 @@ stage_params! {
     /// true cylinders. A DN100 × DN50 tee by default.
     pub struct SynthScan {
         /// Main pipe outer radius R.
-        main_radius: f64 = 57.15, unit "mm",
+        main_radius: f64 = 57.15, unit "mm" range > 0.0,
         /// Branch pipe outer radius r ≤ R.
-        branch_radius: f64 = 30.15, unit "mm",
-        /// Angle between the axes: 90 = tee, 45–60 = lateral.
-        axis_angle_deg: f64 = 90.0, unit "deg",
+        branch_radius: f64 = 30.15, unit "mm" range > 0.0,
+        /// Angle between the axes: 90 = tee, 45–60 = lateral; under 15 the seam would run off
+        /// along the main pipe.
+        axis_angle_deg: f64 = 90.0, unit "deg" range >= 15.0 and <= 90.0,
         /// Distance between the axes (eccentric nozzle).
         axis_offset: f64 = 0.0, unit "mm",
         /// Range noise σ along each ray.
-        noise_sigma: f64 = 0.05, unit "mm",
+        noise_sigma: f64 = 0.05, unit "mm" range >= 0.0,
         /// Number of camera views around the joint.
-        views: usize = 4, unit "",
+        views: usize = 4, unit "" range in 1..=64,
         /// Approximate number of surface points.
         target_points: usize = 400000, unit "points",
         /// Number of tack welds on the seam.
-        tacks: usize = 0, unit "",
+        tacks: usize = 0, unit "" range <= 64,
         /// Fit-up gap of the branch along its axis.
-        gap: f64 = 0.0, unit "mm",
+        gap: f64 = 0.0, unit "mm" range >= 0.0,
         /// Main-pipe ovality (a − b)/R.
-        ovality: f64 = 0.0, unit "",
+        ovality: f64 = 0.0, unit "" range in 0.0..0.2,
         /// Outliers as a fraction of the surface points.
-        outlier_fraction: f64 = 0.002, unit "",
+        outlier_fraction: f64 = 0.002, unit "" range in 0.0..=0.5,
         /// Whether the main pipe lies on a (scanned) table.
         table: bool = true, unit "",
         /// Part pose in the scanner frame: "random" or "identity".
@@ -97,6 +98,8 @@ impl Stage for SynthScan {
             ),
         ]
     }
+    /// Beyond the declared ranges: the generator's own checks across the fields (r ≤ R,
+    /// |offset| + r ≤ R, the point budget) and of the geometry.
     fn validate(&self) -> Result<(), String> {
         let cfg = self.config()?;
         cfg.validate().map_err(|e| e.to_string())?;

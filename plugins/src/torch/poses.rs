@@ -17,19 +17,20 @@ stage_params! {
     pub struct TorchPoses {
         /// Work angle from the bisector, about the travel direction; positive aims the torch
         /// more at the main pipe (its axis turns toward −n1), negative at the branch.
-        work_angle: f64 = 0.0, unit "deg",
+        work_angle: f64 = 0.0, unit "deg" range > -90.0 and < 90.0,
         /// Travel (lead/lag) angle about the torch Y axis; positive = push / lead (the torch
         /// leans forward along the travel direction), negative = drag / lag.
-        travel_angle: f64 = 0.0, unit "deg",
-        /// Distance of the pose origin (TCP) from the seam point, back along the torch axis.
-        standoff: f64 = 0.0, unit "mm",
+        travel_angle: f64 = 0.0, unit "deg" range > -90.0 and < 90.0,
+        /// Distance of the pose origin (TCP) from the seam point, back along the torch axis
+        /// (a negative one would put the TCP inside the material).
+        standoff: f64 = 0.0, unit "mm" range >= 0.0,
         /// Travel direction: "ccw" / "cw" about the branch axis (pointing away from the main
         /// pipe), "as_is" / "reverse" (the path's order), or "auto" ("ccw" for a closed
         /// loop, "as_is" for an open line).
         direction: String = "ccw", unit "",
         /// Where n1 and n2 are further apart than this, the bisector is interpolated from the
         /// neighbouring poses.
-        max_normal_angle: f64 = 160.0, unit "deg",
+        max_normal_angle: f64 = 160.0, unit "deg" range > 90.0 and <= 180.0,
         /// Warn when neighbouring poses differ by more than this rotation beyond the local
         /// turn rate (the median of the 4 pairs on either side): a steady turn is the
         /// geometry's (57.3°/r per mm on a branch of radius r), a sudden one a glitch.
@@ -42,7 +43,7 @@ stage_params! {
         /// largest jump in excess of the true frames' 13.1° → 2.5° (X error 12.3° → 5.4°),
         /// saddle.ron's X error max 0.77° → 0.65° (its chord bias on r ≈ 11 mm branches;
         /// 8 mm doubles it), Z unchanged (the bisector's noise is ≤ 0.6°: not smoothed).
-        tangent_window: f64 = super::frame::DEFAULT_TANGENT_WINDOW_MM, unit "mm",
+        tangent_window: f64 = super::frame::DEFAULT_TANGENT_WINDOW_MM, unit "mm" range >= 0.0,
     }
 }
 
@@ -83,6 +84,8 @@ impl Stage for TorchPoses {
             ),
         ]
     }
+    /// Beyond the declared ranges: the choice of `direction` (`PoseOptions::check` repeats
+    /// the ranges for callers of the library that do not come through the registry).
     fn validate(&self) -> Result<(), String> {
         self.options().map(|_| ())
     }

@@ -1,14 +1,15 @@
-//! Fixed-radius neighbourhoods of every point of a cloud at once, on a uniform cell grid.
+//! Fixed-radius neighbourhoods of every point of a cloud at once, on the [`crate::grid`].
 //!
 //! A kd-tree answers one query at a time; here all points share one radius and all of them
-//! are queries, so the work is organised by cell instead. Points are sorted by the cell of
-//! edge `radius / 2` that holds them; for each occupied cell, the points of the 5 × 5 × 5
-//! cells around it (25 contiguous runs of the sorted array) are copied once into a small
-//! structure-of-arrays buffer, relative to the cell's corner, and every query point of the
-//! cell scans that buffer with branch-free, vectorised arithmetic (AVX2/FMA or AVX-512 where
-//! the CPU has them, chosen at run time). On a dense scan (1M points, 710 neighbours within
-//! 3 mm) PCA normals take about 2 CPU-seconds this way against 35 with per-point kd-tree
-//! queries and an accumulating visitor (`examples/bench_normals.rs`, part `kdtree`).
+//! are queries, so the work is organised by cell instead. The cells have edge `radius / 2`;
+//! for each occupied cell, the points of the 5 × 5 × 5 cells around it are copied once into a
+//! small structure-of-arrays buffer, relative to the cell's corner (cells in z, y, x order,
+//! the points of a cell in input order: sums over the candidates do not depend on how the
+//! grid stores its cells), and every query point of the cell scans that buffer with
+//! branch-free, vectorised arithmetic (AVX2/FMA where the CPU has it, chosen at run time). On
+//! a dense scan (1M points, 710 neighbours within 3 mm) PCA normals take about 2 CPU-seconds
+//! this way against 35 with per-point kd-tree queries and an accumulating visitor
+//! (`plugins/examples/bench_normals.rs`, part `kdtree`).
 //!
 //! Exactness: a candidate is a neighbour iff its squared distance (f32, computed from
 //! coordinates relative to the anchor) is ≤ radius²; this matches the kd-tree's inclusive
@@ -16,45 +17,15 @@
 
 use nalgebra::{Matrix3, Point3, Vector3};
 use rayon::prelude::*;
-use seamflow_core::geom::Pca;
+
+use crate::geom::Pca;
+pub use crate::grid::LANES;
+use crate::grid::{Cell, CellGrid, MAX_CELLS, bounds};
 
 /// Points sorted into cells of edge `radius / SPAN`.
 pub struct RadiusGrid {
     radius: f32,
-    /// Cell edge: radius / SPAN.
-    cell: f64,
-    /// Corner of cell (0, 0, 0): the cloud's lower bounds.
-    origin: [f64; 3],
-    /// The occupied cells, by packed key (z, y, x).
-    cells: Vec<Cell>,
-    /// Sorted position → original index.
-    order: Vec<u32>,
-    /// Positions in sorted order.
-    sorted: Vec<Point3<f32>>,
-}
-
-#[derive(Clone, Copy, Debug)]
-struct Cell {
-    key: u64,
-    start: u32,
-    end: u32,
-}
-
-/// Bits per axis of a packed cell key; cell coordinates are clamped to [0, AXIS_MAX].
-const AXIS_BITS: u32 = 21;
-const AXIS_MAX: i64 = (1 << AXIS_BITS) - 1;
-
-fn pack(c: [i64; 3]) -> u64 {
-    ((c[2] as u64) << (2 * AXIS_BITS)) | ((c[1] as u64) << AXIS_BITS) | c[0] as u64
-}
-
-fn unpack(k: u64) -> [i64; 3] {
-    let m = AXIS_MAX as u64;
-    [
-        (k & m) as i64,
-        ((k >> AXIS_BITS) & m) as i64,
-        (k >> (2 * AXIS_BITS)) as i64,
-    ]
+    grid: CellGrid,
 }
 
 /// The candidate neighbours of the query points of one cell: coordinates relative to the
@@ -70,8 +41,6 @@ pub struct Candidates {
 /// of edge (2 + 1/SPAN) radius. 2 gives a quarter fewer candidates than 1, for more cells.
 const SPAN: usize = 2;
 
-/// Vector width the scans are written for (8 × f32 = one AVX register).
-pub const LANES: usize = 8;
 /// Padding coordinate: far outside any radius, yet its square stays finite in f32.
 const FAR: f32 = 1.0e9;
 
@@ -99,6 +68,18 @@ impl Candidates {
     pub fn anchor(&self) -> &Point3<f64> {
         &self.anchor
     }
+
+    /// The sorted points `run.0..run.1` of `g`, relative to the anchor.
+    fn push_run(&mut self, g: &CellGrid, run: (u32, u32)) {
+        let (s, e) = (run.0 as usize, run.1 as usize);
+        let [ax, ay, az] = [self.anchor.x, self.anchor.y, self.anchor.z];
+        self.x
+            .extend(g.xs[s..e].iter().map(|&v| (v as f64 - ax) as f32));
+        self.y
+            .extend(g.ys[s..e].iter().map(|&v| (v as f64 - ay) as f32));
+        self.z
+            .extend(g.zs[s..e].iter().map(|&v| (v as f64 - az) as f32));
+    }
 }
 
 /// Per-thread scratch of [`RadiusGrid::map`].
@@ -108,62 +89,24 @@ pub struct Scratch<S> {
 }
 
 impl RadiusGrid {
-    /// Sort `points` into cells for neighbourhoods of `radius` (> 0). Points should be finite: a NaN point
-    /// is never anyone's neighbour (its own neighbourhood is empty), an infinite one spoils
-    /// the grid's origin (the stages drop non-finite points first).
+    /// Sort `points` into cells for neighbourhoods of `radius` (> 0). A non-finite point is
+    /// never anyone's neighbour, and its own neighbourhood is empty.
     pub fn new(points: &[Point3<f32>], radius: f32) -> Self {
-        let cell = radius as f64 / SPAN as f64;
-        let inv = 1.0 / cell;
-        let origin = points
-            .par_iter()
-            .fold(
-                || [f64::INFINITY; 3],
-                |m, p| {
-                    [
-                        m[0].min(p.x as f64),
-                        m[1].min(p.y as f64),
-                        m[2].min(p.z as f64),
-                    ]
-                },
-            )
-            .reduce(
-                || [f64::INFINITY; 3],
-                |a, b| [a[0].min(b[0]), a[1].min(b[1]), a[2].min(b[2])],
-            );
-        // Cell coordinates along each axis, clamped to 21 bits (2 million cells, 3 km at
-        // r = 3 mm): clamping keeps the cell map monotone, which is all the search needs, so
-        // a far outlier only shares an edge cell.
-        let key = |p: &Point3<f32>| {
-            let c = |v: f32, o: f64| (((v as f64 - o) * inv).floor() as i64).clamp(0, AXIS_MAX);
-            pack([c(p.x, origin[0]), c(p.y, origin[1]), c(p.z, origin[2])])
+        let (lo, hi) = bounds(points);
+        let (lo, hi) = if lo[0] > hi[0] {
+            ([0.0; 3], [0.0; 3])
+        } else {
+            (lo, hi)
         };
-        let mut keyed: Vec<(u64, u32)> = points
-            .par_iter()
-            .enumerate()
-            .map(|(i, p)| (key(p), i as u32))
-            .collect();
-        keyed.par_sort_unstable();
-        let mut cells = Vec::new();
-        let mut start = 0usize;
-        for i in 1..=keyed.len() {
-            if i == keyed.len() || keyed[i].0 != keyed[start].0 {
-                cells.push(Cell {
-                    key: keyed[start].0,
-                    start: start as u32,
-                    end: i as u32,
-                });
-                start = i;
-            }
-        }
-        let order: Vec<u32> = keyed.iter().map(|k| k.1).collect();
-        let sorted = order.iter().map(|&i| points[i as usize]).collect();
+        let h = radius as f64 / SPAN as f64;
+        let inv = 1.0 / h;
+        // Enough cells for the farthest point, at most 2²¹ per axis (3 km at r = 3 mm): a far
+        // outlier beyond only shares the last cell, the cell map stays monotone, which is all
+        // the search needs.
+        let dims = std::array::from_fn(|a| (((hi[a] - lo[a]) * inv) as u64).min(MAX_CELLS - 1) + 1);
         Self {
             radius,
-            cell,
-            origin,
-            cells,
-            order,
-            sorted,
+            grid: CellGrid::build(points, lo, h, dims),
         }
     }
 
@@ -172,7 +115,8 @@ impl RadiusGrid {
     }
 
     /// Compute `f(scratch, candidates, query)` for every point (in input order), in
-    /// parallel over cells. `query` is the point itself; use [`Candidates::relative`].
+    /// parallel over cells. `query` is the point itself; use [`Candidates::relative`]. A
+    /// non-finite point is given no candidates.
     pub fn map<R, S, I, F>(&self, init: I, f: F) -> Vec<R>
     where
         R: Send + Default + Clone,
@@ -180,17 +124,10 @@ impl RadiusGrid {
         I: Fn() -> S + Sync + Send,
         F: Fn(&mut S, &Candidates, &Point3<f32>) -> R + Sync + Send,
     {
-        let n = self.sorted.len();
-        let mut by_sorted = vec![R::default(); n];
-        // Disjoint output slices, one per cell.
-        let mut slices: Vec<&mut [R]> = Vec::with_capacity(self.cells.len());
-        let mut rest: &mut [R] = &mut by_sorted;
-        for c in &self.cells {
-            let (head, tail) = rest.split_at_mut((c.end - c.start) as usize);
-            slices.push(head);
-            rest = tail;
-        }
-        self.cells
+        let g = &self.grid;
+        let mut by_sorted = vec![R::default(); g.sorted_len()];
+        let slices = g.split_by_cell(&mut by_sorted);
+        g.cells
             .par_iter()
             .zip(slices.into_par_iter())
             .for_each_init(
@@ -200,56 +137,52 @@ impl RadiusGrid {
                 },
                 |scratch, (cell, out)| {
                     self.gather(cell, &mut scratch.candidates);
-                    let pts = &self.sorted[cell.start as usize..cell.end as usize];
-                    for (slot, q) in out.iter_mut().zip(pts) {
-                        *slot = f(&mut scratch.user, &scratch.candidates, q);
+                    for (t, slot) in out.iter_mut().enumerate() {
+                        let pos = cell.start as usize + t;
+                        let q = Point3::new(g.xs[pos], g.ys[pos], g.zs[pos]);
+                        *slot = f(&mut scratch.user, &scratch.candidates, &q);
                     }
                 },
             );
-        let mut result = vec![R::default(); n];
-        for (r, &i) in by_sorted.into_iter().zip(&self.order) {
-            result[i as usize] = r;
+        let mut result = g.to_input_order(by_sorted);
+        if !g.non_finite.is_empty() {
+            let (mut user, none) = (init(), Candidates::new());
+            for (i, p) in &g.non_finite {
+                result[*i as usize] = f(&mut user, &none, p);
+            }
         }
         result
     }
 
     /// Copy the points of the (2 SPAN + 1)³ cells around `cell` into `c`, relative to the
-    /// cell's corner.
+    /// cell's corner: cells in z, y, x order, runs of the sorted points that touch copied in
+    /// one go.
     fn gather(&self, cell: &Cell, c: &mut Candidates) {
         c.x.clear();
         c.y.clear();
         c.z.clear();
-        let e = self.cell;
-        let [kx, ky, kz] = unpack(cell.key);
+        let g = &self.grid;
+        let [kx, ky, kz] = cell.coord.map(i64::from);
         c.anchor = Point3::new(
-            self.origin[0] + kx as f64 * e,
-            self.origin[1] + ky as f64 * e,
-            self.origin[2] + kz as f64 * e,
+            g.origin[0] + kx as f64 * g.h,
+            g.origin[1] + ky as f64 * g.h,
+            g.origin[2] + kz as f64 * g.h,
         );
         const S: i64 = SPAN as i64;
-        let (lo_x, hi_x) = ((kx - S).max(0), (kx + S).min(AXIS_MAX));
-        for z in (kz - S).max(0)..=(kz + S).min(AXIS_MAX) {
-            for y in (ky - S).max(0)..=(ky + S).min(AXIS_MAX) {
-                // Keys are (z, y, x): the ≤ 2 SPAN + 1 cells of this row are adjacent.
-                let (lo, hi) = (pack([lo_x, y, z]), pack([hi_x, y, z]));
-                let first = self.cells.partition_point(|c| c.key < lo);
-                let mut end_cell = first;
-                while end_cell < self.cells.len() && self.cells[end_cell].key <= hi {
-                    end_cell += 1;
+        for z in kz - S..=kz + S {
+            for y in ky - S..=ky + S {
+                let mut run = (0u32, 0u32);
+                for x in kx - S..=kx + S {
+                    let Some(o) = g.cell_at([x, y, z]) else {
+                        continue;
+                    };
+                    if o.start != run.1 {
+                        c.push_run(g, run);
+                        run.0 = o.start;
+                    }
+                    run.1 = o.end;
                 }
-                if end_cell == first {
-                    continue;
-                }
-                let (s, e) = (
-                    self.cells[first].start as usize,
-                    self.cells[end_cell - 1].end as usize,
-                );
-                for p in &self.sorted[s..e] {
-                    let [x, y, z] = c.relative(p);
-                    c.x.push(x);
-                    c.y.push(y);
-                    c.z.push(z);
-                }
+                c.push_run(g, run);
             }
         }
         let padded = c.x.len().div_ceil(LANES) * LANES;
@@ -257,65 +190,6 @@ impl RadiusGrid {
         c.y.resize(padded, FAR);
         c.z.resize(padded, FAR);
     }
-}
-
-/// The indices of `points` in Morton (Z-curve) order of their coordinates quantised to 21
-/// bits over the bounding box: neighbours in space end up near each other, so per-point
-/// kd-tree queries made in this order hit warm caches (about 2× faster on a shuffled cloud).
-pub fn morton_order(points: &[Point3<f32>]) -> Vec<u32> {
-    let (lo, hi) = points
-        .par_iter()
-        .fold(
-            || ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
-            |(lo, hi), p| {
-                let v = [p.x as f64, p.y as f64, p.z as f64];
-                (
-                    [0, 1, 2].map(|i| lo[i].min(v[i])),
-                    [0, 1, 2].map(|i| hi[i].max(v[i])),
-                )
-            },
-        )
-        .reduce(
-            || ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
-            |a, b| {
-                (
-                    [0, 1, 2].map(|i| a.0[i].min(b.0[i])),
-                    [0, 1, 2].map(|i| a.1[i].max(b.1[i])),
-                )
-            },
-        );
-    let scale = [0, 1, 2].map(|i| {
-        let e = hi[i] - lo[i];
-        if e > 0.0 && e.is_finite() {
-            AXIS_MAX as f64 / e
-        } else {
-            0.0
-        }
-    });
-    let spread = |v: u64| {
-        // Insert two zero bits between each of the low 21 bits.
-        let mut x = v & 0x1f_ffff;
-        x = (x | (x << 32)) & 0x1f_0000_0000_ffff;
-        x = (x | (x << 16)) & 0x1f_0000_ff00_00ff;
-        x = (x | (x << 8)) & 0x100f_00f0_0f00_f00f;
-        x = (x | (x << 4)) & 0x10c3_0c30_c30c_30c3;
-        (x | (x << 2)) & 0x1249_2492_4924_9249
-    };
-    let mut keyed: Vec<(u64, u32)> = points
-        .par_iter()
-        .enumerate()
-        .map(|(i, p)| {
-            let v = [p.x as f64, p.y as f64, p.z as f64];
-            let c =
-                [0, 1, 2].map(|a| (((v[a] - lo[a]) * scale[a]) as i64).clamp(0, AXIS_MAX) as u64);
-            (
-                spread(c[0]) | (spread(c[1]) << 1) | (spread(c[2]) << 2),
-                i as u32,
-            )
-        })
-        .collect();
-    keyed.par_sort_unstable();
-    keyed.into_iter().map(|k| k.1).collect()
 }
 
 /// First and second moments of the candidates within `r2` (squared radius) of `q`, relative
@@ -648,7 +522,7 @@ fn gather_within_impl(c: &Candidates, q: [f32; 3], r2: f32, out: &mut Neighbours
 #[cfg(test)]
 mod tests {
     use super::*;
-    use seamflow_core::rng::{Random, SplitMix64};
+    use crate::rng::{Random, SplitMix64};
 
     #[test]
     fn closed_form_eigenpair_matches_the_iterative_solver() {
@@ -679,35 +553,6 @@ mod tests {
             smallest_eigenpair(&Matrix3::from_diagonal(&Vector3::new(0.0, 0.0, 1.0))).is_none()
         );
         assert!(smallest_eigenpair(&Matrix3::identity()).is_none());
-    }
-
-    #[test]
-    fn morton_order_is_a_permutation_along_the_z_curve() {
-        let pts: Vec<Point3<f32>> = (0..64)
-            .map(|i| Point3::new((i % 4) as f32, ((i / 4) % 4) as f32, (i / 16) as f32))
-            .collect();
-        let order = morton_order(&pts);
-        let mut seen = order.clone();
-        seen.sort();
-        assert_eq!(seen, (0..64).collect::<Vec<u32>>());
-        // The first eight are the 2×2×2 corner block, x fastest.
-        let first: Vec<[f32; 3]> = order[..8]
-            .iter()
-            .map(|&i| {
-                let p = pts[i as usize];
-                [p.x, p.y, p.z]
-            })
-            .collect();
-        assert_eq!(
-            first[..4],
-            [
-                [0.0, 0.0, 0.0],
-                [1.0, 0.0, 0.0],
-                [0.0, 1.0, 0.0],
-                [1.0, 1.0, 0.0]
-            ]
-        );
-        assert!(first.iter().all(|p| p.iter().all(|&c| c <= 1.0)));
     }
 
     #[test]
