@@ -20,6 +20,18 @@ impl FromDefault<&'static str> for String {
     }
 }
 
+impl FromDefault<f64> for crate::spacing::Length {
+    fn from_default(d: f64) -> Self {
+        Self::Mm(d)
+    }
+}
+
+impl FromDefault<&'static str> for crate::spacing::Length {
+    fn from_default(d: &'static str) -> Self {
+        crate::spacing::parse(d).unwrap_or(Self::Auto)
+    }
+}
+
 /// The values a numeric parameter may take, declared next to it in [`crate::stage_params!`]
 /// (`range > 0.0`, `range >= 1`, `range in 0.0..=1.0`, `range in 0.0..90.0`, `range > 0.0 and
 /// <= 90.0`, `range >= 3 or 0`) and shown by `seamflow stages`.
@@ -170,6 +182,22 @@ macro_rules! in_range_as_f64 {
     )*};
 }
 in_range_as_f64!(f64, f32, usize, u32, u64, i32, i64);
+
+/// A range declared on a `Length` parameter bounds its mm value; `"auto"` always passes and
+/// `"<k>x"` needs k > 0 (a multiple of a spacing cannot be compared with mm).
+impl InRange for crate::spacing::Length {
+    fn check_range(&self, name: &str, unit: &str, range: Range) -> Result<(), String> {
+        use crate::spacing::Length;
+        match *self {
+            Length::Mm(v) => range.check(name, v, unit),
+            Length::Auto => Ok(()),
+            Length::Spacings(k) if k.is_finite() && k > 0.0 => Ok(()),
+            Length::Spacings(k) => Err(format!(
+                "parameter `{name}`: must be > 0 spacings, got \"{k}x\""
+            )),
+        }
+    }
+}
 
 impl<T: InRange> InRange for Option<T> {
     fn check_range(&self, name: &str, unit: &str, range: Range) -> Result<(), String> {

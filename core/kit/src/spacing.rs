@@ -131,21 +131,6 @@ impl Length {
     }
 }
 
-/// A range declared on a `Length` parameter bounds its mm value; `"auto"` always passes and
-/// `"<k>x"` needs k > 0 (a multiple of a spacing cannot be compared with mm).
-impl crate::params::InRange for Length {
-    fn check_range(&self, name: &str, unit: &str, range: crate::params::Range) -> Result<(), String> {
-        match *self {
-            Length::Mm(v) => range.check(name, v, unit),
-            Length::Auto => Ok(()),
-            Length::Spacings(k) if k.is_finite() && k > 0.0 => Ok(()),
-            Length::Spacings(k) => Err(format!(
-                "parameter `{name}`: must be > 0 spacings, got \"{k}x\""
-            )),
-        }
-    }
-}
-
 impl fmt::Display for Length {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
@@ -156,19 +141,8 @@ impl fmt::Display for Length {
     }
 }
 
-impl crate::params::FromDefault<f64> for Length {
-    fn from_default(d: f64) -> Self {
-        Length::Mm(d)
-    }
-}
-
-impl crate::params::FromDefault<&'static str> for Length {
-    fn from_default(d: &'static str) -> Self {
-        parse(d).unwrap_or(Length::Auto)
-    }
-}
-
-fn parse(s: &str) -> Result<Length, String> {
+/// Parse a length as graph files write it: `"auto"`, `"<k>x"` or a number of mm.
+pub fn parse(s: &str) -> Result<Length, String> {
     let t = s.trim();
     if t.eq_ignore_ascii_case("auto") {
         return Ok(Length::Auto);
