@@ -27,8 +27,7 @@ pub mod stage;
 pub mod value;
 
 pub use seamflow_kit::{
-    budget, cloud, curve, fsutil, geom, grid, io, knn, message, radius, rng, sort, spacing,
-    spatial,
+    budget, cloud, curve, fsutil, geom, grid, io, knn, message, radius, rng, sort, spacing, spatial,
 };
 
 #[cfg(test)]

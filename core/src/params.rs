@@ -111,7 +111,10 @@ impl Range {
 
     /// The interval or the one value `v` (`range >= 3 or 0`).
     pub const fn or(self, v: f64) -> Self {
-        Range { or: Some(v), ..self }
+        Range {
+            or: Some(v),
+            ..self
+        }
     }
 
     /// Whether `v` is inside (NaN and infinities never are: no parameter means them).

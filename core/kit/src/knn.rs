@@ -703,6 +703,12 @@ mod tests {
         // Every point at one location.
         let same = vec![Point3::new(-5.0f32, 0.25, 8.0); 50];
         check(&same, 21, "same");
+        // An exact plane (one cell layer), a regular grid with many equal distances.
+        let plane: Vec<Point3<f32>> = (0..900)
+            .map(|i| Point3::new((i % 30) as f32 * 0.5, (i / 30) as f32 * 0.5, 12.5))
+            .collect();
+        check(&plane, 9, "plane");
+        check(&plane, 21, "plane");
     }
 
     #[test]

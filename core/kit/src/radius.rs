@@ -555,6 +555,135 @@ mod tests {
         assert!(smallest_eigenpair(&Matrix3::identity()).is_none());
     }
 
+    /// The neighbourhoods the grid promises, by brute force over all points: every finite
+    /// point whose cell (edge r/2 from the finite points' lower corner) is within 2 cells of
+    /// the query's on every axis and whose f32 squared distance, from coordinates relative to
+    /// the query cell's corner, is ≤ r²; in the order of the deleted plugin grid, cells by
+    /// (z, y, x) and points of a cell in input order. Returned relative to the query, as
+    /// [`gather_within`] gives them, and empty for a non-finite query.
+    fn brute_within(pts: &[Point3<f32>], r: f32) -> Vec<Vec<[f32; 3]>> {
+        let fin = |p: &Point3<f32>| p.x.is_finite() && p.y.is_finite() && p.z.is_finite();
+        let lo: [f64; 3] = std::array::from_fn(|a| {
+            pts.iter()
+                .filter(|p| fin(p))
+                .map(|p| f64::from(p[a]))
+                .fold(f64::INFINITY, f64::min)
+        });
+        // As the plugin grid computed them: edge r/2, coordinates times its reciprocal.
+        let h = f64::from(r) / 2.0;
+        let inv = 1.0 / h;
+        let cell = |p: &Point3<f32>| -> [i64; 3] {
+            std::array::from_fn(|a| ((f64::from(p[a]) - lo[a]) * inv).floor() as i64)
+        };
+        let r2 = r * r;
+        pts.iter()
+            .map(|q| {
+                if !fin(q) {
+                    return Vec::new();
+                }
+                let cq = cell(q);
+                let anchor: [f64; 3] = std::array::from_fn(|a| lo[a] + cq[a] as f64 * h);
+                let rel = |p: &Point3<f32>| -> [f32; 3] {
+                    std::array::from_fn(|a| (f64::from(p[a]) - anchor[a]) as f32)
+                };
+                let rq = rel(q);
+                let mut hits: Vec<([i64; 3], usize, [f32; 3])> = pts
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, p)| fin(p))
+                    .filter_map(|(i, p)| {
+                        let c = cell(p);
+                        if (0..3).any(|a| (c[a] - cq[a]).abs() > 2) {
+                            return None;
+                        }
+                        let rp = rel(p);
+                        let d = [rp[0] - rq[0], rp[1] - rq[1], rp[2] - rq[2]];
+                        (d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= r2).then_some((
+                            [c[2], c[1], c[0]],
+                            i,
+                            d,
+                        ))
+                    })
+                    .collect();
+                hits.sort_by_key(|&(c, i, _)| (c, i));
+                hits.into_iter().map(|(_, _, d)| d).collect()
+            })
+            .collect()
+    }
+
+    /// The grid's neighbourhoods, bit for bit and in order, against [`brute_within`]; both
+    /// scans (vector and portable) and the moments' counts.
+    fn check_within(pts: &[Point3<f32>], r: f32, what: &str) {
+        let grid = RadiusGrid::new(pts, r);
+        let r2 = r * r;
+        let got = grid.map(Neighbours::default, |buf, c, q| {
+            let rq = c.relative(q);
+            gather_within(c, rq, r2, buf);
+            let fast: Vec<[u32; 3]> = (0..buf.len())
+                .map(|j| [buf.x[j], buf.y[j], buf.z[j]].map(f32::to_bits))
+                .collect();
+            gather_within_impl(c, rq, r2, buf);
+            let plain: Vec<[u32; 3]> = (0..buf.len())
+                .map(|j| [buf.x[j], buf.y[j], buf.z[j]].map(f32::to_bits))
+                .collect();
+            assert_eq!(fast, plain, "{what}: vector and portable scans differ");
+            let m = moments(c, rq, r2);
+            assert_eq!(m.n, fast.len() as f64, "{what}: moments count");
+            fast
+        });
+        let want = brute_within(pts, r);
+        assert_eq!(got.len(), pts.len());
+        for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+            let w: Vec<[u32; 3]> = w.iter().map(|d| d.map(f32::to_bits)).collect();
+            assert_eq!(g, &w, "{what}: point {i}");
+        }
+    }
+
+    #[test]
+    fn neighbourhoods_match_brute_force_bit_for_bit_and_in_order() {
+        let mut rng = SplitMix64::new(17);
+        // A noisy curved sheet far from the origin, with a few outliers.
+        let mut sheet: Vec<Point3<f32>> = (0..2500)
+            .map(|_| {
+                let (u, w) = (rng.uniform() * 30.0, rng.uniform() * 30.0);
+                let h = 0.03 * (u - 15.0) * (u - 15.0) + 0.05 * (rng.uniform() - 0.5);
+                Point3::new((700.0 + u) as f32, (-250.0 + w) as f32, (90.0 + h) as f32)
+            })
+            .collect();
+        sheet.push(Point3::new(760.0, -250.0, 95.0));
+        sheet.push(Point3::new(2000.0, -3000.0, 400.0));
+        check_within(&sheet, 1.5, "sheet");
+        check_within(&sheet, 0.4, "sheet, small radius");
+        // An exact plane (one cell layer in z), a line, duplicates, one location.
+        let plane: Vec<Point3<f32>> = (0..900)
+            .map(|i| Point3::new((i % 30) as f32 * 0.37, (i / 30) as f32 * 0.41, 12.5))
+            .collect();
+        check_within(&plane, 1.0, "plane");
+        let line: Vec<Point3<f32>> = (0..400)
+            .map(|i| {
+                let t = (i as f32).powf(1.3) * 0.01;
+                Point3::new(t, 2.0 * t, -t)
+            })
+            .collect();
+        check_within(&line, 0.3, "line");
+        let mut dup = vec![Point3::new(1.0f32, 2.0, 3.0); 40];
+        dup.extend((0..40).map(|i| Point3::new(1.0 + i as f32 * 0.05, 2.0, 3.0)));
+        check_within(&dup, 0.5, "duplicates");
+        check_within(
+            &vec![Point3::new(-5.0f32, 0.25, 8.0); 30],
+            1.0,
+            "one location",
+        );
+        check_within(&[Point3::new(1.0f32, 1.0, 1.0)], 1.0, "one point");
+        check_within(&[], 1.0, "empty");
+        // Non-finite points anywhere: nobody's neighbours, no neighbourhood of their own.
+        let mut bad = sheet[..600].to_vec();
+        bad.insert(0, Point3::new(f32::NAN, -250.0, 90.0));
+        bad.insert(300, Point3::new(710.0, f32::INFINITY, 90.0));
+        bad.push(Point3::new(f32::NAN, f32::NAN, f32::NAN));
+        check_within(&bad, 1.5, "non-finite");
+    }
+
     #[test]
     fn nan_points_are_nobodys_neighbours() {
         let mut pts: Vec<Point3<f32>> = (0..50)

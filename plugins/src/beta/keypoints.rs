@@ -977,7 +977,7 @@ stage_params! {
         bridge: String = "model", unit "",
         /// Largest arc of the loop without data key points that may be bridged; a larger gap
         /// is an error (the band covers too little of the seam).
-        max_gap: f64 = 180.0, unit "deg",
+        max_gap: f64 = 180.0, unit "deg" range > 0.0 and <= 360.0,
     }
 }
 
@@ -1046,8 +1046,9 @@ impl Stage for SliceKeypoints {
             ),
         ]
     }
-    /// The single-parameter ranges are declared in `stage_params!`; these involve choices
-    /// among words, angles open at 0, or depend on `loo_tolerance`.
+    /// The single-parameter ranges are declared in `stage_params!`; these are choices among
+    /// words, or depend on `loo_tolerance` (the leave-one-out test's own parameters only
+    /// matter when it is on).
     fn validate(&self) -> Result<(), String> {
         if !matches!(self.loo_reference.as_str(), "model" | "curve") {
             return Err(format!(
@@ -1059,12 +1060,6 @@ impl Stage for SliceKeypoints {
             return Err(format!(
                 "`bridge` must be \"model\" or \"none\", got {:?}",
                 self.bridge
-            ));
-        }
-        if !(self.max_gap > 0.0 && self.max_gap <= 360.0) {
-            return Err(format!(
-                "`max_gap` must be in (0, 360] deg, got {}",
-                self.max_gap
             ));
         }
         if self.loo_tolerance > 0.0 {

@@ -159,7 +159,9 @@ impl Stage for SurfaceVariationDetector {
         if let Some(t) = self.threshold
             && t > 1.0 / 3.0
         {
-            return Err(format!("parameter `threshold`: must be in [0, 1/3], got {t}"));
+            return Err(format!(
+                "parameter `threshold`: must be in [0, 1/3], got {t}"
+            ));
         }
         Ok(())
     }

@@ -48,7 +48,7 @@ stage_params! {
         /// Upper bound on the number of RANSAC hypotheses.
         max_iterations: usize = 1000, unit "" range >= 1,
         /// Stop once a plane at least this good would have been found with this probability.
-        probability: f64 = 0.99, unit "",
+        probability: f64 = 0.99, unit "" range > 0.0 and < 1.0,
         /// Seed of the sample generator; the same seed gives the same plane.
         seed: u64 = 0, unit "",
         /// "remove": `cloud` is everything but the plane; "keep": `cloud` is the plane.

@@ -27,6 +27,7 @@ use rayon::prelude::*;
 use seamflow_core::PointCloud;
 use seamflow_core::geom::{Covariance, Pca};
 use seamflow_core::knn::KnnGrid;
+use seamflow_core::params::{InRange, Range};
 use seamflow_core::radius::{self, RadiusGrid};
 use seamflow_core::spacing::{Length, median_spacing};
 use seamflow_core::spatial::KdIndex;
@@ -193,8 +194,9 @@ stage_params! {
     pub struct PcaNormals {
         /// Neighbourhood radius, used when `k` = 0: mm, or "auto" (4 × the input's median
         /// point spacing, about 50 neighbours on a regular grid) or "<k>x" (k spacings);
-        /// the radius used is reported as the metric `radius`. Checked even when `k` is set.
-        radius: Length = 3.0, unit "mm" range > 0.0,
+        /// the radius used is reported as the metric `radius`; > 0 (checked only when used,
+        /// `k` = 0).
+        radius: Length = 3.0, unit "mm",
         /// Use the k nearest neighbours (the point itself included) instead of a radius;
         /// 0 = use `radius`. At least 3 otherwise (a plane needs 3 points).
         k: usize = 0, unit "" range >= 3 or 0,
@@ -409,9 +411,12 @@ impl Stage for PcaNormals {
             "the points with normals and the scalar `surface_variation`",
         )]
     }
-    /// Beyond the declared ranges: the choices of the string parameters and the shape of
-    /// `viewpoint` (no range can say these).
+    /// Beyond the declared ranges: `radius` > 0 when it is used (`k` = 0), the choices of the
+    /// string parameters and the shape of `viewpoint` (no range can say these).
     fn validate(&self) -> Result<(), String> {
+        if self.k == 0 {
+            self.radius.check_range("radius", "mm", Range::gt(0.0))?;
+        }
         if !SPARSE_MODES.contains(&self.sparse.as_str()) {
             return Err(format!(
                 "`sparse` must be one of {}, got \"{}\"",

@@ -1053,9 +1053,9 @@ stage_params! {
     /// Main = larger radius; the branch axis points out of the joint.
     pub struct CylinderFit {
         /// Nominal main-pipe outer radius, if known (absent or 0: unknown).
-        main_radius: Option<f64> = None, unit "mm",
+        main_radius: Option<f64> = None, unit "mm" range >= 0.0,
         /// Nominal branch-pipe outer radius, if known (absent or 0: unknown).
-        branch_radius: Option<f64> = None, unit "mm",
+        branch_radius: Option<f64> = None, unit "mm" range >= 0.0,
         /// Hinted radii are accepted within ± this.
         radius_tolerance: f64 = 2.0, unit "mm" range > 0.0,
         /// Smallest radius considered.
@@ -1065,7 +1065,7 @@ stage_params! {
         /// RANSAC inlier band around a hypothesis surface.
         eps: f64 = 1.0, unit "mm" range > 0.0,
         /// Largest angle between a point's normal and the cylinder's radial direction.
-        normal_tolerance: f64 = 20.0, unit "deg",
+        normal_tolerance: f64 = 20.0, unit "deg" range > 0.0 and <= 90.0,
         /// Hypotheses per RANSAC run.
         iterations: usize = 200, unit "" range >= 1,
         /// Random points RANSAC samples from and refines locally on.

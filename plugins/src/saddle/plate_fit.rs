@@ -246,7 +246,7 @@ stage_params! {
     /// out). Output: the plate as the `main` plane, the tube as the `branch` cylinder.
     pub struct PipeOnPlateFit {
         /// Nominal tube outer radius, if known (absent or 0: unknown).
-        branch_radius: Option<f64> = None, unit "mm",
+        branch_radius: Option<f64> = None, unit "mm" range >= 0.0,
         /// A hinted radius is accepted within ± this.
         radius_tolerance: f64 = 2.0, unit "mm" range > 0.0,
         /// Smallest tube radius considered.
@@ -256,7 +256,7 @@ stage_params! {
         /// RANSAC inlier band of the tube's cylinder.
         eps: f64 = 1.0, unit "mm" range > 0.0,
         /// Largest angle between a point's normal and its surface's normal.
-        normal_tolerance: f64 = 20.0, unit "deg",
+        normal_tolerance: f64 = 20.0, unit "deg" range > 0.0 and <= 90.0,
         /// RANSAC inlier band of the planes (plate, table, fixtures).
         plane_distance: f64 = 2.0, unit "mm" range > 0.0,
         /// Most planes looked for before the tube.

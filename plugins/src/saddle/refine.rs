@@ -1215,7 +1215,7 @@ stage_params! {
         /// Radius of the neighbourhood gathered around a station; `"auto"`: 6 median point
         /// spacings of the cloud, at least 7 mm (a sparse real scan needs the wider disc to hold
         /// `min_points` on each side); `"<k>x"`: k spacings.
-        radius: Length = 7.0, unit "mm",
+        radius: Length = 7.0, unit "mm" range > 0.0,
         /// Largest |distance| of a point from its cylinder to be used (the real surface's
         /// deviation must fit inside).
         band: f64 = 2.0, unit "mm" range > 0.0,
@@ -1223,7 +1223,7 @@ stage_params! {
         /// cylinder (raised to 3 × the fits' RMSE for noisy scans).
         corner: f64 = 0.5, unit "mm" range >= 0.0,
         /// Largest angle between a point's normal and its cylinder's normal (90: no test).
-        normal_tolerance: f64 = 30.0, unit "deg",
+        normal_tolerance: f64 = 30.0, unit "deg" range > 0.0 and <= 90.0,
         /// Fewest points on each side for a station to be refined.
         min_points: usize = 30, unit "" range >= 3,
         /// Stations where the surfaces meet at a smaller angle keep the model.
@@ -1314,16 +1314,6 @@ impl Stage for SeamRefine {
                 "stations refined / from the model, corrections",
             ),
         ]
-    }
-    fn validate(&self) -> Result<(), String> {
-        self.radius.check().map_err(|e| format!("radius {e}"))?;
-        if !(self.normal_tolerance > 0.0 && self.normal_tolerance <= 90.0) {
-            return Err(format!(
-                "normal_tolerance must be in (0, 90] deg, got {}",
-                self.normal_tolerance
-            ));
-        }
-        Ok(())
     }
     fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
         let cloud = inputs.nonempty_cloud("cloud")?;

@@ -8,6 +8,7 @@
 use nalgebra::Vector3;
 use nalgebra::{Isometry3, Matrix3, Point3, Quaternion, Rotation3, Translation3, UnitQuaternion};
 use rayon::prelude::*;
+use seamflow_core::params::{InRange, Range};
 use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
 use seamflow_core::{PointCloud, PortType, Value, stage_params};
 
@@ -37,8 +38,9 @@ stage_params! {
         translation_scale: f64 = 1.0, unit "" range > 0.0,
         /// Hand-eye matrix flange_T_camera, 16 values row-major; composed as `pose * hand_eye`.
         hand_eye: Vec<f64> = Vec::new(), unit "",
-        /// Factor for the hand-eye translation; defaults to `translation_scale`.
-        hand_eye_translation_scale: Option<f64> = None, unit "" range > 0.0,
+        /// Factor for the hand-eye translation; defaults to `translation_scale`; > 0 (checked
+        /// only with a `hand_eye`).
+        hand_eye_translation_scale: Option<f64> = None, unit "",
         /// Project slightly non-orthonormal matrices (rounded printouts, deviation up to 1e-2)
         /// onto the nearest rotation instead of refusing them.
         orthonormalize: bool = false, unit "",
@@ -47,13 +49,19 @@ stage_params! {
 
 impl Transform {
     /// The transform given by the parameters (before the optional input port).
-    /// (The scales' ranges are declared; the checks here are of the vectors' shapes and of
-    /// which of them are given together.)
+    /// (`translation_scale`'s range is declared; the checks here are of the vectors' shapes,
+    /// of which of them are given together, and of the hand-eye scale, which only matters with
+    /// a `hand_eye`.)
     pub fn param_transform(&self) -> Result<Isometry3<f64>, String> {
         let pose = self.pose()?;
         if self.hand_eye.is_empty() {
             return Ok(pose);
         }
+        self.hand_eye_translation_scale.check_range(
+            "hand_eye_translation_scale",
+            "",
+            Range::gt(0.0),
+        )?;
         let scale = self
             .hand_eye_translation_scale
             .unwrap_or(self.translation_scale);
