@@ -13,8 +13,8 @@
 //!
 //! The point-cloud kit underneath (clouds, neighbour search, geometry, B-splines, files) is
 //! its own crate, `seamflow-kit` (`core/kit`), re-exported here under the same paths:
-//! [`cloud`], [`spatial`], [`knn`], [`spacing`], [`geom`], [`curve`], [`io`], [`fsutil`],
-//! [`budget`], [`message`], [`rng`], [`sort`].
+//! [`cloud`], [`spatial`], [`grid`], [`knn`], [`radius`], [`spacing`], [`geom`], [`curve`],
+//! [`io`], [`fsutil`], [`budget`], [`message`], [`rng`], [`sort`].
 
 pub mod batch;
 pub mod cpu;
@@ -27,7 +27,7 @@ pub mod stage;
 pub mod value;
 
 pub use seamflow_kit::{
-    budget, cloud, curve, fsutil, geom, io, knn, message, rng, sort, spacing, spatial,
+    budget, cloud, curve, fsutil, geom, grid, io, knn, message, radius, rng, sort, spacing, spatial,
 };
 
 #[cfg(test)]

@@ -4,7 +4,9 @@
 //!
 //! - [`cloud`]: the point cloud (f32 storage, shared arrays, cached kd-tree).
 //! - [`spatial`]: kd-tree neighbour queries (kiddo).
+//! - [`grid`]: the one neighbour grid (points sorted into cubic cells) the batch queries share.
 //! - [`knn`]: exact k nearest neighbours of every point at once (cell grid, SIMD scans).
+//! - [`radius`]: fixed-radius neighbourhoods of every point at once (cell grid, SIMD scans).
 //! - [`spacing`]: measured point spacing; lengths given as a multiple of it.
 //! - [`geom`]: covariance and PCA (f64).
 //! - [`curve`]: B-spline curves.
@@ -20,9 +22,11 @@ pub mod cloud;
 pub mod curve;
 pub mod fsutil;
 pub mod geom;
+pub mod grid;
 pub mod io;
 pub mod knn;
 pub mod message;
+pub mod radius;
 pub mod rng;
 pub mod sort;
 pub mod spacing;

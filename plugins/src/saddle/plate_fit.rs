@@ -246,7 +246,7 @@ stage_params! {
     /// out). Output: the plate as the `main` plane, the tube as the `branch` cylinder.
     pub struct PipeOnPlateFit {
         /// Nominal tube outer radius, if known (absent or 0: unknown).
-        branch_radius: Option<f64> = None, unit "mm",
+        branch_radius: Option<f64> = None, unit "mm" range >= 0.0,
         /// A hinted radius is accepted within ± this.
         radius_tolerance: f64 = 2.0, unit "mm" range > 0.0,
         /// Smallest tube radius considered.
@@ -256,20 +256,20 @@ stage_params! {
         /// RANSAC inlier band of the tube's cylinder.
         eps: f64 = 1.0, unit "mm" range > 0.0,
         /// Largest angle between a point's normal and its surface's normal.
-        normal_tolerance: f64 = 20.0, unit "deg",
+        normal_tolerance: f64 = 20.0, unit "deg" range > 0.0 and <= 90.0,
         /// RANSAC inlier band of the planes (plate, table, fixtures).
         plane_distance: f64 = 2.0, unit "mm" range > 0.0,
         /// Most planes looked for before the tube.
         max_planes: usize = 3, unit "" range >= 1,
         /// Smallest plane, as a fraction of the points (and at least 3 × `min_inliers`
         /// points, so that a flat strip of the tube is not taken for a plane).
-        min_plane_fraction: f64 = 0.1, unit "",
+        min_plane_fraction: f64 = 0.1, unit "" range > 0.0 and < 1.0,
         /// Fewest inlier points for the tube.
         min_inliers: usize = 200, unit "",
         /// Largest distance of the tube's foot from the plate it stands on (a fillet bead,
         /// a fit-up gap, a sparse scan's last rows): mm, or "auto" (6 point spacings, at
         /// least 10 mm).
-        max_foot_gap: Length = Length::Auto, unit "mm",
+        max_foot_gap: Length = Length::Auto, unit "mm" range > 0.0,
         /// PRNG seed (the same seed gives the same fit).
         seed: u64 = 1, unit "",
     }
@@ -336,16 +336,8 @@ impl Stage for PipeOnPlateFit {
         ]
     }
     fn validate(&self) -> Result<(), String> {
-        self.options().tube.check()?;
-        if !(self.min_plane_fraction > 0.0 && self.min_plane_fraction < 1.0) {
-            return Err(format!(
-                "min_plane_fraction must be in (0, 1), got {}",
-                self.min_plane_fraction
-            ));
-        }
-        self.max_foot_gap
-            .check()
-            .map_err(|e| format!("max_foot_gap {e}"))
+        // Beyond the declared ranges: the tube fit's checks across its parameters.
+        self.options().tube.check()
     }
     fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
         let cloud = inputs.nonempty_cloud("cloud")?;
