@@ -14,6 +14,8 @@
 //! - [`merge`]: fan-in of clouds.
 //! - [`mls`]: `MlsSmooth`, moving-least-squares smoothing (PCL `MovingLeastSquares`).
 //! - [`normals`]: `PcaNormals`, covariance normals, surface variation and orientation.
+//! - [`ransac`]: the one RANSAC skeleton (hypothesis loop, sequential extraction) the plane,
+//!   cylinder and line fits plug into.
 //! - [`stats`]: shared order statistics (medians).
 //! - [`saddle`]: the saddle joint as a model: `CylinderFit`, `PipeOnPlateFit`, `PlatePairFit`, `JointFit` (which of them is in view), `CylinderIntersection`, `SeamRefine`.
 //! - [`stitch`]: `Transform` (robot pose × hand-eye) and `Icp` (point-to-plane / point-to-point).
@@ -32,6 +34,7 @@ pub mod io;
 pub mod merge;
 pub mod mls;
 pub mod normals;
+pub mod ransac;
 pub mod saddle;
 pub mod stats;
 pub mod stitch;

@@ -59,6 +59,7 @@ use super::bridge::{bridge_gaps, largest_gap};
 use super::consistency::{LooSettings, leave_one_out};
 use super::frame::AxisFrame;
 use super::lines::{Line2, RansacLine, SectorPoint, closest_midpoint, ransac_line};
+use crate::ransac::{self, Round};
 use crate::stats::median;
 use seamflow_core::rng::{Random, SplitMix64};
 
@@ -765,22 +766,27 @@ fn fit_sector(
     if pts.len() < 2 * s.ransac.min_inliers.max(2) {
         return SectorOutcome::Sparse;
     }
-    let Some(a) = ransac_line(pts, &s.ransac, rng) else {
+    // fit one line, remove its inliers, fit the second on the rest
+    let need = s.ransac.min_inliers.max(2);
+    let (found, _) = ransac::sequential((0..pts.len()).collect(), 2, need, 0, |left, _| {
+        let sub: Vec<SectorPoint> = left.iter().map(|&i| pts[i]).collect();
+        match ransac_line(&sub, &s.ransac, rng) {
+            Some(fit) => {
+                let inliers: Vec<usize> = fit.inliers.iter().map(|&i| left[i]).collect();
+                Round::Found {
+                    model: (fit.line, inliers.clone()),
+                    taken: inliers,
+                }
+            }
+            None => Round::Stop,
+        }
+    });
+    let Ok([(a, a_inliers), (b, b_inliers)]) = <[_; 2]>::try_from(found) else {
         return SectorOutcome::OneLine;
     };
-    let mut taken = vec![false; pts.len()];
-    for &i in &a.inliers {
-        taken[i] = true;
-    }
-    let rest_idx: Vec<usize> = (0..pts.len()).filter(|&i| !taken[i]).collect();
-    let rest: Vec<SectorPoint> = rest_idx.iter().map(|&i| pts[i]).collect();
-    let Some(b) = ransac_line(&rest, &s.ransac, rng) else {
-        return SectorOutcome::OneLine;
-    };
-    let b_inliers: Vec<usize> = b.inliers.iter().map(|&i| rest_idx[i]).collect();
-    let (la, lb, lines) = match refine_pair(pts, a.line, b.line, s) {
+    let (la, lb, lines) = match refine_pair(pts, a, b, s) {
         Some(r) => r,
-        None => (a.line, b.line, [a.inliers, b_inliers]),
+        None => (a, b, [a_inliers, b_inliers]),
     };
     finish(pts, la, lb, lines, s, frame, phi_mid)
 }

@@ -18,6 +18,8 @@ use nalgebra::{Matrix2, Point3, SymmetricEigen, Vector2, Vector3};
 
 use seamflow_core::rng::{Random, SplitMix64};
 
+use crate::ransac::{self, Budget, Model};
+
 /// A point of a sector: mid-plane coordinates `(ρ, t)` and in-sector angle ψ (radians).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SectorPoint {
@@ -182,27 +184,11 @@ pub fn ransac_line(pts: &[SectorPoint], s: &RansacLine, rng: &mut SplitMix64) ->
     if n < s.min_inliers.max(2) {
         return None;
     }
-    let t2 = s.threshold * s.threshold;
-    let mut best: Option<(f64, Line2)> = None;
-    for _ in 0..s.iterations {
-        let i = rng.below(n);
-        let mut j = rng.below(n - 1);
-        if j >= i {
-            j += 1;
-        }
-        let Some(line) = Line2::through(&pts[i].x, &pts[j].x) else {
-            continue;
-        };
-        let nrm = line.normal();
-        let cost: f64 = pts
-            .iter()
-            .map(|p| nrm.dot(&(p.x - line.c)).powi(2).min(t2))
-            .sum();
-        if best.is_none_or(|(c, _)| cost < c) {
-            best = Some((cost, line));
-        }
-    }
-    let (_, mut line) = best?;
+    let model = LineModel {
+        pts,
+        t2: s.threshold * s.threshold,
+    };
+    let (_, mut line) = ransac::run(&model, rng, &Budget::draws(s.iterations, LINE_BATCH)).best()?;
     let mut inliers = inliers_of(pts, &line, s.threshold);
     for _ in 0..3 {
         if inliers.len() < s.min_inliers.max(2) {
@@ -213,6 +199,46 @@ pub fn ransac_line(pts: &[SectorPoint], s: &RansacLine, rng: &mut SplitMix64) ->
         inliers = inliers_of(pts, &line, s.threshold);
     }
     (inliers.len() >= s.min_inliers.max(2)).then_some(LineFit { line, inliers })
+}
+
+/// Hypotheses per scoring batch of [`ransac_line`] (no adaptive rule: any size gives the
+/// same line).
+const LINE_BATCH: usize = 64;
+
+/// The sector line as a RANSAC [`Model`]: two distinct points, scored by minus the MSAC cost
+/// Σ min(r², thr²).
+struct LineModel<'a> {
+    pts: &'a [SectorPoint],
+    t2: f64,
+}
+
+impl Model for LineModel<'_> {
+    type Hypothesis = Line2;
+
+    fn draw(&self, rng: &mut SplitMix64) -> Option<Line2> {
+        let n = self.pts.len();
+        let i = rng.below(n);
+        let mut j = rng.below(n - 1);
+        if j >= i {
+            j += 1;
+        }
+        Line2::through(&self.pts[i].x, &self.pts[j].x)
+    }
+
+    fn score(&self, batch: &[Line2]) -> Vec<f64> {
+        batch
+            .iter()
+            .map(|line| {
+                let nrm = line.normal();
+                let cost: f64 = self
+                    .pts
+                    .iter()
+                    .map(|p| nrm.dot(&(p.x - line.c)).powi(2).min(self.t2))
+                    .sum();
+                -cost
+            })
+            .collect()
+    }
 }
 
 /// Indices of the points within `threshold` of `line`.

@@ -12,6 +12,8 @@
 //!    squared orthogonal distances), the inliers recomputed for the refitted plane, and this
 //!    repeated (at most 3 times) until the inlier set no longer changes.
 //!
+//! Steps 1–2 are the shared loop of [`crate::ransac`] with the plane as its model.
+//!
 //! Deterministic: samples come from one SplitMix64 stream seeded by `seed`; hypotheses are
 //! scored in fixed batches of 8 (points split over rayon threads, integer counts summed), and
 //! the best is the highest count, ties to the lowest iteration index — the same result on any
@@ -36,6 +38,7 @@ use seamflow_core::value::{Metrics, PortType};
 use seamflow_core::{PointCloud, Value, stage_params};
 
 use super::{FilterError, finite_input, in_range};
+use crate::ransac::{self, Budget, Model};
 
 stage_params! {
     /// Dominant plane by seeded RANSAC with adaptive stopping and a least-squares (PCA) refit
@@ -288,13 +291,11 @@ impl Local {
     }
 
     /// Inlier counts of up to [`BATCH`] planes (integers: deterministic however split).
-    fn score(&self, planes: &[Option<Plane>], t: f32) -> [usize; BATCH] {
+    fn score(&self, planes: &[Plane], t: f32) -> [usize; BATCH] {
         let coeffs: Vec<(usize, [f32; 4])> = planes
             .iter()
             .enumerate()
-            .filter_map(|(h, p)| {
-                p.map(|p| (h, [p.n.x as f32, p.n.y as f32, p.n.z as f32, p.d as f32]))
-            })
+            .map(|(h, p)| (h, [p.n.x as f32, p.n.y as f32, p.n.z as f32, p.d as f32]))
             .collect();
         let n = self.len();
         (0..n.div_ceil(CHUNK))
@@ -374,6 +375,56 @@ fn refit(cloud: &PointCloud, centre: &Vector3<f64>, idx: &[u32]) -> Option<Plane
     })
 }
 
+/// The plane as a RANSAC [`Model`]: three distinct points (redrawn a few times when they
+/// coincide), within the hint's cone if one is given, scored by inlier count; at least 3
+/// inliers to count, PCL's adaptive bound as the stopping rule.
+struct PlaneModel<'a> {
+    local: &'a Local,
+    t: f32,
+    hint: Option<(Unit<Vector3<f64>>, f64)>,
+    probability: f64,
+}
+
+impl Model for PlaneModel<'_> {
+    type Hypothesis = Plane;
+
+    fn draw(&self, rng: &mut SplitMix64) -> Option<Plane> {
+        let n = self.local.len();
+        let i = rng.below(n);
+        let mut j = rng.below(n);
+        let mut k = rng.below(n);
+        // Distinct indices; a handful of retries suffice unless n is tiny.
+        for _ in 0..64 {
+            if j != i && k != i && k != j {
+                break;
+            }
+            j = rng.below(n);
+            k = rng.below(n);
+        }
+        if j == i || k == i || k == j {
+            return None;
+        }
+        let p = plane_through(self.local.point(i), self.local.point(j), self.local.point(k))?;
+        match self.hint {
+            Some((h, cos_max)) if p.n.dot(&h).abs() < cos_max => None,
+            _ => Some(p),
+        }
+    }
+
+    fn score(&self, batch: &[Plane]) -> Vec<f64> {
+        let counts = self.local.score(batch, self.t);
+        counts[..batch.len()].iter().map(|&c| c as f64).collect()
+    }
+
+    fn eligible(&self, count: f64) -> bool {
+        count >= 3.0
+    }
+
+    fn draws_needed(&self, count: f64) -> f64 {
+        iterations_needed(count as usize, self.local.len(), self.probability)
+    }
+}
+
 /// Iterations PCL's adaptive rule still asks for after finding `inliers` of `n` points.
 fn iterations_needed(inliers: usize, n: usize, probability: f64) -> f64 {
     let w = inliers as f64 / n as f64;
@@ -398,51 +449,19 @@ pub fn ransac_plane(cloud: &PointCloud, params: &RansacParams) -> Result<PlaneFi
         )));
     }
     let local = Local::new(cloud);
-    let t32 = params.distance as f32;
-    let accept = |p: Plane| match params.hint {
-        Some((h, cos_max)) if p.n.dot(&h).abs() < cos_max => None,
-        _ => Some(p),
+    let model = PlaneModel {
+        local: &local,
+        t: params.distance as f32,
+        hint: params.hint,
+        probability: params.probability,
     };
-    let mut rng = SplitMix64(params.seed);
-    let mut draw = || -> Option<Plane> {
-        let i = rng.below(n);
-        let mut j = rng.below(n);
-        let mut k = rng.below(n);
-        // Distinct indices; a handful of retries suffice unless n is tiny.
-        for _ in 0..64 {
-            if j != i && k != i && k != j {
-                break;
-            }
-            j = rng.below(n);
-            k = rng.below(n);
-        }
-        if j == i || k == i || k == j {
-            return None;
-        }
-        plane_through(local.point(i), local.point(j), local.point(k)).and_then(accept)
-    };
-
-    let mut best: Option<(usize, Plane)> = None;
-    let mut done = 0usize;
-    let mut bound = params.max_iterations as f64;
-    while (done as f64) < bound && done < params.max_iterations {
-        let m = BATCH.min(params.max_iterations - done);
-        let planes: Vec<Option<Plane>> = (0..m).map(|_| draw()).collect();
-        let counts = local.score(&planes, t32);
-        for (h, p) in planes.iter().enumerate() {
-            if let Some(p) = p {
-                // Strictly better only: ties stay with the earlier iteration.
-                if counts[h] >= 3 && best.is_none_or(|(c, _)| counts[h] > c) {
-                    best = Some((counts[h], *p));
-                }
-            }
-        }
-        done += m;
-        if let Some((c, _)) = best {
-            bound = bound.min(iterations_needed(c, n, params.probability));
-        }
-    }
-    let Some((hyp_count, mut plane)) = best else {
+    let found = ransac::run(
+        &model,
+        &mut SplitMix64(params.seed),
+        &Budget::draws(params.max_iterations, BATCH),
+    );
+    let done = found.draws;
+    let Some((hyp_count, mut plane)) = found.best() else {
         return Err(FilterError::data(match params.hint {
             Some(_) => format!(
                 "no plane within the `max_angle_deg` cone around `normal_hint` has 3 inliers \
@@ -454,6 +473,8 @@ pub fn ransac_plane(cloud: &PointCloud, params: &RansacParams) -> Result<PlaneFi
             ),
         }));
     };
+    // an exact count (below 2⁵³) carried as the loop's f64 score
+    let hyp_count = hyp_count as usize;
 
     let mut inliers = local.inliers(&plane, params.distance);
     for _ in 0..3 {

@@ -8,7 +8,8 @@
 //!    Klein 2007, "Efficient RANSAC for point-cloud shape detection"). Hypotheses are scored
 //!    with the MSAC truncated-quadratic loss (Torr & Zisserman 2000) over points whose normal
 //!    agrees with the radial direction, on a random subset; the best few are refined locally
-//!    (LO-RANSAC, Chum et al. 2003) and the one with most inliers wins.
+//!    (LO-RANSAC, Chum et al. 2003) and the one with most inliers wins. The hypothesis loop
+//!    is the shared [`crate::ransac`] skeleton with the cylinder as its model.
 //! 2. Least squares: Gauss–Newton on the radial residuals ρᵢ − r (axis point 2 dof, direction
 //!    2 dof, radius), f64, iteratively reweighted with Tukey's biweight (c = 4.685 σ, σ from
 //!    the MAD), the inlier gate shrinking to 4 σ.
@@ -36,6 +37,8 @@ use seamflow_core::{PointCloud, stage_params};
 
 use super::geometry::{axis_angle_deg, axis_distance, closest_params, perp_basis};
 use seamflow_core::rng::{Random, SplitMix64};
+
+use crate::ransac::{self, Budget, Model};
 
 /// Axes closer than this are "parallel": two parallel pipes do not make a saddle joint.
 const MIN_AXIS_ANGLE_DEG: f64 = 5.0;
@@ -328,7 +331,7 @@ fn count_inliers(data: &Data, set: &[u32], c: &Cyl, band: f64) -> usize {
 
 /// One RANSAC run over `cand`; returns the locally refined best cylinder, its inlier count on
 /// `cand` and the largest count seen (for error messages).
-fn ransac(
+fn ransac_cylinder(
     data: &Data,
     cand: &[u32],
     opts: &FitOptions,
@@ -343,30 +346,24 @@ fn ransac(
         .into_iter()
         .map(|k| cand[k])
         .collect();
-    let mut hyps = Vec::with_capacity(opts.iterations);
-    let mut attempts = 0;
-    while hyps.len() < opts.iterations && attempts < opts.iterations * 20 {
-        attempts += 1;
-        let i = cand[rng.below(cand.len())];
-        let j = cand[rng.below(cand.len())];
-        if i == j {
-            continue;
-        }
-        if let Some(h) = hypothesis(&data.p(i), &data.n(i), &data.p(j), &data.n(j), opts.eps)
-            && accept.ok(&h)
-        {
-            hyps.push(h);
-        }
-    }
-    if hyps.is_empty() {
+    let model = CylModel {
+        data,
+        cand,
+        score_set: &score_set,
+        eps: opts.eps,
+        accept,
+    };
+    // every hypothesis scored in one batch (in parallel), the best few kept
+    let budget = Budget {
+        draws: opts.iterations * 20,
+        hypotheses: opts.iterations,
+        batch: usize::MAX,
+        keep: LOCAL_REFINE,
+    };
+    let found = ransac::run(&model, rng, &budget);
+    if found.hypotheses == 0 {
         return None;
     }
-    let scores: Vec<f64> = hyps
-        .par_iter()
-        .map(|h| msac(data, &score_set, h, opts.eps))
-        .collect();
-    let mut order: Vec<usize> = (0..hyps.len()).collect();
-    order.sort_by(|&x, &y| scores[y].total_cmp(&scores[x]).then(x.cmp(&y)));
     // local optimisation of the best few on a larger subset, ranked by inliers there
     let lo_set: Vec<u32> = rng
         .sample_indices(cand.len(), 4 * opts.score_points)
@@ -374,11 +371,8 @@ fn ransac(
         .map(|k| cand[k])
         .collect();
     let mut best: Option<(Cyl, usize)> = None;
-    for &k in order.iter().take(LOCAL_REFINE) {
-        if scores[k] <= 0.0 {
-            break;
-        }
-        let Some(fit) = refine(data, &lo_set, Refined::start(hyps[k], opts), opts, None, 5) else {
+    for &(_, hyp) in &found.ranked {
+        let Some(fit) = refine(data, &lo_set, Refined::start(hyp, opts), opts, None, 5) else {
             continue;
         };
         if !accept.ok(&fit.cyl) {
@@ -391,6 +385,43 @@ fn ransac(
     }
     // the count on all candidates, for the caller's thresholds
     best.map(|(c, _)| (c, count_inliers(data, cand, &c, opts.eps)))
+}
+
+/// The cylinder as a RANSAC [`Model`]: two distinct candidates with their normals give a
+/// hypothesis, kept if the caller's radius windows and axis limits accept it, scored by MSAC
+/// on a fixed subset; only a positive score counts.
+struct CylModel<'a> {
+    data: &'a Data<'a>,
+    cand: &'a [u32],
+    score_set: &'a [u32],
+    eps: f64,
+    accept: &'a Accept,
+}
+
+impl Model for CylModel<'_> {
+    type Hypothesis = Cyl;
+
+    fn draw(&self, rng: &mut SplitMix64) -> Option<Cyl> {
+        let (data, cand) = (self.data, self.cand);
+        let i = cand[rng.below(cand.len())];
+        let j = cand[rng.below(cand.len())];
+        if i == j {
+            return None;
+        }
+        hypothesis(&data.p(i), &data.n(i), &data.p(j), &data.n(j), self.eps)
+            .filter(|h| self.accept.ok(h))
+    }
+
+    fn score(&self, batch: &[Cyl]) -> Vec<f64> {
+        batch
+            .par_iter()
+            .map(|h| msac(self.data, self.score_set, h, self.eps))
+            .collect()
+    }
+
+    fn eligible(&self, score: f64) -> bool {
+        score > 0.0
+    }
 }
 
 /// A refined cylinder with its robust residual scale and final gate.
@@ -772,7 +803,7 @@ fn first_pipe(st: &mut Start, opts: &FitOptions, hints: &Hints) -> Result<Refine
         min_r: opts.min_radius,
         max_r: opts.max_radius,
     };
-    let found = ransac(&st.data, &st.sample, opts, &mut st.rng, &accept);
+    let found = ransac_cylinder(&st.data, &st.sample, opts, &mut st.rng, &accept);
     let Some((c1, n1)) = found else {
         return Err(no_cylinder(0));
     };
@@ -816,7 +847,7 @@ fn second_pipe(
         remaining: remaining.len(),
         need: opts.min_inliers,
     };
-    let found = ransac(&st.data, &remaining, opts, &mut st.rng, &accept);
+    let found = ransac_cylinder(&st.data, &remaining, opts, &mut st.rng, &accept);
     let Some((c2, n2)) = found else {
         return Err(only_one());
     };
@@ -1003,7 +1034,7 @@ pub fn fit_tube(
         min_r: window.0,
         max_r: window.1,
     };
-    let (c, n) = ransac(&data, &sample, opts, &mut rng, &accept).ok_or(none(0))?;
+    let (c, n) = ransac_cylinder(&data, &sample, opts, &mut rng, &accept).ok_or(none(0))?;
     if n < need_sample {
         return Err(none(n));
     }

@@ -1,13 +1,15 @@
-//! The planes of a scene, largest first: repeated RANSAC ([`ransac_plane`]) on what earlier
-//! planes left, each plane keeping only the inliers whose own normal agrees with it — so that
-//! a flat-looking strip along a tube's side, or the rounded edge between two plates, is not
-//! taken for part of a plane. Shared by `PipeOnPlateFit` (plate, table, fixtures) and
-//! `PlatePairFit` (the plates of a fillet, corner or lap joint).
+//! The planes of a scene, largest first: sequential RANSAC ([`ransac::sequential`] over
+//! [`ransac_plane`]) on what earlier planes left, each plane keeping only the inliers whose
+//! own normal agrees with it — so that a flat-looking strip along a tube's side, or the
+//! rounded edge between two plates, is not taken for part of a plane. Shared by
+//! `PipeOnPlateFit` (plate, table, fixtures) and `PlatePairFit` (the plates of a fillet,
+//! corner or lap joint).
 
 use nalgebra::{Point3, Vector3};
 use seamflow_core::PointCloud;
 
 use crate::filters::ransac_plane::{RansacParams, ransac_plane};
+use crate::ransac::{self, Round};
 
 /// A plane found by [`find_planes`]: n·p + offset = 0 and its (normal-consistent) inliers.
 #[derive(Debug, Clone)]
@@ -56,66 +58,50 @@ pub fn find_planes(
     let pts = cloud.points();
     let cos_tol = opts.normal_tolerance_deg.to_radians().cos();
     let need = opts.min_inliers.max(3);
-    let mut remaining: Vec<u32> = (0..cloud.len() as u32)
+    let remaining: Vec<u32> = (0..cloud.len() as u32)
         .filter(|&i| {
             pts[i as usize].iter().all(|c| c.is_finite())
                 && normals[i as usize].iter().all(|c| c.is_finite())
         })
         .collect();
-    let mut planes = Vec::new();
-    let mut misses = 0;
-    let mut draw = 0u64;
-    while planes.len() < opts.max_planes && remaining.len() >= need {
-        let sub = cloud.select(&remaining);
+    let round = |left: &[u32], k: usize| {
         let params = RansacParams {
             distance: opts.distance,
             max_iterations: 1000,
             probability: 0.999,
-            seed: opts.seed.wrapping_add(draw),
+            seed: opts.seed.wrapping_add(k as u64),
             hint: None,
         };
-        draw += 1;
-        let Ok(fit) = ransac_plane(&sub, &params) else {
-            break;
+        let Ok(fit) = ransac_plane(&cloud.select(left), &params) else {
+            return Round::Stop;
         };
+        let band: Vec<u32> = fit.inliers.iter().map(|&j| left[j as usize]).collect();
         let normal = fit.normal.into_inner();
         let agrees = |i: u32| {
             let nv = normals[i as usize].cast::<f64>();
             nv.dot(&normal).abs() >= cos_tol * nv.norm()
         };
-        let agree: Vec<u32> = fit
-            .inliers
-            .iter()
-            .map(|&j| remaining[j as usize])
-            .filter(|&i| agrees(i))
-            .collect();
+        let agree: Vec<u32> = band.iter().copied().filter(|&i| agrees(i)).collect();
         if agree.len() < need {
-            if misses >= opts.misses {
-                break;
-            }
-            misses += 1;
-            let mut band: Vec<u32> = fit.inliers.iter().map(|&j| remaining[j as usize]).collect();
-            band.sort_unstable();
-            remaining.retain(|i| band.binary_search(i).is_err());
-            continue;
+            return Round::Miss { set_aside: band };
         }
         let mut taken = agree.clone();
         if opts.absorb > 1.0 {
             let wide = opts.absorb * opts.distance;
-            taken.extend(remaining.iter().copied().filter(|&i| {
+            taken.extend(left.iter().copied().filter(|&i| {
                 let d = normal.dot(&pts[i as usize].cast::<f64>().coords) + fit.offset;
                 d.abs() <= wide && agrees(i)
             }));
         }
-        taken.sort_unstable();
-        taken.dedup();
-        remaining.retain(|i| taken.binary_search(i).is_err());
-        planes.push(PlaneCandidate {
-            normal,
-            offset: fit.offset,
-            rmse: fit.rmse,
-            inliers: agree,
-        });
-    }
-    (planes, remaining)
+        Round::Found {
+            model: PlaneCandidate {
+                normal,
+                offset: fit.offset,
+                rmse: fit.rmse,
+                inliers: agree,
+            },
+            taken,
+        }
+    };
+    ransac::sequential(remaining, opts.max_planes, need, opts.misses, round)
 }
