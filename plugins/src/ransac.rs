@@ -227,7 +227,10 @@ mod tests {
     impl Model for Lines<'_> {
         type Hypothesis = (f64, f64, f64);
         fn draw(&self, rng: &mut SplitMix64) -> Option<Self::Hypothesis> {
-            let (p, q) = (self.pts[rng.below(self.pts.len())], self.pts[rng.below(self.pts.len())]);
+            let (p, q) = (
+                self.pts[rng.below(self.pts.len())],
+                self.pts[rng.below(self.pts.len())],
+            );
             let (dx, dy) = (q[0] - p[0], q[1] - p[1]);
             let len = dx.hypot(dy);
             (len > 1e-9).then(|| (-dy / len, dx / len, (dy * p[0] - dx * p[1]) / len))
@@ -275,7 +278,11 @@ mod tests {
         // the draw that first finds the line, replayed on the same stream
         let mut rng = SplitMix64(1);
         let first = (1usize..)
-            .find(|_| model.draw(&mut rng).is_some_and(|l| model.inliers(&l).len() == 40))
+            .find(|_| {
+                model
+                    .draw(&mut rng)
+                    .is_some_and(|l| model.inliers(&l).len() == 40)
+            })
             .unwrap();
         // w = 40/60 asks for log 0.01 / log(1 − 4/9) = 7.8 draws; the rule is checked per
         // batch of 4, so the loop ends with the batch that holds both draw 8 and that draw
@@ -286,7 +293,10 @@ mod tests {
             pts: &pts,
             adaptive: false,
         };
-        assert_eq!(run(&fixed, &mut SplitMix64(1), &Budget::draws(300, 4)).draws, 300);
+        assert_eq!(
+            run(&fixed, &mut SplitMix64(1), &Budget::draws(300, 4)).draws,
+            300
+        );
     }
 
     /// A "model" whose hypothesis is a drawn integer and its score that integer mod 10; 0 is a
@@ -398,12 +408,11 @@ mod tests {
         let mut seen = Vec::new();
         let (lines, left) = sequential((0..30).collect(), 9, 1, 1, |l: &[u32], k| {
             seen.push(k);
-            if k == 2 {
-                Round::Stop
-            } else {
-                with_miss(l, k)
-            }
+            if k == 2 { Round::Stop } else { with_miss(l, k) }
         });
-        assert_eq!((seen, lines, left), (vec![0, 1, 2], vec![0], (20..30).collect()));
+        assert_eq!(
+            (seen, lines, left),
+            (vec![0, 1, 2], vec![0], (20..30).collect())
+        );
     }
 }

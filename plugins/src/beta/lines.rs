@@ -188,7 +188,8 @@ pub fn ransac_line(pts: &[SectorPoint], s: &RansacLine, rng: &mut SplitMix64) ->
         pts,
         t2: s.threshold * s.threshold,
     };
-    let (_, mut line) = ransac::run(&model, rng, &Budget::draws(s.iterations, LINE_BATCH)).best()?;
+    let (_, mut line) =
+        ransac::run(&model, rng, &Budget::draws(s.iterations, LINE_BATCH)).best()?;
     let mut inliers = inliers_of(pts, &line, s.threshold);
     for _ in 0..3 {
         if inliers.len() < s.min_inliers.max(2) {

@@ -404,7 +404,11 @@ impl Model for PlaneModel<'_> {
         if j == i || k == i || k == j {
             return None;
         }
-        let p = plane_through(self.local.point(i), self.local.point(j), self.local.point(k))?;
+        let p = plane_through(
+            self.local.point(i),
+            self.local.point(j),
+            self.local.point(k),
+        )?;
         match self.hint {
             Some((h, cos_max)) if p.n.dot(&h).abs() < cos_max => None,
             _ => Some(p),
