@@ -51,6 +51,7 @@ pub struct BevelOptions {
     pub max_inset: f64,
     pub min_points: usize,
     pub window: usize,
+    pub uniform: bool,
 }
 
 impl Default for BevelOptions {
@@ -284,6 +285,8 @@ pub fn bevel_groove(
     }
     // applied: the median of the observed faces within `window` stations (widened until one
     // is found), each of inset and rise
+    let mut all: Vec<f64> = own.iter().flatten().map(|f| f.inset).collect();
+    let uniform_inset = median(&mut all);
     let mut faces = Vec::with_capacity(n);
     for i in 0..n {
         let mut w = opts.window;
@@ -305,7 +308,8 @@ pub fn bevel_groove(
                 }
             }
             if !ins.is_empty() {
-                let (inset, rise) = (median(&mut ins), median(&mut rises));
+                let (local, rise) = (median(&mut ins), median(&mut rises));
+                let inset = if opts.uniform { uniform_inset } else { local };
                 break Face {
                     inset,
                     slope: -inset / rise,
@@ -399,6 +403,11 @@ stage_params! {
         min_points: usize = 12, unit "" range >= 3,
         /// Stations on each side whose faces' median is applied (0: each its own).
         window: usize = 3, unit "",
+        /// A bevel machined with one slant width and angle all around: its root inset is the
+        /// median of every observed station's (a face 1–3 mm wide, seen at a grazing angle,
+        /// gives each station's inset to a few tenths of a mm only); the rise, which varies
+        /// with the angle between the surfaces around the loop, stays the `window` median.
+        uniform: bool = true, unit "",
     }
 }
 
@@ -411,6 +420,7 @@ impl BevelGroove {
             max_inset: self.max_inset,
             min_points: self.min_points,
             window: self.window,
+            uniform: self.uniform,
         }
     }
 }

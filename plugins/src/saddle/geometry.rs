@@ -154,6 +154,14 @@ impl LocalOffset {
         offset: 0.0,
         tilt: Vector3::new(0.0, 0.0, 0.0),
     };
+
+    /// A constant offset, no tilt.
+    pub fn flat(offset: f64) -> Self {
+        LocalOffset {
+            offset,
+            tilt: Vector3::zeros(),
+        }
+    }
 }
 
 /// The point near `origin`, in the plane through `origin` normal to `tangent`, that lies on

@@ -24,6 +24,8 @@
 //!    cylinder over the tangent plane, d = a + g·x, gives the local offset a of the real
 //!    surface at the station and its tilt g. Steps 2–3 run twice, the second split relative to
 //!    the surfaces offset by the first fit (a 0.6 mm ovality would otherwise bias the split).
+//!    With `adaptive` the plane is then refined with the quadratic terms ([`fit_curved`]): a
+//!    dent's curvature inside the disc would otherwise bias the offset by ~κ·r̄²/2.
 //! 4. A station is *weak* (too few points on a side: holes, occlusion), a *flank* (the surfaces
 //!    meet at under `min_angle`: the offsets there are measured on few, one-sided points and
 //!    amplified ~1/sin of the angle) or *inconsistent* (its offsets lie outside the median of
@@ -36,7 +38,9 @@
 //!    or no correction at all, the model itself — is chosen by h-block cross-validation
 //!    (`choose_smoothing`): exact cylinders get the model (a global fit averages the noise
 //!    of ~10⁵ points; local corrections would only add it back), deformed pipes a narrow
-//!    kernel.
+//!    kernel. With `adaptive`, on a closed loop the stations between two refined ones follow
+//!    the offsets' low-order periodic trend ([`Trend`]: an oval pipe's cos 2θ) joined to the
+//!    measured ends, not a straight line across the gap.
 //! 6. Each output point is where the two offset surfaces cross, near the model point, in the
 //!    plane normal to T (Newton, [`solve_two_surfaces`]).
 
@@ -80,8 +84,9 @@ pub struct RefineOptions {
     pub smooth: Option<f64>,
     /// Refit the main pipe near the seam when its global fit is off there ([`local_main`]).
     pub local_main: bool,
-    /// Follow dents: the one-sided consistency check and the locally adaptive smoothing
-    /// ([`Lepski`]).
+    /// Follow dents and out-of-round pipes: the one-sided consistency check, the locally
+    /// adaptive smoothing ([`Lepski`]), the curvature of the local fits ([`fit_curved`]) and
+    /// the periodic trend across gaps ([`Trend`]).
     pub adaptive: bool,
 }
 
@@ -258,7 +263,7 @@ fn fit_side(
             (g[0] / h[(0, 0)], 0.0, 0.0)
         };
         // a tilt above ~6° is not a pipe's deviation but junk: refit flat
-        if use_tilt && ngx.hypot(ngy) > 0.1 {
+        if use_tilt && ngx.hypot(ngy) > max_tilt(opts) {
             use_tilt = false;
             gx = 0.0;
             gy = 0.0;
@@ -272,6 +277,12 @@ fn fit_side(
             break;
         }
     }
+    if opts.adaptive && use_tilt {
+        if let Some((q, n)) = fit_curved(s, [a, gx, gy], opts, scratch) {
+            [a, gx, gy] = q;
+            used = n;
+        }
+    }
     if !a.is_finite() || a.abs() > opts.band {
         return None;
     }
@@ -282,6 +293,69 @@ fn fit_side(
         },
         n: used,
     })
+}
+
+/// The steepest slope a local fit may take, |g| = tan of the tilt: ~6°, beyond which a tilt
+/// is junk, not a pipe's deviation — but a dent's flanks are steeper (up to π·depth/width,
+/// 0.2 for 1.5 mm over 24 mm), so `adaptive` allows ~17°.
+fn max_tilt(opts: &RefineOptions) -> f64 {
+    if opts.adaptive { 0.3 } else { 0.1 }
+}
+
+/// The plane fit `init` = (a, gx, gy) of [`fit_side`] refined with the curvature terms,
+/// d ≈ a + gx·x + gy·y + hxx·x² + hxy·xy + hyy·y² (Tukey IRLS from the plane): over a 7 mm disc
+/// a dent's curvature κ biases a plane's intercept by about κ·r̄²/2 (0.3–0.4 mm for a 1.5 mm
+/// deep, 24 mm wide dent), which the quadratic terms take up. Returns the intercept and slope
+/// at the station and the points used; None when the fit is ill-posed or its slope is junk.
+fn fit_curved(
+    s: &SideData,
+    init: [f64; 3],
+    opts: &RefineOptions,
+    scratch: &mut Vec<f64>,
+) -> Option<([f64; 3], usize)> {
+    type V6 = nalgebra::SVector<f64, 6>;
+    let n = s.d.len();
+    // coordinates in units of the radius keep the normal equations well conditioned
+    let r = opts.radius.max(1e-6);
+    let basis = |k: usize| {
+        let (x, y) = (s.x[k] / r, s.y[k] / r);
+        V6::from([1.0, x, y, x * x, x * y, y * y])
+    };
+    let mut c = V6::from([init[0], init[1] * r, init[2] * r, 0.0, 0.0, 0.0]);
+    let mut used = 0;
+    for _ in 0..10 {
+        scratch.clear();
+        scratch.extend((0..n).map(|k| (s.d[k] - c.dot(&basis(k))).abs()));
+        let cut = TUKEY_C * (1.4826 * median(scratch)).max(1e-3);
+        let mut h = nalgebra::SMatrix::<f64, 6, 6>::zeros();
+        let mut g = V6::zeros();
+        used = 0;
+        for k in 0..n {
+            let j = basis(k);
+            let u = (s.d[k] - c.dot(&j)) / cut;
+            if u.abs() >= 1.0 {
+                continue;
+            }
+            let w = (1.0 - u * u).powi(2);
+            h += j * j.transpose() * w;
+            g += j * (w * s.d[k]);
+            used += 1;
+        }
+        if used < opts.min_points.max(12) {
+            return None;
+        }
+        let next = h.cholesky()?.solve(&g);
+        let moved = (next - c).abs().sum();
+        c = next;
+        if moved < 1e-9 {
+            break;
+        }
+    }
+    let (gx, gy) = (c[1] / r, c[2] / r);
+    if !c[0].is_finite() || gx.hypot(gy) > max_tilt(opts) {
+        return None;
+    }
+    Some(([c[0], gx, gy], used))
 }
 
 /// Point at arc length `s` of `pts` (closed or open), with the local direction.
@@ -1098,10 +1172,6 @@ fn apply_offsets(
         .collect();
     let period = closed.then_some(total);
     let smoothing = smoothing_of(&data, period, total, opts, notes);
-    let flat = |o: f64| LocalOffset {
-        offset: o,
-        tilt: Vector3::zeros(),
-    };
     let lepski = if opts.adaptive {
         Lepski::new(&data, period, smoothing)
     } else {
@@ -1138,13 +1208,20 @@ fn apply_offsets(
             pipes,
             &st.model,
             &st.tangent,
-            &flat(off[0]),
-            &flat(off[1]),
+            &LocalOffset::flat(off[0]),
+            &LocalOffset::flat(off[1]),
             opts.max_correction,
         )
         .unwrap_or(st.model);
     }
 
+    if opts.adaptive
+        && smoothing != Smoothing::Model
+        && let Some(p) = period
+        && let Some(trend) = Trend::fit(&data, p)
+    {
+        trend.bridge(stations, &good, step, pipes, opts);
+    }
     if adapted > 0 {
         notes.push(format!(
             "{adapted} of {ns} stations follow a local feature (a dent, a bend) with a \
@@ -1152,6 +1229,104 @@ fn apply_offsets(
         ));
     }
     smoothing
+}
+
+/// The low-order periodic trend of the measured offsets around a closed loop, per side:
+/// c₀ + Σₘ₌₁,₂ (aₘ cos mω s + bₘ sin mω s), ω = 2π / loop length (least squares). An oval pipe
+/// deviates from its fitted cylinder as cos 2θ around it, so an unmeasured stretch (the acute
+/// side of a lateral, out of view) follows the trend, not a straight line between its ends.
+struct Trend {
+    coef: [nalgebra::SVector<f64, 5>; 2],
+    omega: f64,
+}
+
+impl Trend {
+    /// None when the data cannot pin it down: fewer than 12 stations, or a gap over a third
+    /// of the loop.
+    fn fit(data: &[(f64, [f64; 2])], period: f64) -> Option<Self> {
+        if data.len() < 12 {
+            return None;
+        }
+        let widest = (0..data.len())
+            .map(|k| arc_delta(data[k].0, data[(k + 1) % data.len()].0, Some(period)))
+            .map(|d| if d <= 0.0 { d + period } else { d })
+            .fold(0.0, f64::max);
+        if widest > period / 3.0 {
+            return None;
+        }
+        let omega = std::f64::consts::TAU / period;
+        let mut h = nalgebra::SMatrix::<f64, 5, 5>::zeros();
+        let mut g = [nalgebra::SVector::<f64, 5>::zeros(); 2];
+        for (pos, off) in data {
+            let b = Self::basis(omega, *pos);
+            h += b * b.transpose();
+            for k in 0..2 {
+                g[k] += b * off[k];
+            }
+        }
+        let ch = h.cholesky()?;
+        Some(Trend {
+            coef: g.map(|gk| ch.solve(&gk)),
+            omega,
+        })
+    }
+
+    fn basis(omega: f64, s: f64) -> nalgebra::SVector<f64, 5> {
+        let (s1, c1) = (omega * s).sin_cos();
+        let (s2, c2) = (2.0 * omega * s).sin_cos();
+        nalgebra::SVector::<f64, 5>::from([1.0, c1, s1, c2, s2])
+    }
+
+    fn at(&self, s: f64) -> [f64; 2] {
+        let b = Self::basis(self.omega, s);
+        self.coef.map(|c| c.dot(&b))
+    }
+
+    /// Each run of stations between two refined ones (`good`, sorted) gets the trend plus
+    /// the linear interpolation of the applied offsets' departures from it at the run's ends,
+    /// so the bridge meets the measured stretches where they end.
+    fn bridge(
+        &self,
+        stations: &mut [Station],
+        good: &[usize],
+        step: f64,
+        pipes: &SurfacePair,
+        opts: &RefineOptions,
+    ) {
+        let ns = stations.len();
+        for k in 0..good.len() {
+            let (lo, hi) = (good[k], good[(k + 1) % good.len()]);
+            let len = (hi + ns - lo) % ns;
+            if len < 2 {
+                continue;
+            }
+            let dep = |i: usize| {
+                let t = self.at(step * i as f64);
+                [0, 1].map(|c| stations[i].applied[c] - t[c])
+            };
+            let (d_lo, d_hi) = (dep(lo), dep(hi));
+            for m in 1..len {
+                let i = (lo + m) % ns;
+                if stations[i].status == StationStatus::OffModel {
+                    continue;
+                }
+                let f = m as f64 / len as f64;
+                let t = self.at(step * i as f64);
+                let off = [0, 1].map(|c| t[c] + d_lo[c] * (1.0 - f) + d_hi[c] * f);
+                let st = &mut stations[i];
+                st.applied = off;
+                st.refined = solve_two_surfaces(
+                    pipes,
+                    &st.model,
+                    &st.tangent,
+                    &LocalOffset::flat(off[0]),
+                    &LocalOffset::flat(off[1]),
+                    opts.max_correction,
+                )
+                .unwrap_or(st.model);
+            }
+        }
+    }
 }
 
 /// The smoothing of the measured offsets `data`: the user's, or chosen by cross-validation
@@ -1252,7 +1427,9 @@ stage_params! {
         local_main: bool = false, unit "",
         /// Follow dents: a station is inconsistent only outside its neighbours (or inside
         /// them but not below the model), and the smoothing narrows per station where a
-        /// narrower bandwidth disagrees (Lepski's rule). Off by default, as `local_main`.
+        /// narrower bandwidth disagrees (Lepski's rule); the local fits take a dent's
+        /// curvature (quadratic terms), and unmeasured stretches of a closed loop follow the
+        /// offsets' periodic trend (an oval pipe). Off by default, as `local_main`.
         adaptive: bool = false, unit "",
     }
 }
