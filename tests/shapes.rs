@@ -77,18 +77,11 @@ fn shape_cases() -> Vec<(&'static str, Vec<(&'static str, serde_json::Value)>)> 
     ]
 }
 
-/// Cases measured and printed but not yet at the targets (BENCHMARKS.md "Bent, dented, oval
-/// and bevelled parts"): a dent's curvature within a station's 7 mm disc biases its local
-/// plane fits (ME 0.34–0.40 mm at the dent's centre); a tilted oval branch misses ME (0.53
-/// mm); a 40° × 2 mm bevel face seen from 25° is measured at under half the stations (root
-/// ME 0.43 mm). They are held to 3 × the targets (the bevel's edges are not held) so that a
-/// run that falls apart still fails.
-const OPEN: [&str; 4] = [
-    "dent_crown",
-    "dent_flank",
-    "tilted_oval_branch",
-    "bevel_40deg_2mm",
-];
+/// Cases whose groove edges are printed but not held: a 40° × 2 mm bevel face seen from 25°
+/// is grazed, and its top edge on the branch, extrapolated from the face's slope, is 0.5–1.4
+/// mm off over three seeds (BENCHMARKS.md "Bent, dented, oval and bevelled parts"); its root,
+/// the seam, is held at the targets like every other case.
+const OPEN_EDGES: [&str; 1] = ["bevel_40deg_2mm"];
 
 fn config(set: &[(&str, serde_json::Value)], seed: u64) -> SynthConfig {
     let mut v = serde_json::to_value(SynthConfig::default()).unwrap();
@@ -123,7 +116,6 @@ fn saddle_graph_follows_bent_dented_and_oval_parts() {
     };
     let mut failures = Vec::new();
     for (i, (name, set)) in shape_cases().into_iter().enumerate() {
-        let open = OPEN.contains(&name);
         let cfg = config(&set, 31 + i as u64);
         let case = write_synth_case(&root, name, &cfg);
         let out = case.dir.join("out");
@@ -138,24 +130,12 @@ fn saddle_graph_follows_bent_dented_and_oval_parts() {
         }
         let (me, rmse, coverage) = score(&case.files.truth, &out.join("seam.csv"));
         println!("{name:<24} ME {me:.3} mm  RMSE {rmse:.3} mm  coverage {coverage:.3}");
-        let missed = me > ME_MM || rmse > RMSE_MM || coverage < COVERAGE;
-        if missed && !open {
+        if me > ME_MM || rmse > RMSE_MM || coverage < COVERAGE {
             failures.push(format!(
                 "{name}: ME {me:.3} mm, RMSE {rmse:.3} mm, coverage {coverage:.3}"
             ));
         }
-        if open {
-            // an open gap must stay within reach: a run that falls apart still fails
-            if me > 3.0 * ME_MM || rmse > 3.0 * RMSE_MM || coverage < COVERAGE {
-                failures.push(format!(
-                    "{name} (open case): ME {me:.3} mm, RMSE {rmse:.3} mm, coverage {coverage:.3}"
-                ));
-            }
-            println!(
-                "{:<24} (open: not yet at issue 11's targets; BENCHMARKS.md)",
-                ""
-            );
-        }
+        let open = OPEN_EDGES.contains(&name);
         if let Some([branch, main]) = &case.files.groove {
             for (edge, truth, file) in [
                 ("edge on the branch", branch, "groove_edge_branch.csv"),
@@ -163,8 +143,9 @@ fn saddle_graph_follows_bent_dented_and_oval_parts() {
             ] {
                 let (me, rmse, coverage) = score(truth, &out.join(file));
                 println!(
-                    "{:<24} ME {me:.3} mm  RMSE {rmse:.3} mm  coverage {coverage:.3}",
-                    format!("  {edge}")
+                    "{:<24} ME {me:.3} mm  RMSE {rmse:.3} mm  coverage {coverage:.3}{}",
+                    format!("  {edge}"),
+                    if open { "  (open: not held)" } else { "" }
                 );
                 if !open && (me > EDGE_ME_MM || rmse > EDGE_RMSE_MM || coverage < COVERAGE) {
                     failures.push(format!(

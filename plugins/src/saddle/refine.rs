@@ -277,11 +277,12 @@ fn fit_side(
             break;
         }
     }
-    if opts.adaptive && use_tilt {
-        if let Some((q, n)) = fit_curved(s, [a, gx, gy], opts, scratch) {
-            [a, gx, gy] = q;
-            used = n;
-        }
+    if opts.adaptive
+        && use_tilt
+        && let Some((q, n)) = fit_curved(s, [a, gx, gy], opts, scratch)
+    {
+        [a, gx, gy] = q;
+        used = n;
     }
     if !a.is_finite() || a.abs() > opts.band {
         return None;
@@ -1899,6 +1900,81 @@ mod tests {
             assert!(r.refined.0 < 0.5 * r.model.0, "{name}: no gain");
             assert!(r.refined.1 < 0.05, "{name}: rms {}", r.refined.1);
         }
+    }
+
+    /// A station's disc on a dent's floor: d = a + g·x + κ(x² + y²)/2 sampled on a 7 mm disc.
+    /// The plane's intercept is biased by about κ·r̄²/2; the quadratic terms of `adaptive`
+    /// take the curvature up and give a back.
+    #[test]
+    fn curved_fit_takes_up_a_dents_curvature() {
+        let (a, gx, kappa) = (-1.2, 0.05, 0.02);
+        let mut side = SideData::default();
+        let mut k = 0u32;
+        for i in -14..=14 {
+            for j in -14..=14 {
+                let (x, y) = (0.5 * i as f64, 0.5 * j as f64);
+                if x.hypot(y) > 7.0 {
+                    continue;
+                }
+                // a deterministic ±0.02 mm jitter so that the robust scale is not zero
+                k = k.wrapping_mul(1_103_515_245).wrapping_add(12_345);
+                let jitter = 0.02 * ((k >> 16) as f64 / 32_768.0 - 1.0);
+                side.push(a + gx * x + 0.5 * kappa * (x * x + y * y) + jitter, x, y);
+            }
+        }
+        let (b1, b2) = (Vector3::x(), Vector3::y());
+        let mut scratch = Vec::new();
+        let plain = RefineOptions::default();
+        let adaptive = RefineOptions {
+            adaptive: true,
+            ..RefineOptions::default()
+        };
+        let flat = fit_side(&side, &b1, &b2, &plain, &mut scratch).unwrap();
+        let curved = fit_side(&side, &b1, &b2, &adaptive, &mut scratch).unwrap();
+        // the plane's bias: κ/2 · mean(x² + y²) = κ/2 · r²/2 for a uniform disc ≈ 0.25 mm
+        assert!(
+            flat.off.offset - a > 0.15,
+            "plane intercept {} (true {a})",
+            flat.off.offset
+        );
+        assert!(
+            (curved.off.offset - a).abs() < 0.01,
+            "curved intercept {} (true {a})",
+            curved.off.offset
+        );
+        assert!(
+            (curved.off.tilt.x - gx).abs() < 0.005,
+            "{:?}",
+            curved.off.tilt
+        );
+    }
+
+    /// An oval pipe's offsets around the loop, c₀ + A·cos 2ωs, measured everywhere but a
+    /// quarter of the loop: the trend across the gap is the pipe's, not a straight line.
+    #[test]
+    fn trend_follows_an_oval_pipe_across_a_gap() {
+        let period = 200.0;
+        let w = std::f64::consts::TAU / period;
+        let truth = |s: f64| [0.1 + 0.6 * (2.0 * w * s).cos(), -0.2 + 0.3 * (w * s).sin()];
+        let data: Vec<(f64, [f64; 2])> = (0..64)
+            .map(|i| i as f64 * period / 64.0)
+            .filter(|s| !(75.0..125.0).contains(s))
+            .map(|s| (s, truth(s)))
+            .collect();
+        let trend = Trend::fit(&data, period).unwrap();
+        for s in [80.0, 100.0, 120.0] {
+            let (t, e) = (trend.at(s), truth(s));
+            assert!(
+                (t[0] - e[0]).abs() < 1e-9 && (t[1] - e[1]).abs() < 1e-9,
+                "{s}: {t:?} {e:?}"
+            );
+        }
+        // a straight line across the gap misses the peak at its middle by ~0.65 mm
+        let line = interpolate_at(&data, 100.0, Some(period));
+        assert!((line[0] - truth(100.0)[0]).abs() > 0.5, "{line:?}");
+        // a gap over a third of the loop does not pin the trend down
+        let sparse: Vec<_> = data.iter().filter(|d| d.0 < 90.0).copied().collect();
+        assert!(Trend::fit(&sparse, period).is_none());
     }
 }
 
