@@ -30,6 +30,7 @@ fn eval(me: f64, rmse: f64, r3: f64, coverage: f64, h: f64) -> EvalReport {
         seam_length_mm: 200.0,
         truth_closed: true,
         seam_closed: true,
+        segments: Vec::new(),
         observed: None,
     }
 }

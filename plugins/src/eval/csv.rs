@@ -4,7 +4,8 @@
 //!   required, other columns are ignored except the normals `n1x,n1y,n1z` (main pipe) and
 //!   `n2x,n2y,n2z` (branch pipe), read into the polyline when all three are present, and
 //!   the flags `observed` (a seam point measured on both surfaces, 1/0) and `visible` (a
-//!   truth point the sensor saw on both sides, 1/0; [`VISIBLE`]).
+//!   truth point the sensor saw on both sides, 1/0; [`VISIBLE`]) and `segment` (0, 1, ...
+//!   non-decreasing: an "observed only" seam's separate stretches, each its own open curve).
 //!   A file whose first row is numeric is read as headerless `x,y,z[,...]`.
 //! - Separator: `,` (or `;`, tab, or spaces when the header has no comma).
 //! - Lines starting with `#` are comments; `# closed: true` / `# closed: false` states
@@ -13,7 +14,7 @@
 //!   1e-6 of its size) is closed and the repeat is dropped. [`write_curve_csv`] writes a closed
 //!   curve that way, so every plotting tool draws the loop and reading it back round-trips.
 
-use seamflow_core::value::attributes::{N1, N2, OBSERVED};
+use seamflow_core::value::attributes::{N1, N2, OBSERVED, SEGMENT};
 use std::path::Path;
 
 use nalgebra::{Point3, Vector3};
@@ -60,6 +61,7 @@ pub fn parse_curve_csv(text: &str, path: &Path, mode: ClosedMode) -> Result<Poly
     let mut n2 = Vec::new();
     let mut observed = Vec::new();
     let mut visible = Vec::new();
+    let mut segment: Vec<f64> = Vec::new();
     for (i, raw) in text.lines().enumerate() {
         let line_no = i + 1;
         let line = raw.trim();
@@ -123,6 +125,30 @@ pub fn parse_curve_csv(text: &str, path: &Path, mode: ClosedMode) -> Result<Poly
         if let Some(c) = h.visible {
             visible.push(num(c)?);
         }
+        if let Some(c) = h.segment {
+            let v = num(c)?;
+            if v < 0.0 || v.fract() != 0.0 {
+                return Err(err(
+                    line_no,
+                    format!(
+                        "column `{SEGMENT}`: `{}` is not a whole number >= 0",
+                        fields[c]
+                    ),
+                ));
+            }
+            if let Some(&last) = segment.last()
+                && v < last
+            {
+                return Err(err(
+                    line_no,
+                    format!(
+                        "column `{SEGMENT}`: {v} after {last}: segments must not decrease \
+                         along the curve"
+                    ),
+                ));
+            }
+            segment.push(v);
+        }
     }
     let Some(h) = header else {
         return Err(EvalError::File {
@@ -136,7 +162,8 @@ pub fn parse_curve_csv(text: &str, path: &Path, mode: ClosedMode) -> Result<Poly
             msg: "no data rows after the header".into(),
         });
     }
-    let repeated = points.len() > 2 && {
+    // several segments are open curves: a repeated point across them closes nothing
+    let repeated = points.len() > 2 && segment.first() == segment.last() && {
         let size = crate::curves::extent(&points).max(1.0);
         (points[0] - points[points.len() - 1]).norm() <= 1e-6 * size
     };
@@ -151,6 +178,7 @@ pub fn parse_curve_csv(text: &str, path: &Path, mode: ClosedMode) -> Result<Poly
         n2.pop();
         observed.pop();
         visible.pop();
+        segment.pop();
     }
     let mut poly = Polyline::new(points, closed);
     poly.attrs.set_vectors_opt(N1, h.n1.map(|_| n1));
@@ -160,6 +188,9 @@ pub fn parse_curve_csv(text: &str, path: &Path, mode: ClosedMode) -> Result<Poly
     }
     if h.visible.is_some() {
         poly.attrs.set_scalars(VISIBLE, visible);
+    }
+    if h.segment.is_some() {
+        poly.attrs.set_scalars(SEGMENT, segment);
     }
     Ok(poly)
 }
@@ -190,6 +221,8 @@ struct Header {
     observed: Option<usize>,
     /// The `visible` flag column of a truth file (1/0), if any.
     visible: Option<usize>,
+    /// The `segment` column (0, 1, ...), if any.
+    segment: Option<usize>,
 }
 
 #[derive(Clone, Copy)]
@@ -229,6 +262,7 @@ impl Header {
                 n2: None,
                 observed: None,
                 visible: None,
+                segment: None,
             };
             return Ok((h, true));
         }
@@ -269,6 +303,7 @@ impl Header {
             n2: triple("n2")?,
             observed: find("observed"),
             visible: find("visible"),
+            segment: find(SEGMENT),
             names,
             xyz: [x, y, z],
         };

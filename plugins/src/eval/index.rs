@@ -6,10 +6,17 @@
 //! lies on a piece one of whose ends is within `h/2` of it, so that end is within `d + h/2` of
 //! `q`: projecting `q` onto every segment owning a piece end inside that radius finds `c*`
 //! exactly (point-to-segment projection, closed polylines wrap).
+//!
+//! A curve with a `segment` attribute (an "observed only" seam: the stretches measured on
+//! both surfaces, [`seamflow_core::value::attributes::SEGMENT`]) is several open polylines:
+//! the step from one segment's last point to the next one's first is a gap, not part of the
+//! curve — it has no length, holds no samples and is never the nearest point. Such a curve is
+//! a closed loop only when it is one segment.
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::Point3;
 use seamflow_core::value::Polyline;
+use seamflow_core::value::attributes::{SEGMENT, segment_ranges};
 
 /// The nearest curve point to a query.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -24,6 +31,13 @@ pub struct Hit {
 /// A polyline prepared for nearest-point queries and arc-length sampling.
 pub struct CurveIndex {
     pts: Vec<Point3<f64>>,
+    /// The input polyline's index of each kept point.
+    orig: Vec<usize>,
+    /// `gap[i]`: segment `i` (from point `i` to the next) joins two curve segments, so it
+    /// is not part of the curve.
+    gap: Vec<bool>,
+    /// The curve segments (runs of points) as half-open ranges of kept points.
+    runs: Vec<std::ops::Range<usize>>,
     closed: bool,
     /// Arc length at the start of each segment, and the total at the end.
     cum: Vec<f64>,
@@ -57,9 +71,50 @@ pub struct Dense {
 /// Most piece ends in one index (memory bound: ~60 bytes each).
 const MAX_PIECES: f64 = 4.0e6;
 
+/// The points of `poly` without consecutive duplicates inside a curve segment, with their
+/// input indices, and the curve segments as ranges of them.
+type Kept = (Vec<Point3<f64>>, Vec<usize>, Vec<std::ops::Range<usize>>);
+
+fn kept_points(poly: &Polyline) -> Result<Kept, String> {
+    let ranges = match poly.attrs.scalars(SEGMENT) {
+        Some(v) if v.len() != poly.points.len() => {
+            return Err(format!(
+                "{} points but {} `{SEGMENT}` values",
+                poly.points.len(),
+                v.len()
+            ));
+        }
+        Some(v) if !v.is_empty() => segment_ranges(v)?,
+        _ => vec![0..poly.points.len()],
+    };
+    let mut pts: Vec<Point3<f64>> = Vec::with_capacity(poly.points.len());
+    let mut orig = Vec::with_capacity(poly.points.len());
+    let mut runs = Vec::with_capacity(ranges.len());
+    for (k, r) in ranges.iter().enumerate() {
+        let start = pts.len();
+        for i in r.clone() {
+            if pts.len() == start || pts.last() != Some(&poly.points[i]) {
+                pts.push(poly.points[i]);
+                orig.push(i);
+            }
+        }
+        if pts.len() - start < 2 && ranges.len() > 1 {
+            return Err(format!(
+                "{SEGMENT} {k} (points {}..{}) needs at least 2 distinct points, has {}",
+                r.start,
+                r.end,
+                pts.len() - start
+            ));
+        }
+        runs.push(start..pts.len());
+    }
+    Ok((pts, orig, runs))
+}
+
 impl CurveIndex {
     /// Index `poly`. Consecutive duplicate points (and a closed polyline's repeated first
-    /// point) are dropped; needs two distinct finite points.
+    /// point) are dropped; needs two distinct finite points, and as many in each segment
+    /// of a curve with a `segment` attribute (module doc).
     pub fn new(poly: &Polyline) -> Result<Self, String> {
         if let Some(i) = poly
             .points
@@ -68,14 +123,18 @@ impl CurveIndex {
         {
             return Err(format!("point {i} is not finite ({:?})", poly.points[i]));
         }
-        let mut pts: Vec<Point3<f64>> = Vec::with_capacity(poly.points.len());
-        for p in &poly.points {
-            if pts.last() != Some(p) {
-                pts.push(*p);
-            }
+        let (mut pts, mut orig, mut runs) = kept_points(poly)?;
+        if poly.closed && runs.len() > 1 {
+            return Err(format!(
+                "a closed curve is one piece, but this one has {} segments (attribute \
+                 `{SEGMENT}`)",
+                runs.len()
+            ));
         }
         while poly.closed && pts.len() > 1 && pts.first() == pts.last() {
             pts.pop();
+            orig.pop();
+            runs[0].end -= 1;
         }
         if pts.len() < 2 {
             return Err(format!(
@@ -86,7 +145,17 @@ impl CurveIndex {
         let closed = poly.closed && pts.len() > 2;
         let n = pts.len();
         let nseg = if closed { n } else { n - 1 };
-        let seg_len = |i: usize| (pts[(i + 1) % n] - pts[i]).norm();
+        let mut gap = vec![false; nseg];
+        for r in &runs[..runs.len() - 1] {
+            gap[r.end - 1] = true;
+        }
+        let seg_len = |i: usize| {
+            if gap[i] {
+                0.0
+            } else {
+                (pts[(i + 1) % n] - pts[i]).norm()
+            }
+        };
         let mut cum = Vec::with_capacity(nseg + 1);
         let mut acc = 0.0;
         let mut lens: Vec<f64> = Vec::with_capacity(nseg);
@@ -97,7 +166,7 @@ impl CurveIndex {
             acc += l;
         }
         cum.push(acc);
-        let mut sorted = lens.clone();
+        let mut sorted: Vec<f64> = (0..nseg).filter(|&i| !gap[i]).map(|i| lens[i]).collect();
         sorted.sort_by(f64::total_cmp);
         let h = sorted[sorted.len() / 2].max(acc / MAX_PIECES);
 
@@ -106,6 +175,13 @@ impl CurveIndex {
         let mut vertex = Vec::new();
         let mut half: f64 = 0.0;
         for (i, &l) in lens.iter().enumerate() {
+            if gap[i] {
+                // the last point of a curve segment, which the gap would have started with
+                coords.push([pts[i].x, pts[i].y, pts[i].z]);
+                owner.push(i as u32);
+                vertex.push(true);
+                continue;
+            }
             let k = (l / h).ceil().max(1.0) as usize;
             half = half.max(0.5 * l / k as f64);
             let (a, b) = (pts[i], pts[(i + 1) % n]);
@@ -126,6 +202,9 @@ impl CurveIndex {
             .map_err(|e| format!("cannot build the kd-tree: {e:?}"))?;
         Ok(Self {
             pts,
+            orig,
+            gap,
+            runs,
             closed,
             cum,
             tree,
@@ -191,13 +270,16 @@ impl CurveIndex {
                 let k = hit.item as usize;
                 let o = self.owner[k] as usize;
                 if self.vertex[k] {
-                    if o < nseg {
-                        scratch.push(o as u32);
-                    }
-                    if o > 0 {
-                        scratch.push((o - 1) as u32);
-                    } else if self.closed {
-                        scratch.push((nseg - 1) as u32);
+                    // the curve segments meeting at this vertex (not a gap)
+                    let before = if o > 0 {
+                        Some(o - 1)
+                    } else {
+                        self.closed.then_some(nseg - 1)
+                    };
+                    for s in [(o < nseg).then_some(o), before].into_iter().flatten() {
+                        if !self.gap[s] {
+                            scratch.push(s as u32);
+                        }
                     }
                 } else {
                     scratch.push(o as u32);
@@ -221,9 +303,32 @@ impl CurveIndex {
         best
     }
 
-    /// The vertex indices at the two ends of segment `i`.
+    /// The input polyline's indices of the two ends of segment `i`.
     pub fn segment_ends(&self, i: usize) -> (usize, usize) {
-        (i, (i + 1) % self.pts.len())
+        (self.orig[i], self.orig[(i + 1) % self.pts.len()])
+    }
+
+    /// The curve segments (module doc): one for a curve without a `segment` attribute.
+    pub fn runs(&self) -> usize {
+        self.runs.len()
+    }
+
+    /// The curve segment that segment `i` belongs to (a gap: the one it leaves).
+    pub fn run_of(&self, i: usize) -> usize {
+        self.runs
+            .partition_point(|r| r.end <= i)
+            .min(self.runs.len() - 1)
+    }
+
+    /// Curve segment `k`'s points (duplicates dropped) and length.
+    pub fn run_points(&self, k: usize) -> usize {
+        self.runs[k].len()
+    }
+
+    pub fn run_length(&self, k: usize) -> f64 {
+        let r = &self.runs[k];
+        let last = if self.closed { r.end } else { r.end - 1 };
+        self.cum[last] - self.cum[r.start]
     }
 
     /// The segment holding arc length `s` (clamped; wrapped when closed).
@@ -271,6 +376,10 @@ impl CurveIndex {
         let mut mids = Vec::new();
         for i in 0..self.segments() {
             let (a, b) = self.seg(i);
+            if self.gap[i] {
+                ends.push((self.cum[i], a)); // the last point of a curve segment
+                continue;
+            }
             let l = self.cum[i + 1] - self.cum[i];
             let k = (l / step).ceil().max(1.0) as usize;
             let w = l / k as f64;

@@ -8,6 +8,10 @@
 //! truth curve's length within `coverage_tolerance_mm` of the seam) and the symmetric
 //! Hausdorff distance between the two curves. Everything is in mm.
 //!
+//! A seam with a `segment` attribute ("observed only": the measured stretches) is evaluated as
+//! that many open curves ([`index`]): no sample, length, coverage or nearest point on the
+//! gaps between them; the report counts points, length and samples per segment.
+//!
 //! - [`evaluate`]: the protocol on two polylines; [`eval_files`]: the same on two CSV files
 //!   (what `seamflow eval --truth T --seam S [--json]` calls).
 //! - [`EvalReport`]: `table1()` for people, `serde` for `--json`, `to_metrics()` for reports.
@@ -25,6 +29,7 @@ use nalgebra::{Point3, Vector3};
 use rayon::prelude::*;
 use seamflow_core::rng::{Random, SplitMix64};
 use seamflow_core::value::Polyline;
+use seamflow_core::value::attributes::SEGMENT;
 use serde::{Deserialize, Serialize};
 
 pub use csv::{ClosedMode, read_curve_csv, read_curve_csv_with, write_curve_csv};
@@ -128,6 +133,15 @@ impl From<Vector3<f64>> for Axes {
     }
 }
 
+/// One segment of a segmented seam ([`EvalReport::segments`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SegmentReport {
+    /// Its points (consecutive duplicates dropped), length (mm) and random samples.
+    pub points: usize,
+    pub length_mm: f64,
+    pub samples: usize,
+}
+
 /// The result of [`evaluate`]; all lengths in mm.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EvalReport {
@@ -154,6 +168,9 @@ pub struct EvalReport {
     pub seam_length_mm: f64,
     pub truth_closed: bool,
     pub seam_closed: bool,
+    /// Per segment of a seam with a `segment` attribute, in order; empty otherwise.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub segments: Vec<SegmentReport>,
     /// The observed seam against the visible truth, when the seam has `observed` and the
     /// truth `visible` flags ([`observed`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -196,6 +213,7 @@ pub fn evaluate(
     let mean_3d = d3.iter().sum::<f64>() / n;
     let rmse_3d = (d3.iter().map(|d| d * d).sum::<f64>() / n).sqrt();
     let max_3d = d3.iter().copied().fold(0.0, f64::max);
+    let segments = segment_reports(seam, &s, &positions);
 
     // dense figures
     let step = opts.dense_step_mm;
@@ -237,8 +255,27 @@ pub fn evaluate(
         seam_length_mm: s.length(),
         truth_closed: t.closed(),
         seam_closed: s.closed(),
+        segments,
         observed: observed::evaluate_observed(truth, seam, &t, &s, opts),
     })
+}
+
+/// Points, length and samples per segment of a seam with a `segment` attribute.
+fn segment_reports(seam: &Polyline, s: &CurveIndex, positions: &[f64]) -> Vec<SegmentReport> {
+    if seam.attrs.scalars(SEGMENT).is_none() {
+        return Vec::new();
+    }
+    let mut out: Vec<SegmentReport> = (0..s.runs())
+        .map(|k| SegmentReport {
+            points: s.run_points(k),
+            length_mm: s.run_length(k),
+            samples: 0,
+        })
+        .collect();
+    for &pos in positions {
+        out[s.run_of(s.segment_at(pos))].samples += 1;
+    }
+    out
 }
 
 /// `sup_{a ∈ A} dist(a, B)` from dense samples of `A` (every vertex included), refined by a
@@ -484,5 +521,136 @@ mod tests {
             let dl = (r.seam_length_mm - r.truth_length_mm).abs();
             assert!(dl < 1.5 * hi, "{keys} keys: length differs by {dl}");
         }
+    }
+
+    /// `seam` with `segment` values `ids` per point.
+    fn segmented(points: Vec<Point3<f64>>, ids: &[f64]) -> Polyline {
+        let mut p = Polyline::new(points, false);
+        p.attrs.set_scalars(SEGMENT, ids.to_vec());
+        p
+    }
+
+    #[test]
+    fn segments_are_separate_open_curves_not_joined_across_the_gap() {
+        // truth: the x axis 0..100 mm; the seam: [0, 30] and [70, 100] on it, two segments.
+        // Joined, the jump from 30 to 70 would lie on the truth: coverage 1 and length 100.
+        let truth = Polyline::new(
+            (0..=100).map(|i| Point3::new(i as f64, 0.0, 0.0)).collect(),
+            false,
+        );
+        let pts: Vec<Point3<f64>> = (0..=30)
+            .chain(70..=100)
+            .map(|i| Point3::new(i as f64, 0.0, 0.0))
+            .collect();
+        let ids: Vec<f64> = (0..62).map(|i| if i <= 30 { 0.0 } else { 1.0 }).collect();
+        let seam = segmented(pts, &ids);
+        let r = evaluate(&truth, &seam, &EvalOptions::default()).unwrap();
+        assert!(
+            (r.seam_length_mm - 60.0).abs() < 1e-12,
+            "{}",
+            r.seam_length_mm
+        );
+        // covered within 1 mm: [0, 31] and [69, 100] of 100 mm (dense pieces of 0.05 mm)
+        assert!((r.coverage - 0.62).abs() < 1e-3, "coverage {}", r.coverage);
+        // the truth point farthest from the seam: x = 50, 20 mm from either end
+        assert!((r.hausdorff_truth_to_seam_mm - 20.0).abs() < 1e-6, "{r:#?}");
+        assert!(!r.seam_closed);
+        assert_eq!(r.segments.len(), 2);
+        assert_eq!((r.segments[0].points, r.segments[1].points), (31, 31));
+        assert!((r.segments[0].length_mm - 30.0).abs() < 1e-12);
+        assert!((r.segments[1].length_mm - 30.0).abs() < 1e-12);
+        assert_eq!(r.segments[0].samples + r.segments[1].samples, 300);
+        // the samples are uniform by arc length over the two equal stretches: about half each
+        assert!(r.segments[0].samples.abs_diff(150) < 40, "{:?}", r.segments);
+        assert_eq!(r.to_metrics().get("seam_segments"), Some(2.0));
+        assert!(r.table1().contains("Segments: 2"));
+        // the same points read as one curve: the joined (wrong) figures
+        let joined = evaluate(
+            &truth,
+            &Polyline::new(seam.points.clone(), false),
+            &EvalOptions::default(),
+        )
+        .unwrap();
+        assert!((joined.seam_length_mm - 100.0).abs() < 1e-12 && joined.coverage == 1.0);
+        assert!(joined.segments.is_empty());
+    }
+
+    #[test]
+    fn errors_of_a_segmented_arc_seam_are_the_arcs_own() {
+        // truth: circle R 50; seam: the arcs 0..90° and 180..270° of it exactly (same
+        // vertices), two segments. Joined, the chord from 90° to 180° would be sampled: it
+        // lies up to 50 (1 − cos 45°) = 14.64 mm inside the circle.
+        let truth = circle(3600, 50.0, 0.0);
+        let pts: Vec<Point3<f64>> = truth.points[..=900]
+            .iter()
+            .chain(&truth.points[1800..=2700])
+            .copied()
+            .collect();
+        let ids: Vec<f64> = (0..pts.len())
+            .map(|i| if i <= 900 { 0.0 } else { 1.0 })
+            .collect();
+        let seam = segmented(pts, &ids);
+        let r = evaluate(&truth, &seam, &EvalOptions::default()).unwrap();
+        assert!(r.max_3d_mm < 1e-9 && r.rmse_3d_mm < 1e-9, "{r:#?}");
+        assert!(r.me_mm.x < 1e-9 && r.me_mm.y < 1e-9 && r.hausdorff_seam_to_truth_mm < 1e-9);
+        // each arc a 900-gon quarter of the 3600-gon circle
+        let quarter = 900.0 * 2.0 * 50.0 * (std::f64::consts::PI / 3600.0).sin();
+        assert!((r.seam_length_mm - 2.0 * quarter).abs() < 1e-9);
+        // half the loop plus 1 mm beyond each of the four ends
+        let want = 0.5 + 4.0 * 1.0 / (TAU * 50.0);
+        assert!((r.coverage - want).abs() < 1e-3, "coverage {}", r.coverage);
+        let joined = evaluate(
+            &truth,
+            &Polyline::new(seam.points.clone(), false),
+            &EvalOptions::default(),
+        )
+        .unwrap();
+        assert!(joined.max_3d_mm > 14.0, "{}", joined.max_3d_mm);
+        // through the CSV files, `segment` column and all
+        let dir = tempfile::tempdir().unwrap();
+        let (tp, sp) = (dir.path().join("truth.csv"), dir.path().join("seam.csv"));
+        write_curve_csv(&tp, &truth).unwrap();
+        write_curve_csv(&sp, &seam).unwrap();
+        let f = eval_files(&tp, &sp, &EvalOptions::default()).unwrap();
+        assert_eq!(f, r);
+    }
+
+    #[test]
+    fn bad_segments_are_refused() {
+        let p = |n: usize| {
+            (0..n)
+                .map(|i| Point3::new(i as f64, 0.0, 0.0))
+                .collect::<Vec<_>>()
+        };
+        let truth = Polyline::new(p(10), false);
+        // a segment of one point has no length to sample
+        let lone = segmented(p(4), &[0.0, 0.0, 0.0, 1.0]);
+        let e = evaluate(&truth, &lone, &EvalOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("seam curve:") && e.contains("segment 1"),
+            "{e}"
+        );
+        let down = segmented(p(4), &[0.0, 1.0, 1.0, 0.0]);
+        let e = evaluate(&truth, &down, &EvalOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("must not decrease"), "{e}");
+        let mut closed = segmented(p(4), &[0.0, 0.0, 1.0, 1.0]);
+        closed.closed = true;
+        let e = evaluate(&truth, &closed, &EvalOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("closed curve is one piece") && e.contains("2 segments"),
+            "{e}"
+        );
+        // one segment may be a closed loop
+        let mut c = circle(100, 10.0, 0.0);
+        c.attrs.set_scalars(SEGMENT, vec![0.0; 100]);
+        let r = evaluate(&c, &c, &EvalOptions::default()).unwrap();
+        assert!(r.seam_closed && r.segments.len() == 1 && r.coverage == 1.0);
+        assert!((r.segments[0].length_mm - r.seam_length_mm).abs() < 1e-12);
     }
 }

@@ -14,6 +14,7 @@
 //! | `hausdorff_seam_to_truth_mm`, `hausdorff_truth_to_seam_mm` [mm] | its directed halves |
 //! | `truth_length_mm`, `seam_length_mm` [mm] | curve lengths |
 //! | `samples` [] | number of random samples |
+//! | `seam_segments` [] | segments of a seam with a `segment` column (only then) |
 
 use std::fmt;
 
@@ -53,6 +54,9 @@ impl EvalReport {
         }
         m.insert("coverage", self.coverage, "");
         m.insert("samples", self.samples as f64, "");
+        if !self.segments.is_empty() {
+            m.insert("seam_segments", self.segments.len() as f64, "");
+        }
         if let Some(o) = &self.observed {
             for (name, v) in [
                 ("observed_me_x_mm", o.me_mm.x),
@@ -111,6 +115,24 @@ impl EvalReport {
             self.hausdorff_truth_to_seam_mm,
             self.hausdorff_resolution_mm
         ));
+        if !self.segments.is_empty() {
+            let parts: Vec<String> = self
+                .segments
+                .iter()
+                .enumerate()
+                .map(|(k, g)| {
+                    format!(
+                        "#{k} {} points, {:.1} mm, {} samples",
+                        g.points, g.length_mm, g.samples
+                    )
+                })
+                .collect();
+            s.push_str(&format!(
+                "Segments: {}, each its own curve (the gaps between them not sampled): {}\n",
+                self.segments.len(),
+                parts.join("; ")
+            ));
+        }
         if let Some(o) = &self.observed {
             s.push_str(&format!(
                 "Observed: {:.1} % of the seam marked observed, {:.1} % of the truth visible; \
@@ -177,6 +199,7 @@ mod tests {
             seam_length_mm: 600.0,
             truth_closed: true,
             seam_closed: true,
+            segments: Vec::new(),
             observed: None,
         }
     }
