@@ -14,6 +14,8 @@
 //!   the data along its seam supports best kept (`graphs/auto.ron`).
 //! - [`refine`]: `SeamRefine`, the hybrid: the model as prior, local surface offsets measured
 //!   on both sides of the seam as the refinement, with a consistency check along the loop.
+//! - [`support`]: whether the scan supports the fit: stations without data told from stations
+//!   whose data the refinement rejected (`SeamRefine.max_off_model`).
 //! - [`bevel`]: `BevelGroove`, a bevelled branch end's groove root (the seam) and the groove's
 //!   outer edges, measured on the data along a refined outer-surface seam.
 //!
@@ -31,6 +33,7 @@ pub mod planes;
 pub mod plate_fit;
 pub mod plate_pair;
 pub mod refine;
+pub mod support;
 
 #[cfg(test)]
 pub(crate) mod testutil;

@@ -54,6 +54,7 @@ use seamflow_core::{PointCloud, stage_params};
 use super::geometry::{
     LocalOffset, check_pair, radial, solve_two_surfaces, surface_angle_deg, surface_radial,
 };
+use super::support::SupportCounts;
 
 const TUKEY_C: f64 = 4.685;
 /// `radius: "auto"` = this many median point spacings ...
@@ -119,6 +120,9 @@ pub struct Station {
     pub applied: [f64; 2],
     /// Points used on the main / branch side.
     pub points: [usize; 2],
+    /// Cloud points within `radius` of the station, on a surface or not: whether the scan
+    /// has data here at all ([`super::support`]).
+    pub near: usize,
     /// The output point.
     pub refined: Point3<f64>,
 }
@@ -798,6 +802,7 @@ pub fn refine_seam(
                     offsets: [0.0; 2],
                     applied: [0.0; 2],
                     points: [0; 2],
+                    near: 0,
                     refined: p0,
                 };
                 let zero = LocalOffset::ZERO;
@@ -824,6 +829,7 @@ pub fn refine_seam(
                 let (m1, m2) = (t, n1.cross(&t));
                 let (k1, k2) = (t, n2.cross(&t));
                 tree.within(&p.cast::<f32>(), opts.radius as f32, &mut sc.idx);
+                st.near = sc.idx.len();
                 // Two passes: the split is made relative to the locally offset surfaces
                 // found by the previous pass (none in the first), so that a large real
                 // offset (ovality) does not skew which points count as near the corner.
@@ -1106,6 +1112,16 @@ stage_params! {
         /// DN100 tee) leaves every station too thin to refine although the fit is right, so
         /// the guard needs to tell "no data" from "data off the model" before it is on.
         min_observed: f64 = 0.0, unit "" range in 0.0..=1.0,
+        /// Largest share of the stations *with data* (points enough around them for both
+        /// sides) that may reject their data — points off the fitted surfaces, implausible
+        /// offsets, disagreeing neighbours; above it the stage fails: the scan contradicts
+        /// the fit. Stations without data do not count ([`super::support`]). 1: no check.
+        max_off_model: f64 = 1.0, unit "" range in 0.0..=1.0,
+        /// Fewest stations, as a fraction of all, whose data lie on the fitted surfaces —
+        /// refined, or too thin to refine with at least half the points around them on the
+        /// surfaces ([`super::support`]); below it the stage fails: the seam runs where the
+        /// scan has nothing. 0: no check.
+        min_supported: f64 = 0.0, unit "" range in 0.0..=1.0,
         /// Bandwidth (Gaussian σ along the seam) of the local-quadratic smoothing of the
         /// stations' offsets; absent: chosen by h-block cross-validation, which may also
         /// choose no correction (the model); 0: each station keeps its own fit.
@@ -1268,6 +1284,13 @@ impl Stage for SeamRefine {
             metrics.insert(k, v, u);
             ctx.metric(k, v, u);
         }
+        let support = SupportCounts::of(&res.stations, opts.min_points);
+        ctx.metric("stations_thin", support.thin as f64, "");
+        ctx.metric("stations_no_data", support.no_data as f64, "");
+        ctx.metric("stations_off_model", support.off_model as f64, "");
+        support
+            .check(self.max_off_model, self.min_supported, &pipes.describe())
+            .map_err(StageError::failed)?;
         let fraction = refined as f64 / total.max(1) as f64;
         if fraction < self.min_observed {
             return Err(StageError::failed(format!(

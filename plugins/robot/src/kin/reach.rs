@@ -8,10 +8,18 @@
 //! a rotation about the torch axis (0 unless [`ReachOptions::spin`] allows others). With
 //! tilt bounds in the clearance options, a pose whose torch collides is first tilted about its
 //! seam point (the smallest sampled tilt that clears) and the tilted pose is the one solved.
+//!
+//! A trajectory with a `segment` attribute (an "observed only" seam's stretches,
+//! [`seamflow_core::value::attributes::SEGMENT`]) is several welding *passes*: the arm leaves
+//! the part between them (retract, approach), so no joint continuity, reorientation, step or
+//! configuration change is measured across the gap, the gap is not arc length, a blocked or
+//! colliding stretch never spans two passes, and the report gives each pass's figures
+//! ([`PassReach`]). Each pass starts fresh from its own approach.
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use seamflow_core::spatial::KdIndex;
 use seamflow_core::value::Trajectory;
+use seamflow_core::value::attributes::{SEGMENT, segment_ranges};
 use serde::Serialize;
 
 use super::KinError;
@@ -218,6 +226,28 @@ pub struct ClearanceSummary {
     pub tilted_poses: usize,
 }
 
+/// One welding pass of a trajectory with a `segment` attribute (module doc).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PassReach {
+    /// First and last pose index of the trajectory, and the count.
+    pub first: usize,
+    pub last: usize,
+    pub poses: usize,
+    pub reachable_poses: usize,
+    /// TCP travel along the pass (mm).
+    pub length_mm: f64,
+    /// Joint-path segments inside the pass (1 unless a reorientation or a blocked stretch
+    /// splits it; 0 when nothing of it is reachable), the reorientations among them, and the
+    /// blocked stretches.
+    pub segments: usize,
+    pub reorientations: usize,
+    pub blocked: usize,
+    /// The largest joint step inside the pass (deg; not counting its approach).
+    pub largest_step_deg: Option<f64>,
+    /// Weighted joint motion along the pass, reorientations included (rad).
+    pub joint_motion: f64,
+}
+
 /// The answer of [`reach`].
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ReachReport {
@@ -238,6 +268,9 @@ pub struct ReachReport {
     /// Weighted joint motion along the path, reorientations included (rad).
     pub joint_motion: f64,
     pub clearance: Option<ClearanceSummary>,
+    /// Per welding pass, for a trajectory with a `segment` attribute; empty otherwise.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub passes: Vec<PassReach>,
     pub path: Vec<PoseReach>,
     /// The chosen joints of `path` (rad), for program writers (not serialised: `path` has
     /// them in degrees).
@@ -338,6 +371,22 @@ impl ReachReport {
             self.start_index,
             self.segments.len()
         );
+        for (k, p) in self.passes.iter().enumerate() {
+            let _ = writeln!(
+                s,
+                "  pass {k}: poses {}–{}, {}/{} reachable over {:.1} mm, {} segment(s), {} \
+                 reorientation(s){}",
+                p.first,
+                p.last,
+                p.reachable_poses,
+                p.poses,
+                p.length_mm,
+                p.segments,
+                p.reorientations,
+                p.largest_step_deg
+                    .map_or(String::new(), |d| format!(", largest step {d:.2} deg"))
+            );
+        }
         for b in &self.blocked {
             let _ = writeln!(s, "  blocked ({:?}): {}", b.reason, describe(&b.stretch));
         }
@@ -414,6 +463,12 @@ pub fn reach(
     }) {
         return Err(KinError::Input(format!("pose {i} is not finite")));
     }
+    let passes = welding_passes(traj)?;
+    // pass_start[i]: pose i begins a pass after another (the path order is 0..n then)
+    let mut pass_start = vec![false; n];
+    for r in passes.iter().flatten().skip(1) {
+        pass_start[r.start] = true;
+    }
     let _span = tracing::info_span!("reach", robot = robot.name(), poses = n).entered();
     // colliding poses tilted within the bounds, before any IK
     let mut poses = traj.poses.clone();
@@ -480,7 +535,8 @@ pub fn reach(
     let mut best: Option<(Vec<usize>, Solved)> = None;
     for (ci, &start) in starts.iter().enumerate() {
         let order = order_from(start);
-        let solved = solve_order(&layers, &order, &opts.path);
+        let brk: Vec<bool> = order.iter().map(|&i| pass_start[i]).collect();
+        let solved = solve_order(&layers, &order, &opts.path, &brk);
         let better = best
             .as_ref()
             .is_none_or(|(_, b)| (solved.splits.len(), solved.motion) < (b.splits.len(), b.motion));
@@ -498,14 +554,16 @@ pub fn reach(
             choice,
             splits,
             motion,
+            run_motion,
         },
     ) = best.expect("at least one start");
+    let brk: Vec<bool> = order.iter().map(|&i| pass_start[i]).collect();
 
     // arc length along the path order
     let mut s_mm = Vec::with_capacity(order.len());
     let mut acc = 0.0;
     for (k, &i) in order.iter().enumerate() {
-        if k > 0 {
+        if k > 0 && !brk[k] {
             let a = poses[order[k - 1]].translation.vector;
             acc += (poses[i].translation.vector - a).norm();
         }
@@ -523,8 +581,17 @@ pub fn reach(
     let mut prev: Option<(Joints, String)> = None;
     let mut segments: Vec<(usize, usize)> = Vec::new(); // ranges of path rows
     let mut seg_start: Option<usize> = None;
+    let mut steps: Vec<Option<f64>> = vec![None; order.len()];
     for (k, &i) in order.iter().enumerate() {
         let node = choice[k].map(|c| layers[i][c]);
+        if brk[k] {
+            // a new pass: the arm comes from its approach, not from the last pass
+            if let Some(s) = seg_start.take() {
+                segments.push((s, k - 1));
+                segment += 1;
+            }
+            prev = None;
+        }
         let mut row = PoseReach {
             index: i,
             s_mm: s_mm[k],
@@ -577,6 +644,7 @@ pub fn reach(
                             joint: j + 1,
                         });
                     } else {
+                        steps[k] = Some(step.to_degrees());
                         let ds = s_mm[k] - s_mm[k - 1];
                         if ds > 0.0 {
                             row.step_deg_per_mm = Some(step.to_degrees() / ds);
@@ -635,7 +703,7 @@ pub fn reach(
             poses: b - a + 1 - usize::from(revisit && a == 0),
         }
     };
-    let blocked = runs(&rows, |r| {
+    let blocked: Vec<BlockedStretch> = runs(&rows, &brk, |r| {
         (!r.reachable).then(|| {
             if ik_counts[r.index] == 0 {
                 Blocked::OutOfReach
@@ -667,10 +735,12 @@ pub fn reach(
                 row.clearance_mm = Some(cl.margin_mm);
                 min_margin = min_margin.min(cl.margin_mm);
             }
-            let collisions = runs(&rows, |r| r.clearance_mm.filter(|m| *m < 0.0).map(|_| ()))
-                .into_iter()
-                .map(|(a, b, ())| stretch(a, b))
-                .collect();
+            let collisions = runs(&rows, &brk, |r| {
+                r.clearance_mm.filter(|m| *m < 0.0).map(|_| ())
+            })
+            .into_iter()
+            .map(|(a, b, ())| stretch(a, b))
+            .collect();
             Some(ClearanceSummary {
                 options: *c,
                 min_margin_mm: min_margin,
@@ -687,6 +757,44 @@ pub fn reach(
     };
 
     let reachable_poses = (0..n).filter(|&i| !layers[i].is_empty()).count();
+    let pass_reports = if traj.attrs.scalars(SEGMENT).is_some() {
+        let rows_of = |r: &std::ops::Range<usize>| {
+            // path rows of the pass's poses: 0..n in order, or a closed loop's rotation
+            (0..order.len())
+                .filter(|&k| r.contains(&order[k]))
+                .collect::<Vec<usize>>()
+        };
+        passes
+            .iter()
+            .flatten()
+            .map(|r| {
+                let ks = rows_of(r);
+                let inside = |k: usize| ks.contains(&k);
+                let (a, b) = (ks[0], ks[ks.len() - 1]);
+                PassReach {
+                    first: r.start,
+                    last: r.end - 1,
+                    poses: r.len(),
+                    reachable_poses: r.clone().filter(|&i| !layers[i].is_empty()).count(),
+                    length_mm: s_mm[b] - s_mm[a],
+                    segments: segments.iter().filter(|s| inside(s.0)).count(),
+                    reorientations: splits.iter().filter(|&&k| inside(k)).count(),
+                    blocked: blocked
+                        .iter()
+                        .filter(|s| r.contains(&s.stretch.first))
+                        .count(),
+                    largest_step_deg: ks.iter().filter_map(|&k| steps[k]).reduce(f64::max),
+                    joint_motion: run_motion
+                        .iter()
+                        .filter(|(k, _)| inside(*k))
+                        .map(|(_, m)| m)
+                        .sum(),
+                }
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
     Ok(ReachReport {
         robot: robot.name().to_string(),
         poses: n,
@@ -702,22 +810,47 @@ pub fn reach(
         min_singularity: min_sing,
         joint_motion: motion,
         clearance: clearance_summary,
+        passes: pass_reports,
         path: rows,
         joints,
         tcp,
     })
 }
 
-/// Maximal runs of consecutive rows where `f` gives the same `Some` value.
+/// The welding passes of `traj`: its `segment` ranges (module doc), else one pass.
+fn welding_passes(traj: &Trajectory) -> Result<Option<Vec<std::ops::Range<usize>>>, KinError> {
+    let n = traj.poses.len();
+    let Some(v) = traj.attrs.scalars(SEGMENT) else {
+        return Ok(None);
+    };
+    if v.len() != n {
+        return Err(KinError::Input(format!(
+            "{n} poses but {} `{SEGMENT}` values",
+            v.len()
+        )));
+    }
+    let passes = segment_ranges(v).map_err(KinError::Input)?;
+    if traj.closed && passes.len() > 1 {
+        return Err(KinError::Input(format!(
+            "a closed trajectory is one pass, but this one has {} (attribute `{SEGMENT}`)",
+            passes.len()
+        )));
+    }
+    Ok(Some(passes))
+}
+
+/// Maximal runs of consecutive rows where `f` gives the same `Some` value; a row where `brk`
+/// is set (a new pass) starts a new run.
 fn runs<T: Copy + PartialEq>(
     rows: &[PoseReach],
+    brk: &[bool],
     f: impl Fn(&PoseReach) -> Option<T>,
 ) -> Vec<(usize, usize, T)> {
     let mut out: Vec<(usize, usize, T)> = Vec::new();
     for (k, r) in rows.iter().enumerate() {
         if let Some(v) = f(r) {
             match out.last_mut() {
-                Some(last) if last.1 + 1 == k && last.2 == v => last.1 = k,
+                Some(last) if last.1 + 1 == k && last.2 == v && !brk[k] => last.1 = k,
                 _ => out.push((k, k, v)),
             }
         }
@@ -732,13 +865,16 @@ struct Solved {
     /// The rows that start after a reorientation.
     splits: Vec<usize>,
     motion: f64,
+    /// Each solved run's first row and weighted joint motion.
+    run_motion: Vec<(usize, f64)>,
 }
 
-/// The DP over the reachable runs of `order`.
-fn solve_order(layers: &[Vec<Node>], order: &[usize], opts: &PathOptions) -> Solved {
+/// The DP over the reachable runs of `order`, each pass (`brk` starts one) on its own.
+fn solve_order(layers: &[Vec<Node>], order: &[usize], opts: &PathOptions, brk: &[bool]) -> Solved {
     let mut choice = vec![None; order.len()];
     let mut splits = Vec::new();
     let mut motion = 0.0;
+    let mut run_motion = Vec::new();
     let mut k = 0;
     let mut qs: Vec<Vec<Joints>> = Vec::new();
     while k < order.len() {
@@ -747,7 +883,8 @@ fn solve_order(layers: &[Vec<Node>], order: &[usize], opts: &PathOptions) -> Sol
             continue;
         }
         let a = k;
-        while k < order.len() && !layers[order[k]].is_empty() {
+        k += 1;
+        while k < order.len() && !layers[order[k]].is_empty() && !brk[k] {
             k += 1;
         }
         qs.clear();
@@ -763,11 +900,13 @@ fn solve_order(layers: &[Vec<Node>], order: &[usize], opts: &PathOptions) -> Sol
             }
             splits.extend(c.splits.iter().map(|s| a + s));
             motion += c.motion;
+            run_motion.push((a, c.motion));
         }
     }
     Solved {
         choice,
         splits,
         motion,
+        run_motion,
     }
 }

@@ -229,6 +229,134 @@ mod reach_tests {
         assert!(!c.flags.front && c.abb.cfx >= 4, "{c:?}");
         assert!(controller_config(&Robot::load("ur5e").unwrap(), &[0.0; 6]).is_none());
     }
+
+    /// The first `k` poses of the tee loop (a third of it: the torch turns 120° about the
+    /// branch), `passes` times in a row as one open trajectory; with `segment` values, each
+    /// repetition is its own pass.
+    fn repeated_arc(k: usize, passes: usize, segmented: bool) -> Trajectory {
+        let loop_ = tee_trajectory(57.0, 30.0, 200);
+        let poses: Vec<_> = (0..passes)
+            .flat_map(|_| loop_.poses[..k].to_vec())
+            .collect();
+        let mut t = Trajectory::new(poses, false);
+        if segmented {
+            let seg: Vec<f64> = (0..passes * k).map(|i| (i / k) as f64).collect();
+            t.attrs
+                .set_scalars(seamflow_core::value::attributes::SEGMENT, seg);
+        }
+        t
+    }
+
+    #[test]
+    fn each_pass_of_a_segmented_trajectory_starts_fresh() {
+        let robot = Robot::load("ur5e").unwrap();
+        let opts = ur_options(500.0);
+        let k = 67;
+        // read as one path, the jump from the end of an arc back to its start is a 120° turn
+        // of the wrist in one step: a reorientation at each of the two joins
+        let joined = reach(&robot, &repeated_arc(k, 3, false), &opts, None).unwrap();
+        eprint!("{}", joined.summary());
+        assert_eq!(joined.reorientations.len(), 2, "{}", joined.summary());
+        assert_eq!(
+            joined
+                .reorientations
+                .iter()
+                .map(|r| r.index)
+                .collect::<Vec<_>>(),
+            [k, 2 * k]
+        );
+        assert!(joined.passes.is_empty());
+        // as three passes: no reorientation, three joint-path segments, one per pass
+        let traj = repeated_arc(k, 3, true);
+        let r = reach(&robot, &traj, &opts, None).unwrap();
+        eprint!("{}", r.summary());
+        assert!(r.ok() && r.reorientations.is_empty(), "{}", r.summary());
+        assert_eq!(r.segments.len(), 3);
+        assert_eq!(r.passes.len(), 3);
+        let rows: Vec<usize> = r.path.iter().map(|p| p.index).collect();
+        assert_eq!(rows, (0..3 * k).collect::<Vec<_>>());
+        check_path(&robot, &traj, &opts, &r.joints, &rows);
+        let arc = r.passes[0].length_mm;
+        for (i, p) in r.passes.iter().enumerate() {
+            assert_eq!((p.first, p.last, p.poses), (i * k, i * k + k - 1, k));
+            assert_eq!(
+                (p.reachable_poses, p.segments, p.reorientations, p.blocked),
+                (k, 1, 0, 0)
+            );
+            assert!(p.largest_step_deg.unwrap() < 20.0, "{p:?}");
+            // every pass is the same arc: the same travel and the same joints
+            assert!((p.length_mm - arc).abs() < 1e-9);
+            assert!((p.joint_motion - r.passes[0].joint_motion).abs() < 1e-9);
+        }
+        // the gap is not travel: the total is three arcs, the joined path adds two chords
+        assert!((r.length_mm - 3.0 * arc).abs() < 1e-9);
+        assert!(joined.length_mm > r.length_mm + 2.0 * 30.0);
+        // a pass's first pose has no step from the pass before; a pass's joints repeat
+        assert!(r.path[k].step_deg_per_mm.is_none() && r.path[2 * k].step_deg_per_mm.is_none());
+        assert_eq!(r.path[k].joints_deg, r.path[0].joints_deg);
+        assert_eq!(r.path[k].segment, Some(1));
+        assert!(
+            r.summary().contains("pass 2: poses 134–200"),
+            "{}",
+            r.summary()
+        );
+        let json = serde_json::to_value(&r).unwrap();
+        assert_eq!(json["passes"].as_array().unwrap().len(), 3);
+        assert!(
+            serde_json::to_value(&joined)
+                .unwrap()
+                .get("passes")
+                .is_none()
+        );
+    }
+
+    #[test]
+    fn a_pass_out_of_reach_is_blocked_alone_and_bad_segments_are_refused() {
+        let robot = Robot::load("ur5e").unwrap();
+        let opts = ur_options(500.0);
+        let k = 40;
+        // the middle pass 3 m away; passes 1 and 3 as before
+        let mut traj = repeated_arc(k, 3, true);
+        for p in &mut traj.poses[k..2 * k] {
+            p.translation.vector.x += 3000.0;
+        }
+        let r = reach(&robot, &traj, &opts, None).unwrap();
+        eprint!("{}", r.summary());
+        assert_eq!(r.blocked.len(), 1);
+        let b = &r.blocked[0].stretch;
+        assert_eq!((b.first, b.last, b.poses), (k, 2 * k - 1, k));
+        let reach_of: Vec<usize> = r.passes.iter().map(|p| p.reachable_poses).collect();
+        assert_eq!(reach_of, [k, 0, k]);
+        assert_eq!(r.passes[1].segments, 0);
+        assert_eq!(r.passes[1].blocked, 1);
+        assert!(r.passes[1].largest_step_deg.is_none());
+        assert_eq!((r.passes[0].segments, r.passes[2].segments), (1, 1));
+        // two adjacent blocked passes stay two stretches
+        for p in &mut traj.poses[2 * k..] {
+            p.translation.vector.x += 3000.0;
+        }
+        let r = reach(&robot, &traj, &opts, None).unwrap();
+        assert_eq!(r.blocked.len(), 2, "{}", r.summary());
+        // a closed loop is one pass; segment values must not decrease; one per pose
+        let mut closed = repeated_arc(k, 2, true);
+        closed.closed = true;
+        let e = reach(&robot, &closed, &opts, None).unwrap_err().to_string();
+        assert!(
+            e.contains("closed trajectory is one pass") && e.contains("2"),
+            "{e}"
+        );
+        let mut bad = repeated_arc(k, 2, true);
+        let seg = seamflow_core::value::attributes::SEGMENT;
+        let mut v = bad.attrs.scalars(seg).unwrap().to_vec();
+        v[k + 1] = 0.0;
+        bad.attrs.set_scalars(seg, v.clone());
+        let e = reach(&robot, &bad, &opts, None).unwrap_err().to_string();
+        assert!(e.contains("must not decrease"), "{e}");
+        v.pop();
+        bad.attrs.set_scalars(seg, v);
+        let e = reach(&robot, &bad, &opts, None).unwrap_err().to_string();
+        assert!(e.contains("poses but"), "{e}");
+    }
 }
 
 mod stage_tests {
