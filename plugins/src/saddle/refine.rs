@@ -124,6 +124,15 @@ pub struct Station {
     /// Cloud points within `radius` of the station, on a surface or not: whether the scan
     /// has data here at all ([`super::support`]).
     pub near: usize,
+    /// Of those, the points within `band` of the main / branch surface, nearer to it than to
+    /// the other and clear of the corner zone (the normal check, which `points` also applies,
+    /// does not matter here): the data on the model, side by side.
+    pub on_model: [usize; 2],
+    /// Of those, the points within `band` of a surface but in the corner zone, where both
+    /// surfaces are near: they cannot tell which surface they lie on, so they support
+    /// neither (where two wrongly fitted surfaces cross at a shallow angle, most points
+    /// of the one real surface there fall here).
+    pub corner_zone: usize,
     /// The output point.
     pub refined: Point3<f64>,
 }
@@ -842,6 +851,12 @@ struct Scratch {
     main: SideData,
     branch: SideData,
     tmp: Vec<f64>,
+    /// Points of the disc within `band` of the main / branch (offset) surface, nearer to it
+    /// than to the other and clear of the corner zone, normals not considered
+    /// ([`Station::on_model`]).
+    on: [usize; 2],
+    /// Points within `band` of a surface but in the corner zone ([`Station::corner_zone`]).
+    zone: usize,
 }
 
 /// What measuring a station needs: the surfaces, the options and the cloud.
@@ -883,6 +898,8 @@ impl Measure<'_> {
             applied: [0.0; 2],
             points: [0; 2],
             near: 0,
+            on_model: [0; 2],
+            corner_zone: 0,
             refined: p0,
         };
         let Some(f) = self.frame(&p0, &dir) else {
@@ -894,8 +911,11 @@ impl Measure<'_> {
         st.status = StationStatus::Weak;
         let (fits, points) = self.fit_sides(sc, &f);
         st.points = points;
-        // fit_sides gathered the station's disc: all points within `radius`, on a surface or not
+        // fit_sides gathered the station's disc: all points within `radius`, on a surface or
+        // not, and counted those near a surface
         st.near = sc.idx.len();
+        st.on_model = sc.on;
+        st.corner_zone = sc.zone;
         let Some((fm, fb)) = fits else {
             return st;
         };
@@ -979,6 +999,8 @@ impl Measure<'_> {
         let [k1, k2] = &f.branch;
         sc.main.clear();
         sc.branch.clear();
+        sc.on = [0; 2];
+        sc.zone = 0;
         for &j in &sc.idx {
             let q = self.cpts[j as usize].cast::<f64>();
             let (Some((d1, e1)), Some((d2, e2))) = (
@@ -993,14 +1015,24 @@ impl Measure<'_> {
             if r1.abs() <= opts.band && r1.abs() < r2.abs() {
                 let foot = q - e1 * r1;
                 let clear = pipes.branch.signed_distance(&foot) - s2(&foot);
-                if clear >= self.corner && self.normal_ok(j, &e1) {
-                    sc.main.push(d1, rel.dot(m1), rel.dot(m2));
+                if clear < self.corner {
+                    sc.zone += 1;
+                } else {
+                    sc.on[0] += 1;
+                    if self.normal_ok(j, &e1) {
+                        sc.main.push(d1, rel.dot(m1), rel.dot(m2));
+                    }
                 }
             } else if r2.abs() <= opts.band && r2.abs() < r1.abs() {
                 let foot = q - e2 * r2;
                 let clear = pipes.main.signed_distance(&foot) - s1(&foot);
-                if clear >= self.corner && self.normal_ok(j, &e2) {
-                    sc.branch.push(d2, rel.dot(k1), rel.dot(k2));
+                if clear < self.corner {
+                    sc.zone += 1;
+                } else {
+                    sc.on[1] += 1;
+                    if self.normal_ok(j, &e2) {
+                        sc.branch.push(d2, rel.dot(k1), rel.dot(k2));
+                    }
                 }
             }
         }
@@ -1254,10 +1286,10 @@ stage_params! {
         /// offsets, disagreeing neighbours; above it the stage fails: the scan contradicts
         /// the fit. Stations without data do not count ([`super::support`]). 1: no check.
         max_off_model: f64 = 1.0, unit "" range in 0.0..=1.0,
-        /// Fewest stations, as a fraction of all, whose data lie on the fitted surfaces —
+        /// Fewest stations, as a fraction of all, whose data lie on both fitted surfaces —
         /// refined, or too thin to refine with at least half the points around them on the
-        /// surfaces ([`super::support`]); below it the stage fails: the seam runs where the
-        /// scan has nothing. 0: no check.
+        /// surfaces and some on each ([`super::support`]); below it the stage fails: the seam
+        /// runs where the scan has nothing, or along one surface only. 0: no check.
         min_supported: f64 = 0.0, unit "" range in 0.0..=1.0,
         /// Bandwidth (Gaussian σ along the seam) of the local-quadratic smoothing of the
         /// stations' offsets; absent: chosen by h-block cross-validation, which may also
@@ -1425,6 +1457,7 @@ impl Stage for SeamRefine {
         for (k, v) in [
             ("stations_thin", support.thin),
             ("stations_no_data", support.no_data),
+            ("stations_one_side", support.one_side),
             ("stations_off_model", support.off_model),
         ] {
             metrics.insert(k, v as f64, "");

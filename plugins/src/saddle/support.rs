@@ -1,16 +1,23 @@
 //! Does the scan support the fitted model? `SeamRefine`'s stations told apart by what the
 //! data say there (issue 11 item 4: "a seam no data supports is not a result").
 //!
-//! A station that could not be refined is one of three things:
-//! - **no data**: fewer than `min_points` cloud points within its radius at all (the far side
-//!   of a single view, a shadow, a model seam out in the air);
-//! - **thin**: points around it, at least half of them on the fitted surfaces (inside the
-//!   `band`, outside the corner zone), but too few on a side to fit (a sparse scan): the data
-//!   agree with the model, they are only too few to measure an offset;
+//! A station that could not be refined is one of four things:
+//! - **no data**: fewer than [`NO_DATA_POINTS`] cloud points within its radius at all (the far
+//!   side of a single view, a shadow, a model seam out in the air). Not `min_points`: a 2–3 mm
+//!   scan holds 10–25 points in a 7 mm disc where it sees both surfaces, too few to refine but
+//!   plenty to test the model against;
+//! - **one side**: points around it, but under [`SIDE_POINTS`] on one of the fitted surfaces
+//!   clear of the corner zone (within `band` of it, farther than `corner` from the other):
+//!   they support one surface, not the seam where it meets the other (the edge of a view, a
+//!   wrong fit's seam running along one real surface, or two wrongly fitted surfaces
+//!   crossing at a shallow angle, where the points of one real surface lie near both);
+//! - **thin**: at least [`SIDE_POINTS`] points on each surface clear of the corner zone, at
+//!   most half of all the points off both surfaces, but too few on a side to fit (a sparse
+//!   scan): the data agree with the model, they are only too few to measure an offset;
 //! - **off the model**: the data there contradict the fit: both sides held `min_points` but
 //!   the fit or the two-surface solve rejected them (offsets beyond the band or
-//!   `max_correction`), the station disagrees with its neighbours (inconsistent), or most of
-//!   the points around it lie off both fitted surfaces.
+//!   `max_correction`), the station disagrees with its neighbours (inconsistent), or over
+//!   half of the points around it lie off both fitted surfaces (outside the band).
 //!
 //! Flank stations (the surfaces meet at under `min_angle`) and stations off the model seam
 //! are decided by the geometry, not the data. Two guards follow ([`SupportCounts::check`]):
@@ -19,6 +26,12 @@
 //! runs where the scan has nothing (a branch fitted as the main pipe, R 1922 mm for 57 mm).
 
 use super::refine::{Station, StationStatus};
+
+/// Fewer cloud points than this within a station's radius: no data there. A few stray points
+/// (outliers, mixed pixels) say nothing about the model.
+pub const NO_DATA_POINTS: usize = 5;
+/// A station's data support the seam only with at least this many points on each surface.
+pub const SIDE_POINTS: usize = 2;
 
 /// What the data say at one station (module doc).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -29,6 +42,8 @@ pub enum Support {
     Thin,
     /// Too few points around to say anything.
     NoData,
+    /// Points on one fitted surface only.
+    OneSide,
     /// Data that the refinement rejected or that lie off the fitted surfaces.
     OffModel,
     /// Flank or off the model seam: decided by the geometry.
@@ -37,15 +52,19 @@ pub enum Support {
 
 /// The support of one station with `min_points` per side.
 pub fn support(st: &Station, min_points: usize) -> Support {
-    let on = st.points[0] + st.points[1];
+    let on = st.on_model[0] + st.on_model[1];
     match st.status {
         StationStatus::Refined => Support::Refined,
         StationStatus::Flank | StationStatus::OffModel => Support::Geometry,
         StationStatus::Inconsistent => Support::OffModel,
         StationStatus::Weak if st.points.iter().all(|&k| k >= min_points) => Support::OffModel,
-        StationStatus::Weak if st.near < min_points => Support::NoData,
-        StationStatus::Weak if 2 * on >= st.near => Support::Thin,
-        StationStatus::Weak => Support::OffModel,
+        StationStatus::Weak if st.near < NO_DATA_POINTS => Support::NoData,
+        // over half the points off both surfaces (the corner zone's are neither on nor off)
+        StationStatus::Weak if 2 * st.near.saturating_sub(on + st.corner_zone) > st.near => {
+            Support::OffModel
+        }
+        StationStatus::Weak if st.on_model.iter().any(|&k| k < SIDE_POINTS) => Support::OneSide,
+        StationStatus::Weak => Support::Thin,
     }
 }
 
@@ -55,6 +74,7 @@ pub struct SupportCounts {
     pub refined: usize,
     pub thin: usize,
     pub no_data: usize,
+    pub one_side: usize,
     pub off_model: usize,
     pub geometry: usize,
 }
@@ -67,6 +87,7 @@ impl SupportCounts {
                 Support::Refined => c.refined += 1,
                 Support::Thin => c.thin += 1,
                 Support::NoData => c.no_data += 1,
+                Support::OneSide => c.one_side += 1,
                 Support::OffModel => c.off_model += 1,
                 Support::Geometry => c.geometry += 1,
             }
@@ -75,7 +96,7 @@ impl SupportCounts {
     }
 
     pub fn total(&self) -> usize {
-        self.refined + self.thin + self.no_data + self.off_model + self.geometry
+        self.refined + self.thin + self.no_data + self.one_side + self.off_model + self.geometry
     }
 
     /// Stations whose data lie on the model: refined or thin.
@@ -83,7 +104,8 @@ impl SupportCounts {
         self.refined + self.thin
     }
 
-    /// Stations with data: supported or off the model.
+    /// Stations with data on both surfaces or off them: supported or off the model (one-sided
+    /// stations neither support nor contradict the seam).
     pub fn with_data(&self) -> usize {
         self.supported() + self.off_model
     }
@@ -105,11 +127,13 @@ impl SupportCounts {
     pub fn check(&self, max_off_model: f64, min_supported: f64, model: &str) -> Result<(), String> {
         let counts = format!(
             "{} stations: {} refined, {} with too few points on the model to refine, {} with \
-             no data around them, {} off the model, {} flank",
+             no data around them, {} with data clear of the corner on one surface only, {} off \
+             the model, {} flank",
             self.total(),
             self.refined,
             self.thin,
             self.no_data,
+            self.one_side,
             self.off_model,
             self.geometry
         );
@@ -127,7 +151,7 @@ impl SupportCounts {
         if self.supported_share() < min_supported {
             return Err(format!(
                 "no data supports the fitted model ({model}): only {:.0} % of the stations \
-                 have scan points on the fitted surfaces (below min_supported = {:.0} %) — \
+                 have scan points on both fitted surfaces (below min_supported = {:.0} %) — \
                  {counts}; {hint} or set min_supported: 0 to accept the model seam",
                 100.0 * self.supported_share(),
                 100.0 * min_supported,
@@ -156,27 +180,33 @@ mod tests {
             applied: [0.0; 2],
             points: [0; 2],
             near,
+            on_model: [0; 2],
+            corner_zone: 0,
             refined: Point3::origin(),
         }
     }
 
-    fn weak(near: usize, points: [usize; 2]) -> Station {
+    /// A weak station: `near` points around, `points` used per side, `on` within the band.
+    fn weak(near: usize, points: [usize; 2], on: [usize; 2]) -> Station {
         Station {
             points,
+            on_model: on,
             ..station(StationStatus::Weak, near)
         }
     }
 
     #[test]
-    fn no_data_thin_data_and_data_off_the_model_are_told_apart() {
+    fn no_data_one_side_thin_data_and_data_off_the_model_are_told_apart() {
         use StationStatus::*;
         // min_points 10
         let st = [
             station(Refined, 500),
-            weak(9, [0, 0]),    // next to nothing around: no data
-            weak(60, [12, 14]), // both sides full, yet rejected: off the model
-            weak(40, [12, 9]),  // about half the points on the surfaces, one side short: thin
-            weak(40, [12, 7]),  // most points around off both surfaces: off the model
+            weak(4, [0, 0], [2, 2]),      // next to nothing around: no data
+            weak(60, [12, 14], [25, 30]), // both sides full, yet rejected: off the model
+            weak(40, [12, 6], [14, 8]),   // over half on the surfaces, too few to fit: thin
+            weak(12, [3, 2], [4, 3]),     // a sparse scan's station: thin, not "no data"
+            weak(40, [12, 7], [10, 8]),   // most points around off both surfaces: off the model
+            weak(20, [11, 0], [18, 1]),   // data on the main surface only: one side
             station(Inconsistent, 300),
             station(Flank, 400),
             station(OffModel, 0),
@@ -190,44 +220,56 @@ mod tests {
                 S::NoData,
                 S::OffModel,
                 S::Thin,
+                S::Thin,
                 S::OffModel,
+                S::OneSide,
                 S::OffModel,
                 S::Geometry,
                 S::Geometry
             ]
         );
         let c = SupportCounts::of(&st, 10);
-        assert_eq!((c.total(), c.supported(), c.with_data()), (8, 2, 5));
-        assert!((c.off_model_share() - 0.6).abs() < 1e-12);
-        assert!((c.supported_share() - 0.25).abs() < 1e-12);
-        assert!(c.check(0.6, 0.25, "m").is_ok());
+        assert_eq!((c.total(), c.supported(), c.with_data()), (10, 3, 6));
+        assert!((c.off_model_share() - 0.5).abs() < 1e-12);
+        assert!((c.supported_share() - 0.3).abs() < 1e-12);
+        assert!(c.check(0.5, 0.3, "m").is_ok());
         assert!(c.check(1.0, 0.0, "m").is_ok());
-        let e = c.check(0.5, 0.0, "main R 57.2 mm").unwrap_err();
+        let e = c.check(0.4, 0.0, "main R 57.2 mm").unwrap_err();
         assert!(
-            e.contains("contradicts the fitted model (main R 57.2 mm): 60 %")
-                && e.contains("max_off_model = 50 %")
+            e.contains("contradicts the fitted model (main R 57.2 mm): 50 %")
+                && e.contains("max_off_model = 40 %")
                 && e.contains(
-                    "8 stations: 1 refined, 1 with too few points on the model to \
-                               refine, 1 with no data around them, 3 off the model, 2 flank"
+                    "10 stations: 1 refined, 2 with too few points on the model to refine, 1 \
+                     with no data around them, 1 with data clear of the corner on one surface \
+                     only, 3 off the model, 2 flank"
                 ),
             "{e}"
         );
-        let e = c.check(1.0, 0.3, "m").unwrap_err();
+        let e = c.check(1.0, 0.35, "m").unwrap_err();
         assert!(
-            e.contains("only 25 %") && e.contains("min_supported = 30 %"),
+            e.contains("only 30 %") && e.contains("min_supported = 35 %"),
             "{e}"
         );
     }
 
     #[test]
-    fn a_sparse_scan_on_the_model_is_supported_a_seam_in_the_air_is_not() {
-        // a sparse scan of the right pipes: every station thin
-        let sparse: Vec<Station> = (0..64).map(|_| weak(70, [20, 18])).collect();
+    fn a_sparse_scan_on_the_model_is_supported_a_seam_in_the_air_or_along_one_surface_is_not() {
+        // a sparse single view of the right pipes: a third of the stations see 8-20 points on
+        // both surfaces (none refined), the rest nothing
+        let sparse: Vec<Station> = (0..64)
+            .map(|i| {
+                if i < 22 {
+                    weak(8 + i % 13, [3, 2], [(9 + i % 13) / 2, 3])
+                } else {
+                    weak(i % 3, [0, 0], [0, 0])
+                }
+            })
+            .collect();
         let c = SupportCounts::of(&sparse, 30);
-        assert_eq!((c.thin, c.off_model), (64, 0));
-        assert!(c.check(0.5, 0.5, "m").is_ok());
+        assert_eq!((c.thin, c.no_data, c.off_model), (22, 42, 0));
+        assert!(c.check(0.5, 0.25, "m").is_ok());
         // a wrong fit whose seam runs where the scan has nothing
-        let air: Vec<Station> = (0..500).map(|_| weak(2, [0, 0])).collect();
+        let air: Vec<Station> = (0..500).map(|_| weak(2, [0, 0], [0, 0])).collect();
         let c = SupportCounts::of(&air, 30);
         assert_eq!((c.no_data, c.with_data()), (500, 0));
         assert_eq!(c.off_model_share(), 0.0);
@@ -237,5 +279,21 @@ mod tests {
             e.starts_with("no data supports the fitted model (m): only 0 %"),
             "{e}"
         );
+        // a wrong fit whose seam runs along one real surface: data, but on one side only
+        let along: Vec<Station> = (0..100).map(|_| weak(40, [25, 0], [38, 0])).collect();
+        let c = SupportCounts::of(&along, 30);
+        assert_eq!((c.one_side, c.supported()), (100, 0));
+        assert!(c.check(0.5, 0.1, "m").is_err());
+        // two wrongly fitted surfaces crossing at a shallow angle over one real surface: its
+        // points lie within the band of both, in the corner zone, neither on a side nor off
+        let crossing: Vec<Station> = (0..100)
+            .map(|_| Station {
+                corner_zone: 27,
+                ..weak(30, [1, 1], [1, 1])
+            })
+            .collect();
+        let c = SupportCounts::of(&crossing, 30);
+        assert_eq!((c.one_side, c.off_model, c.supported()), (100, 0, 0));
+        assert!(c.check(0.5, 0.25, "m").is_err());
     }
 }
