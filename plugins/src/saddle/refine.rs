@@ -59,6 +59,7 @@ use seamflow_core::{PointCloud, stage_params};
 use super::geometry::{
     LocalOffset, check_pair, radial, solve_two_surfaces, surface_angle_deg, surface_radial,
 };
+use super::support::SupportCounts;
 
 const TUKEY_C: f64 = 4.685;
 /// `radius: "auto"` = this many median point spacings ...
@@ -125,6 +126,18 @@ pub struct Station {
     pub applied: [f64; 2],
     /// Points used on the main / branch side.
     pub points: [usize; 2],
+    /// Cloud points within `radius` of the station, on a surface or not: whether the scan
+    /// has data here at all ([`super::support`]).
+    pub near: usize,
+    /// Of those, the points within `band` of the main / branch surface, nearer to it than to
+    /// the other and clear of the corner zone (the normal check, which `points` also applies,
+    /// does not matter here): the data on the model, side by side.
+    pub on_model: [usize; 2],
+    /// Of those, the points within `band` of a surface but in the corner zone, where both
+    /// surfaces are near: they cannot tell which surface they lie on, so they support
+    /// neither (where two wrongly fitted surfaces cross at a shallow angle, most points
+    /// of the one real surface there fall here).
+    pub corner_zone: usize,
     /// The output point.
     pub refined: Point3<f64>,
 }
@@ -913,6 +926,12 @@ struct Scratch {
     main: SideData,
     branch: SideData,
     tmp: Vec<f64>,
+    /// Points of the disc within `band` of the main / branch (offset) surface, nearer to it
+    /// than to the other and clear of the corner zone, normals not considered
+    /// ([`Station::on_model`]).
+    on: [usize; 2],
+    /// Points within `band` of a surface but in the corner zone ([`Station::corner_zone`]).
+    zone: usize,
 }
 
 /// What measuring a station needs: the surfaces, the options and the cloud.
@@ -953,6 +972,9 @@ impl Measure<'_> {
             offsets: [0.0; 2],
             applied: [0.0; 2],
             points: [0; 2],
+            near: 0,
+            on_model: [0; 2],
+            corner_zone: 0,
             refined: p0,
         };
         let Some(f) = self.frame(&p0, &dir) else {
@@ -964,6 +986,11 @@ impl Measure<'_> {
         st.status = StationStatus::Weak;
         let (fits, points) = self.fit_sides(sc, &f);
         st.points = points;
+        // fit_sides gathered the station's disc: all points within `radius`, on a surface or
+        // not, and counted those near a surface
+        st.near = sc.idx.len();
+        st.on_model = sc.on;
+        st.corner_zone = sc.zone;
         let Some((fm, fb)) = fits else {
             return st;
         };
@@ -1047,6 +1074,8 @@ impl Measure<'_> {
         let [k1, k2] = &f.branch;
         sc.main.clear();
         sc.branch.clear();
+        sc.on = [0; 2];
+        sc.zone = 0;
         for &j in &sc.idx {
             let q = self.cpts[j as usize].cast::<f64>();
             let (Some((d1, e1)), Some((d2, e2))) = (
@@ -1061,14 +1090,24 @@ impl Measure<'_> {
             if r1.abs() <= opts.band && r1.abs() < r2.abs() {
                 let foot = q - e1 * r1;
                 let clear = pipes.branch.signed_distance(&foot) - s2(&foot);
-                if clear >= self.corner && self.normal_ok(j, &e1) {
-                    sc.main.push(d1, rel.dot(m1), rel.dot(m2));
+                if clear < self.corner {
+                    sc.zone += 1;
+                } else {
+                    sc.on[0] += 1;
+                    if self.normal_ok(j, &e1) {
+                        sc.main.push(d1, rel.dot(m1), rel.dot(m2));
+                    }
                 }
             } else if r2.abs() <= opts.band && r2.abs() < r1.abs() {
                 let foot = q - e2 * r2;
                 let clear = pipes.main.signed_distance(&foot) - s1(&foot);
-                if clear >= self.corner && self.normal_ok(j, &e2) {
-                    sc.branch.push(d2, rel.dot(k1), rel.dot(k2));
+                if clear < self.corner {
+                    sc.zone += 1;
+                } else {
+                    sc.on[1] += 1;
+                    if self.normal_ok(j, &e2) {
+                        sc.branch.push(d2, rel.dot(k1), rel.dot(k2));
+                    }
                 }
             }
         }
@@ -1418,6 +1457,16 @@ stage_params! {
         /// DN100 tee) leaves every station too thin to refine although the fit is right, so
         /// the guard needs to tell "no data" from "data off the model" before it is on.
         min_observed: f64 = 0.0, unit "" range in 0.0..=1.0,
+        /// Largest share of the stations *with data* (points enough around them for both
+        /// sides) that may reject their data — points off the fitted surfaces, implausible
+        /// offsets, disagreeing neighbours; above it the stage fails: the scan contradicts
+        /// the fit. Stations without data do not count ([`super::support`]). 1: no check.
+        max_off_model: f64 = 1.0, unit "" range in 0.0..=1.0,
+        /// Fewest stations, as a fraction of all, whose data lie on both fitted surfaces —
+        /// refined, or too thin to refine with at least half the points around them on the
+        /// surfaces and some on each ([`super::support`]); below it the stage fails: the seam
+        /// runs where the scan has nothing, or along one surface only. 0: no check.
+        min_supported: f64 = 0.0, unit "" range in 0.0..=1.0,
         /// Bandwidth (Gaussian σ along the seam) of the local-quadratic smoothing of the
         /// stations' offsets; absent: chosen by h-block cross-validation, which may also
         /// choose no correction (the model); 0: each station keeps its own fit.
@@ -1572,6 +1621,19 @@ impl Stage for SeamRefine {
             metrics.insert(k, v, u);
             ctx.metric(k, v, u);
         }
+        let support = SupportCounts::of(&res.stations, opts.min_points);
+        for (k, v) in [
+            ("stations_thin", support.thin),
+            ("stations_no_data", support.no_data),
+            ("stations_one_side", support.one_side),
+            ("stations_off_model", support.off_model),
+        ] {
+            metrics.insert(k, v as f64, "");
+            ctx.metric(k, v as f64, "");
+        }
+        support
+            .check(self.max_off_model, self.min_supported, &pipes.describe())
+            .map_err(StageError::failed)?;
         let fraction = refined as f64 / total.max(1) as f64;
         if fraction < self.min_observed {
             return Err(StageError::failed(format!(
