@@ -1243,16 +1243,7 @@ fn apply_offsets(
             (Smoothing::Kernel(h), _) => smooth_at(&data, at, h, period, 0.0)
                 .unwrap_or_else(|| interpolate_at(&data, at, period)),
         };
-        st.applied = off;
-        st.refined = solve_two_surfaces(
-            pipes,
-            &st.model,
-            &st.tangent,
-            &LocalOffset::flat(off[0]),
-            &LocalOffset::flat(off[1]),
-            opts.max_correction,
-        )
-        .unwrap_or(st.model);
+        set_offsets(st, pipes, off, opts.max_correction);
     }
 
     if opts.adaptive
@@ -1353,20 +1344,25 @@ impl Trend {
                 let f = m as f64 / len as f64;
                 let t = self.at(step * i as f64);
                 let off = [0, 1].map(|c| t[c] + d_lo[c] * (1.0 - f) + d_hi[c] * f);
-                let st = &mut stations[i];
-                st.applied = off;
-                st.refined = solve_two_surfaces(
-                    pipes,
-                    &st.model,
-                    &st.tangent,
-                    &LocalOffset::flat(off[0]),
-                    &LocalOffset::flat(off[1]),
-                    opts.max_correction,
-                )
-                .unwrap_or(st.model);
+                set_offsets(&mut stations[i], pipes, off, opts.max_correction);
             }
         }
     }
+}
+
+/// Apply the offsets `off` (main, branch; mm, no tilt) to a station: where the offset surfaces
+/// cross near its model point (step 6), or the model point where they do not.
+fn set_offsets(st: &mut Station, pipes: &SurfacePair, off: [f64; 2], max_correction: f64) {
+    st.applied = off;
+    st.refined = solve_two_surfaces(
+        pipes,
+        &st.model,
+        &st.tangent,
+        &LocalOffset::flat(off[0]),
+        &LocalOffset::flat(off[1]),
+        max_correction,
+    )
+    .unwrap_or(st.model);
 }
 
 /// The smoothing of the measured offsets `data`: the user's, or chosen by cross-validation
