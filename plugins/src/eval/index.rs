@@ -85,7 +85,8 @@ fn kept_points(poly: &Polyline) -> Result<Kept, String> {
             ));
         }
         Some(v) if !v.is_empty() => segment_ranges(v)?,
-        _ => vec![0..poly.points.len()],
+        // one segment: the whole polyline (a Vec of one range, not the range's indices)
+        _ => std::iter::once(0..poly.points.len()).collect(),
     };
     let mut pts: Vec<Point3<f64>> = Vec::with_capacity(poly.points.len());
     let mut orig = Vec::with_capacity(poly.points.len());
