@@ -723,6 +723,18 @@ fn explain(misses: &[Miss], opts: &PlatePairOptions) -> String {
             parts.push(m.text.clone());
         }
     }
+    // a convex edge anywhere, where a joint was expected, most often means normals facing away
+    // from the sensor (their eigen-solver signs agree plane by plane): say what to set
+    if nearest.is_some_and(|k| misses[k].step != Step::Convex)
+        && misses.iter().any(|m| m.step == Step::Convex)
+    {
+        parts.push(
+            "convex edges where a joint was expected mean normals facing away from the sensor: \
+             orient them toward it (PcaNormals(orient: \"viewpoint\", viewpoint: [x, y, z]) \
+             with the sensor position in the scan's frame, mm)"
+                .to_string(),
+        );
+    }
     let parallel: Vec<&str> = misses
         .iter()
         .filter(|m| m.step == Step::Parallel)
@@ -1086,6 +1098,14 @@ mod tests {
         assert!(why.contains("grazing angle"), "{why}");
         let why = explain(&angles[..1], &o);
         assert!(why.contains("is the joint in the view?"), "{why}");
+        // a convex edge beside a nearer miss still brings the orientation fix
+        let convex = [
+            Miss::new(Step::Convex, "planes 2+3: a convex edge".into()),
+            Miss::new(Step::Gap, "planes 1+3 (90° apart): the plates stop".into()),
+        ];
+        let why = explain(&convex, &o);
+        assert!(why.starts_with("nearest: planes 1+3"), "{why}");
+        assert!(why.contains("viewpoint"), "{why}");
         // nothing but parallel faces: no "nearest"
         let why = explain(&misses[..1], &o);
         assert!(!why.contains("nearest"), "{why}");
