@@ -139,49 +139,6 @@ pub(crate) fn in_range(
     }
 }
 
-/// The point indices in Morton (Z-curve) order over the cloud's bounding box.
-///
-/// Neighbour queries issued in this order hit the same kd-tree leaves one after another;
-/// on a 1M-point cloud in random order that made k-NN queries about 1.5× faster. Stages map
-/// over this order and scatter the results back with [`scatter`]. Non-finite points are
-/// placed last (callers drop them first).
-pub(crate) fn spatial_order(cloud: &PointCloud) -> Vec<u32> {
-    use rayon::prelude::*;
-    let Some((lo, hi)) = cloud.bounds() else {
-        return Vec::new();
-    };
-    let extent = (hi - lo).max().max(f32::MIN_POSITIVE) as f64;
-    let scale = ((1u64 << 21) - 1) as f64 / extent;
-    let lo = lo.cast::<f64>();
-    let mut keyed: Vec<(u64, u32)> = cloud
-        .points()
-        .par_iter()
-        .enumerate()
-        .map(|(i, p)| {
-            let q = |v: f32, l: f64| spread_bits(((f64::from(v) - l) * scale) as u64);
-            let key = if p.x.is_finite() && p.y.is_finite() && p.z.is_finite() {
-                q(p.x, lo.x) | q(p.y, lo.y) << 1 | q(p.z, lo.z) << 2
-            } else {
-                u64::MAX
-            };
-            (key, i as u32)
-        })
-        .collect();
-    keyed.par_sort_unstable();
-    keyed.into_iter().map(|(_, i)| i).collect()
-}
-
-/// Spread the low 21 bits of `v` to every third bit (for 3-D Morton codes).
-fn spread_bits(v: u64) -> u64 {
-    let mut x = v.min((1 << 21) - 1);
-    x = (x | x << 32) & 0x001f_0000_0000_ffff;
-    x = (x | x << 16) & 0x001f_0000_ff00_00ff;
-    x = (x | x << 8) & 0x100f_00f0_0f00_f00f;
-    x = (x | x << 4) & 0x10c3_0c30_c30c_30c3;
-    x = (x | x << 2) & 0x1249_2492_4924_9249;
-    x
-}
-
 /// Put `values[j]`, computed for point `order[j]`, back at index `order[j]`.
 pub(crate) fn scatter<T: Copy + Default>(order: &[u32], values: Vec<T>) -> Vec<T> {
     let mut out = vec![T::default(); values.len()];
@@ -258,19 +215,12 @@ mod tests {
     use super::*;
 
     #[test]
-    fn morton_bits_interleave() {
-        assert_eq!(spread_bits(0b111), 0b1001001);
-        assert_eq!(spread_bits((1 << 21) - 1).count_ones(), 21);
-        assert_eq!(spread_bits((1 << 21) - 1) >> 60, 1);
-    }
-
-    #[test]
-    fn spatial_order_is_a_permutation_and_scatter_inverts_it() {
+    fn morton_order_is_a_permutation_and_scatter_inverts_it() {
         let pts: Vec<Point3<f32>> = (0..1000)
             .map(|i| Point3::new((i * 7919 % 1000) as f32, (i % 10) as f32, 0.0))
             .collect();
         let c = PointCloud::from_points(pts);
-        let order = spatial_order(&c);
+        let order = seamflow_core::grid::morton_order(c.points());
         let mut sorted = order.clone();
         sorted.sort();
         assert_eq!(sorted, (0..1000).collect::<Vec<u32>>());

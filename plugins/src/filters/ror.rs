@@ -20,8 +20,7 @@ use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, Stage
 use seamflow_core::{PointCloud, stage_params};
 
 use super::{
-    FilterError, finite_input, in_range, outlier_outputs, outlier_ports, scatter, spatial_order,
-    typical_spacing,
+    FilterError, finite_input, in_range, outlier_outputs, outlier_ports, scatter, typical_spacing,
 };
 
 stage_params! {
@@ -68,7 +67,9 @@ pub fn radius_outliers(
     let k = min_neighbors + 1;
     let tree = cloud.kdtree();
     let pts = cloud.points();
-    let order = spatial_order(cloud);
+    // queries in Morton order hit the same kd-tree leaves one after another (the result
+    // is scattered back, so the order changes no result)
+    let order = seamflow_core::grid::morton_order(pts);
     let keep: Vec<bool> = order
         .par_iter()
         .map_init(
