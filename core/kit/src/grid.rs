@@ -7,7 +7,9 @@
 //! radius queries of [`crate::radius`] take radius / 2); the cells are in Morton order, the
 //! points of a cell in input order, and the coordinates are kept as structure-of-arrays
 //! columns so that a query scans its candidates with vectorised arithmetic. An occupied cell
-//! is found from its coordinates by an open-addressing hash table; an aligned block of 2ʲ
+//! is found from its coordinates by an open-addressing hash table, behind an occupancy
+//! bitmap of the box when it has at most 2²⁸ cells (a query's many empty cells then cost a bit
+//! test each, not a scattered probe); an aligned block of 2ʲ
 //! cells per axis is a contiguous run of the sorted points (Morton order), which the exact
 //! slow path of the k-NN queries uses.
 //!
@@ -49,11 +51,18 @@ pub(crate) struct CellGrid {
     /// The occupied cells, in Morton order.
     pub cells: Vec<Cell>,
     table: CellTable,
+    /// One bit per cell of the box, x fastest, when the box has at most [`MAX_BITMAP_CELLS`]
+    /// cells: most of the cells a query visits on a scanned surface are empty, and one bit
+    /// (cache-resident, a row's bits adjacent) rejects them before a scattered hash probe.
+    occupied: Option<Vec<u64>>,
     /// Input index and position of every non-finite point.
     pub non_finite: Vec<(u32, Point3<f32>)>,
     /// Points in the input, non-finite ones included.
     pub len: usize,
 }
+
+/// Largest box (cells) given an occupancy bitmap: 2²⁸ cells, 32 MiB of bits at most.
+const MAX_BITMAP_CELLS: u64 = 1 << 28;
 
 pub(crate) fn finite(p: &Point3<f32>) -> bool {
     p.x.is_finite() && p.y.is_finite() && p.z.is_finite()
@@ -138,6 +147,7 @@ impl CellGrid {
             }
         }
         let table = CellTable::new(&cells);
+        let occupied = occupancy(&cells, dims);
         Self {
             h,
             origin,
@@ -148,6 +158,7 @@ impl CellGrid {
             order,
             cells,
             table,
+            occupied,
             non_finite,
             len: points.len(),
         }
@@ -164,8 +175,48 @@ impl CellGrid {
         if (0..3).any(|a| c[a] < 0 || c[a] as u64 >= self.dims[a]) {
             return None;
         }
+        if let Some(bits) = &self.occupied {
+            let i = self.linear(c.map(|v| v as u64));
+            if bits[(i >> 6) as usize] & (1 << (i & 63)) == 0 {
+                return None;
+            }
+        }
         let j = self.table.get(morton(c.map(|v| v as u64)))?;
         Some(&self.cells[j as usize])
+    }
+
+    /// The occupied cells `x0..=x1` of the x-row (`y`, `z`), in x order (coordinates outside
+    /// the grid: none). With the bitmap, a row's empty cells cost one bit test each.
+    #[inline]
+    pub fn row(&self, y: i64, z: i64, x0: i64, x1: i64, mut f: impl FnMut(&Cell)) {
+        let d = self.dims.map(|v| v as i64);
+        if y < 0 || z < 0 || y >= d[1] || z >= d[2] {
+            return;
+        }
+        let (x0, x1) = (x0.max(0), x1.min(d[0] - 1));
+        let Some(bits) = &self.occupied else {
+            for x in x0..=x1 {
+                if let Some(c) = self.cell_at([x, y, z]) {
+                    f(c);
+                }
+            }
+            return;
+        };
+        let base = (z * d[1] + y) * d[0];
+        for x in x0..=x1 {
+            let i = (base + x) as u64;
+            if bits[(i >> 6) as usize] & (1 << (i & 63)) != 0
+                && let Some(j) = self.table.get(morton([x as u64, y as u64, z as u64]))
+            {
+                f(&self.cells[j as usize]);
+            }
+        }
+    }
+
+    /// Index of cell `c` in the box, x fastest.
+    #[inline]
+    fn linear(&self, c: [u64; 3]) -> u64 {
+        (c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]
     }
 
     /// Disjoint slices of `by_sorted` (one value per sorted point), one per cell.
@@ -188,6 +239,21 @@ impl CellGrid {
         }
         result
     }
+}
+
+/// The occupancy bitmap of `cells` in a box of `dims` cells, if the box is small enough.
+fn occupancy(cells: &[Cell], dims: [u64; 3]) -> Option<Vec<u64>> {
+    let n = dims[0].checked_mul(dims[1])?.checked_mul(dims[2])?;
+    if n > MAX_BITMAP_CELLS {
+        return None;
+    }
+    let mut bits = vec![0u64; n.div_ceil(64) as usize];
+    for c in cells {
+        let [x, y, z] = c.coord.map(u64::from);
+        let i = (z * dims[1] + y) * dims[0] + x;
+        bits[(i >> 6) as usize] |= 1 << (i & 63);
+    }
+    Some(bits)
 }
 
 /// The indices of `points` in Morton (Z-curve) order of their coordinates quantised to 21
@@ -350,5 +416,42 @@ mod tests {
         }
         assert!(g.cell_at([-1, 0, 0]).is_none());
         assert!(g.cell_at([4, 0, 0]).is_none());
+    }
+
+    #[test]
+    fn the_occupancy_bitmap_and_the_hash_table_agree_on_every_cell() {
+        let pts: Vec<Point3<f32>> = (0..300)
+            .map(|i| {
+                Point3::new(
+                    (i % 11) as f32 * 0.9,
+                    (i % 7) as f32 * 1.3,
+                    (i % 4) as f32 * 2.1,
+                )
+            })
+            .collect();
+        let dims = [20, 20, 20];
+        let small = CellGrid::build(&pts, [0.0; 3], 0.5, dims);
+        assert!(small.occupied.is_some());
+        let mut without = CellGrid::build(&pts, [0.0; 3], 0.5, dims);
+        without.occupied = None;
+        let mut occupied = 0;
+        for z in -1..=20i64 {
+            for y in -1..=20i64 {
+                for x in -1..=20i64 {
+                    let a = small.cell_at([x, y, z]).map(|c| c.start);
+                    assert_eq!(
+                        a,
+                        without.cell_at([x, y, z]).map(|c| c.start),
+                        "{x} {y} {z}"
+                    );
+                    occupied += usize::from(a.is_some());
+                }
+            }
+        }
+        assert_eq!(occupied, small.cells.len());
+        // a box too large for a bitmap falls back to the hash table alone
+        let far = CellGrid::build(&pts, [0.0; 3], 0.5, [1 << 20, 1 << 20, 4]);
+        assert!(far.occupied.is_none());
+        assert!(far.cell_at([0, 0, 0]).is_some());
     }
 }

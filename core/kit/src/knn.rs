@@ -184,12 +184,10 @@ impl KnnGrid {
         let [x, y, z] = cell.coord.map(i64::from);
         for dz in -1..=1i64 {
             for dy in -1..=1i64 {
-                for dx in -1..=1i64 {
-                    if let Some(o) = self.grid.cell_at([x + dx, y + dy, z + dz]) {
-                        runs[n] = (o.start, o.end);
-                        n += 1;
-                    }
-                }
+                self.grid.row(y + dy, z + dz, x - 1, x + 1, |o| {
+                    runs[n] = (o.start, o.end);
+                    n += 1;
+                });
             }
         }
         let runs = &mut runs[..n];

@@ -172,16 +172,13 @@ impl RadiusGrid {
         for z in kz - S..=kz + S {
             for y in ky - S..=ky + S {
                 let mut run = (0u32, 0u32);
-                for x in kx - S..=kx + S {
-                    let Some(o) = g.cell_at([x, y, z]) else {
-                        continue;
-                    };
+                g.row(y, z, kx - S, kx + S, |o| {
                     if o.start != run.1 {
                         c.push_run(g, run);
                         run.0 = o.start;
                     }
                     run.1 = o.end;
-                }
+                });
                 c.push_run(g, run);
             }
         }
