@@ -348,13 +348,20 @@ fn an_ab_report_and_its_run_reports_open_offline() {
         assert!(svg.starts_with("<svg xmlns="), "{f}");
     }
     // a run report linked from the page: cloud, truth, seam, its points bridged on the model
-    // (this sparse 40k-point case refines no station: the whole seam is the model's), key
-    // points, torch frames
+    // (this sparse 40k-point case refines about three quarters of its stations; the rest of
+    // its 387 seam points are the model's), key points, torch frames
     let run = d.path().join("ab/runs/case1/B/report.html");
     let html = std::fs::read_to_string(&run).unwrap();
+    let tag = "seam bridged on the model (not measured): ";
+    let bridged: usize = html
+        .split(tag)
+        .nth(1)
+        .and_then(|t| t.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .expect("the bridged layer");
     assert!(
-        html.contains("seam bridged on the model (not measured): 387 points"),
-        "the bridged layer"
+        (1..387).contains(&bridged),
+        "{bridged} of 387 points bridged"
     );
     let s = open(&chrome, &run);
     assert_eq!(s["webgl"], "1");

@@ -27,7 +27,8 @@ pub mod stage;
 pub mod value;
 
 pub use seamflow_kit::{
-    budget, cloud, curve, fsutil, geom, grid, io, knn, message, radius, rng, sort, spacing, spatial,
+    budget, cloud, curve, fsutil, geom, grid, io, knn, message, noise, radius, rng, sort, spacing,
+    spatial,
 };
 
 #[cfg(test)]

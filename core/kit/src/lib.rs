@@ -8,6 +8,7 @@
 //! - [`knn`]: exact k nearest neighbours of every point at once (cell grid, SIMD scans).
 //! - [`radius`]: fixed-radius neighbourhoods of every point at once (cell grid, SIMD scans).
 //! - [`spacing`]: measured point spacing; lengths given as a multiple of it.
+//! - [`noise`]: the scan's noise, measured on the cloud (median local thickness).
 //! - [`geom`]: covariance and PCA (f64).
 //! - [`curve`]: B-spline curves.
 //! - [`io`]: point-cloud files (PLY, PCD, XYZ/CSV), read and written.
@@ -26,6 +27,7 @@ pub mod grid;
 pub mod io;
 pub mod knn;
 pub mod message;
+pub mod noise;
 pub mod radius;
 pub mod rng;
 pub mod sort;

@@ -388,12 +388,24 @@ fn load_cloud(dir: &Path, report: &RunJson, notes: &mut Vec<String>) -> Option<C
         return None;
     };
     let units = read_units(&report.effective_graph);
+    // `units: "auto"`: the scale the read decided, from its metric
+    let decided = || {
+        report
+            .nodes
+            .iter()
+            .filter(|n| n.stage == "ReadCloud")
+            .find_map(|n| n.metrics.values.get("units_scale"))
+            .map(|m| m.value)
+    };
     let scale = match unit_scale(&units) {
         Ok(s) => s,
-        Err(e) => {
-            notes.push(format!("input scan not shown: {e}"));
-            return None;
-        }
+        Err(e) => match decided().filter(|_| units.trim().eq_ignore_ascii_case("auto")) {
+            Some(s) => s,
+            None => {
+                notes.push(format!("input scan not shown: {e}"));
+                return None;
+            }
+        },
     };
     match read(&input, scale) {
         Ok(r) => Some(CloudLayers {

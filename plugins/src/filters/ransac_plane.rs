@@ -66,6 +66,12 @@ stage_params! {
         /// nothing, with a warning; "keep" fails. Points scattered uniformly through the
         /// ±`distance` band have RMSE = distance/√3; a real plane's is about its noise.
         max_rmse: f64 = 0.0, unit "mm" range >= 0.0,
+        /// Noise-relative band (0: off): the inlier distance is at least this many times the
+        /// input's measured noise (median local thickness √λ₀ of 20-point neighbourhoods,
+        /// reported as `noise`), and `max_rmse` grows in the same proportion: a scanner with
+        /// 1 mm of noise needs a wider band than one with 0.05 mm, and its flat table is as
+        /// rough as its noise.
+        noise_scale: f64 = 0.0, unit "" range >= 0.0,
     }
 }
 
@@ -190,16 +196,34 @@ impl Stage for RansacPlane {
         self.params().map(|_| ()).map_err(|e| e.to_string())
     }
     fn run(&self, inputs: &Inputs, ctx: &mut StageContext) -> Result<Outputs, StageError> {
-        let params = self.params()?;
+        let mut params = self.params()?;
         let cloud = finite_input(inputs, "cloud", ctx)?;
+        let mut max_rmse = self.max_rmse;
+        if self.noise_scale > 0.0
+            && let Some(noise) = seamflow_core::noise::surface_noise(&cloud)
+        {
+            ctx.metric("noise", noise, "mm");
+            let wide = self.noise_scale * noise;
+            if wide > params.distance {
+                tracing::info!(
+                    noise,
+                    "distance {} mm -> {wide:.3} mm ({} x the measured noise {noise:.3} mm)",
+                    self.distance,
+                    self.noise_scale
+                );
+                max_rmse *= wide / params.distance;
+                params.distance = wide;
+            }
+            ctx.metric("distance", params.distance, "mm");
+        }
         let mut fit = ransac_plane(&cloud, &params)?;
-        if self.max_rmse > 0.0 && fit.rmse > self.max_rmse {
+        if max_rmse > 0.0 && fit.rmse > max_rmse {
             let msg = format!(
-                "the best plane ({} inliers) has an RMSE of {:.3} mm > max_rmse {} mm: not flat, \
-                 so not a plane (a strip of a curved surface?)",
+                "the best plane ({} inliers) has an RMSE of {:.3} mm > max_rmse {:.3} mm: not \
+                 flat, so not a plane (a strip of a curved surface?)",
                 fit.inliers.len(),
                 fit.rmse,
-                self.max_rmse
+                max_rmse
             );
             if self.mode == "keep" {
                 return Err(StageError::failed(msg));
@@ -221,10 +245,10 @@ impl Stage for RansacPlane {
         };
         if kept.is_empty() {
             return Err(StageError::failed(format!(
-                "every one of the {} points lies within {} mm of the plane, so nothing is \
+                "every one of the {} points lies within {:.3} mm of the plane, so nothing is \
                  left after removing it (lower `distance`, or use mode \"keep\")",
                 cloud.len(),
-                self.distance
+                params.distance
             )));
         }
         let mut m = Metrics::default();

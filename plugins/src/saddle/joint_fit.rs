@@ -31,7 +31,6 @@ use std::collections::BTreeSet;
 use std::sync::Arc;
 
 use nalgebra::Point3;
-use seamflow_core::geom::Pca;
 use seamflow_core::spacing::{Length, median_spacing};
 use seamflow_core::stage::{
     Inputs, Outputs, PortSpec, Stage, StageContext, StageError, StageParams,
@@ -54,9 +53,6 @@ const SAMPLE_STEP: f64 = 0.5;
 /// The explained tolerance in noise σ, and its floor (mm).
 const NOISE_K: f64 = 3.0;
 const MIN_TOLERANCE: f64 = 0.1;
-/// The noise estimate's neighbourhoods and how many.
-const NOISE_K_NEIGHBOURS: usize = 20;
-const NOISE_SAMPLES: usize = 2000;
 /// A model whose surfaces fit worse than this many noise σ is not the data's shape.
 const RMSE_NOISE: f64 = 5.0;
 
@@ -206,32 +202,6 @@ fn support(cloud: &PointCloud, c: &Candidate, band: f64, tol: f64) -> Support {
     }
 }
 
-/// The scan's noise (mm): the median RMS thickness √λ₀ of the [`NOISE_K_NEIGHBOURS`]-point
-/// neighbourhoods of up to [`NOISE_SAMPLES`] points spread over the cloud. On a surface
-/// whose curvature is small over a neighbourhood, λ₀ is the noise's variance.
-fn noise_sigma(cloud: &PointCloud) -> Option<f64> {
-    let pts = cloud.points();
-    if pts.len() <= NOISE_K_NEIGHBOURS {
-        return None;
-    }
-    let tree = cloud.kdtree();
-    let stride = pts.len().div_ceil(NOISE_SAMPLES).max(1);
-    let mut nn = Vec::new();
-    let mut sig: Vec<f64> = pts
-        .iter()
-        .step_by(stride)
-        .filter_map(|p| {
-            tree.knn(p, NOISE_K_NEIGHBOURS, &mut nn);
-            let local: Vec<Point3<f64>> = nn
-                .iter()
-                .map(|&(i, _)| pts[i as usize].cast::<f64>())
-                .collect();
-            Pca::of_points(&local).map(|pca| pca.values[0].sqrt())
-        })
-        .collect();
-    crate::stats::median(&mut sig)
-}
-
 impl Stage for JointFit {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![PortSpec::cloud(
@@ -327,7 +297,7 @@ impl Stage for JointFit {
                      to measure it",
                 )
             })?;
-        let noise = noise_sigma(cloud);
+        let noise = seamflow_core::noise::surface_noise(cloud);
         if let Some(n) = noise {
             ctx.metric("noise", n, "mm");
         }

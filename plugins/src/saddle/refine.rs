@@ -49,7 +49,7 @@ use std::sync::Arc;
 use crate::saddle::SurfacePair;
 use nalgebra::{Matrix3, Point3, Vector3};
 use rayon::prelude::*;
-use seamflow_core::spacing::{Length, median_spacing};
+use seamflow_core::spacing::{Length, sampled_spacing};
 use seamflow_core::spatial::KdIndex;
 use seamflow_core::stage::{Inputs, Outputs, PortSpec, Stage, StageContext, StageError};
 use seamflow_core::value::attributes::OBSERVED;
@@ -66,6 +66,21 @@ const TUKEY_C: f64 = 4.685;
 const AUTO_RADIUS_SPACINGS: f64 = 6.0;
 /// ... but at least this (mm): the fixed default, right for dense scans.
 const AUTO_RADIUS_FLOOR: f64 = 7.0;
+
+/// Points sampled for the median spacing behind `radius: "auto"` and `min_points: 0`.
+const SPACING_SAMPLES: usize = 4000;
+/// `min_points: 0`: this share of a fully seen side's expected points ...
+const AUTO_MIN_POINTS_SHARE: f64 = 0.15;
+/// ... within these bounds: fewer cannot fit an offset and a tilt robustly; more is the fixed
+/// default, right for dense scans.
+const AUTO_MIN_POINTS: (usize, usize) = (10, 30);
+
+/// The fewest points per side for `min_points: 0` at station radius `r` and spacing `s` (mm).
+fn auto_min_points(r: f64, s: f64) -> usize {
+    let half_disc = std::f64::consts::PI * r * r / (2.0 * s * s);
+    ((AUTO_MIN_POINTS_SHARE * half_disc).ceil() as usize)
+        .clamp(AUTO_MIN_POINTS.0, AUTO_MIN_POINTS.1)
+}
 
 /// Options of [`refine_seam`] (the stage's parameters, in library form).
 #[derive(Debug, Clone, PartialEq)]
@@ -89,6 +104,9 @@ pub struct RefineOptions {
     /// adaptive smoothing ([`Lepski`]), the curvature of the local fits ([`fit_curved`]) and
     /// the periodic trend across gaps ([`Trend`]).
     pub adaptive: bool,
+    /// A side's points must reach to within this distance (mm) of the station along the seam
+    /// on both sides of it (None: no test); else the side's fit extrapolates to the station.
+    pub max_extrapolation: Option<f64>,
 }
 
 impl Default for RefineOptions {
@@ -222,6 +240,11 @@ fn fit_side(
 ) -> Option<SideFit> {
     let n = s.d.len();
     if n < opts.min_points {
+        return None;
+    }
+    if let Some(g) = opts.max_extrapolation
+        && !(s.x.iter().any(|&x| x >= -g) && s.x.iter().any(|&x| x <= g))
+    {
         return None;
     }
     scratch.clear();
@@ -1435,8 +1458,11 @@ stage_params! {
         corner: f64 = 0.5, unit "mm" range >= 0.0,
         /// Largest angle between a point's normal and its cylinder's normal (90: no test).
         normal_tolerance: f64 = 30.0, unit "deg" range > 0.0 and <= 90.0,
-        /// Fewest points on each side for a station to be refined.
-        min_points: usize = 30, unit "" range >= 3,
+        /// Fewest points on each side for a station to be refined; 0 = from the density: 15 %
+        /// of the points a fully seen side of the station's disc holds, π r² / (2 s²) at the
+        /// cloud's median spacing s, between 10 and 30 (30 on a dense scan; 10 on a
+        /// 2–3 mm single view, whose 6-spacing disc holds about 56 a side).
+        min_points: usize = 30, unit "" range >= 3 or 0,
         /// Stations where the surfaces meet at a smaller angle keep the model.
         min_angle: f64 = 20.0, unit "deg" range in 0.0..90.0,
         /// Neighbours on each side in the consistency check along the loop.
@@ -1477,6 +1503,12 @@ stage_params! {
         /// curvature (quadratic terms), and unmeasured stretches of a closed loop follow the
         /// offsets' periodic trend (an oval pipe). Off by default, as `local_main`.
         adaptive: bool = false, unit "",
+        /// A side's points must surround the station along the seam: some at or ahead of it
+        /// and some at or behind it, each within this distance (absent: no test; 0: strictly
+        /// on both sides). A station past the end of what the sensor saw still gathers points
+        /// within a wide disc, all on one side of it along the seam: its fit would be an
+        /// extrapolation, not a measurement.
+        max_extrapolation: Option<f64> = None, unit "mm" range >= 0.0,
     }
 }
 
@@ -1492,7 +1524,11 @@ impl SeamRefine {
             band: self.band,
             corner: self.corner,
             normal_tolerance_deg: self.normal_tolerance,
-            min_points: self.min_points,
+            // 0 (from the density) is resolved by `run`, which measures the spacing
+            min_points: match self.min_points {
+                0 => AUTO_MIN_POINTS.1,
+                n => n,
+            },
             min_angle_deg: self.min_angle,
             window: self.window,
             consistency: self.consistency,
@@ -1501,6 +1537,7 @@ impl SeamRefine {
             smooth: self.smooth,
             local_main: self.local_main,
             adaptive: self.adaptive,
+            max_extrapolation: self.max_extrapolation,
         }
     }
 }
@@ -1547,8 +1584,10 @@ impl Stage for SeamRefine {
             ctx.warn(format!("ignored {bad} points with non-finite coordinates"));
         }
         let mut opts = self.options();
-        if self.radius.needs_spacing() {
-            let Some(s) = median_spacing(clean.points()) else {
+        if self.radius.needs_spacing() || self.min_points == 0 {
+            // sampled over the kd-tree refine_seam builds anyway: a full median over every
+            // point of a dense scan cost more than the refinement itself
+            let Some(s) = sampled_spacing(&clean, SPACING_SAMPLES) else {
                 return Err(StageError::Input {
                     port: "cloud".into(),
                     msg: format!(
@@ -1558,11 +1597,17 @@ impl Stage for SeamRefine {
                     ),
                 });
             };
-            opts.radius = self
-                .radius
-                .resolve_at_least(AUTO_RADIUS_SPACINGS, AUTO_RADIUS_FLOOR, || Some(s))
-                .unwrap_or(s);
-            ctx.metric("radius", opts.radius, "mm");
+            if self.radius.needs_spacing() {
+                opts.radius = self
+                    .radius
+                    .resolve_at_least(AUTO_RADIUS_SPACINGS, AUTO_RADIUS_FLOOR, || Some(s))
+                    .unwrap_or(s);
+                ctx.metric("radius", opts.radius, "mm");
+            }
+            if self.min_points == 0 {
+                opts.min_points = auto_min_points(opts.radius, s);
+                ctx.metric("min_points", opts.min_points as f64, "points");
+            }
         }
         let res = refine_seam(&clean, pipes, prior, &opts).map_err(|e| {
             let port = match e {
