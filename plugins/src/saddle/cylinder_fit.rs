@@ -703,8 +703,18 @@ pub fn fit_pipes(cloud: &PointCloud, opts: &FitOptions) -> Result<PipeFit, FitEr
     let mut st = start(cloud, &all, opts, (2 * opts.min_inliers).max(20))?;
     let hints = Hints::of(opts);
     let f1 = first_pipe(&mut st, opts, &hints)?;
+    // the refinement may carry a flat patch (a plate, the table) far past max_radius: that
+    // is no pipe, and the second pipe cannot be searched for beside it
+    in_radius_range(
+        f1.cyl.r,
+        || count_inliers(&st.data, &st.valid, &f1.cyl, f1.gate),
+        opts,
+    )?;
     let f2 = second_pipe(&mut st, opts, &hints, &f1)?;
     let (p1, p2) = final_fits(&st, opts, f1, f2)?;
+    for p in [&p1, &p2] {
+        in_radius_range(p.fit.cyl.r, || p.inliers.len(), opts)?;
+    }
     let mut notes = Vec::new();
     let (main, branch) = if first_is_main(&st.data, &hints, &p1, &p2, &mut notes) {
         (p1, p2)
@@ -730,6 +740,23 @@ pub fn fit_pipes(cloud: &PointCloud, opts: &FitOptions) -> Result<PipeFit, FitEr
         main_inliers: main.inliers,
         branch_inliers: branch.inliers,
         notes,
+    })
+}
+
+/// A refined radius inside `min_radius..=max_radius`, or the error naming it.
+fn in_radius_range(
+    r: f64,
+    inliers: impl FnOnce() -> usize,
+    opts: &FitOptions,
+) -> Result<(), FitError> {
+    if (opts.min_radius..=opts.max_radius).contains(&r) {
+        return Ok(());
+    }
+    Err(FitError::RadiusOutOfRange {
+        radius: r,
+        inliers: inliers(),
+        min_r: opts.min_radius,
+        max_r: opts.max_radius,
     })
 }
 
@@ -1245,6 +1272,29 @@ mod tests {
     #[test]
     fn tee() {
         check(&Joint::tee(40.0, 20.0), 0.1, 1);
+    }
+
+    #[test]
+    fn a_pipe_refined_past_max_radius_is_refused() {
+        use super::super::testutil::with_pca_normals;
+        // a gently curved sheet (R 1 m, a plate's bow) with a real scanner's 0.8 mm noise:
+        // noisy normals give hypotheses under max_radius, the refinement carries one to the
+        // sheet's 1 m. Before, that was the main pipe ("found only one pipe (radius 1002 mm)")
+        let mut rng = SplitMix64::new(9);
+        let sheet: Vec<Point3<f32>> = (0..40_000)
+            .map(|_| {
+                let (x, y) = (rng.uniform() * 300.0, rng.uniform() * 300.0 - 150.0);
+                let z = 1000.0 - (1000.0f64 * 1000.0 - y * y).sqrt() + 0.8 * rng.gaussian();
+                Point3::new(x as f32, y as f32, z as f32)
+            })
+            .collect();
+        let cloud = with_pca_normals(PointCloud::from_points(sheet), 2.5);
+        match fit_pipes(&cloud, &FitOptions::default()) {
+            Err(FitError::RadiusOutOfRange { radius, max_r, .. }) => {
+                assert!((radius - 1000.0).abs() < 20.0 && max_r == 400.0, "{radius}");
+            }
+            other => panic!("expected a refusal of the sheet, got {other:?}"),
+        }
     }
 
     #[test]
