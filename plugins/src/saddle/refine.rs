@@ -1542,6 +1542,44 @@ impl SeamRefine {
     }
 }
 
+impl SeamRefine {
+    /// [`SeamRefine::options`] with `radius: "auto"` / `"<k>x"` and `min_points: 0` resolved
+    /// on the cloud's median spacing (sampled over the kd-tree `refine_seam` builds anyway: a
+    /// full median over every point of a dense scan cost more than the refinement itself).
+    fn density_options(
+        &self,
+        clean: &PointCloud,
+        ctx: &mut StageContext,
+    ) -> Result<RefineOptions, StageError> {
+        let mut opts = self.options();
+        if !(self.radius.needs_spacing() || self.min_points == 0) {
+            return Ok(opts);
+        }
+        let Some(s) = sampled_spacing(clean, SPACING_SAMPLES) else {
+            return Err(StageError::Input {
+                port: "cloud".into(),
+                msg: format!(
+                    "`radius` = {}, `min_points` = {}: the point spacing they need cannot be \
+                     measured (fewer than two distinct points)",
+                    self.radius, self.min_points
+                ),
+            });
+        };
+        if self.radius.needs_spacing() {
+            opts.radius = self
+                .radius
+                .resolve_at_least(AUTO_RADIUS_SPACINGS, AUTO_RADIUS_FLOOR, || Some(s))
+                .unwrap_or(s);
+            ctx.metric("radius", opts.radius, "mm");
+        }
+        if self.min_points == 0 {
+            opts.min_points = auto_min_points(opts.radius, s);
+            ctx.metric("min_points", opts.min_points as f64, "points");
+        }
+        Ok(opts)
+    }
+}
+
 impl Stage for SeamRefine {
     fn inputs(&self) -> Vec<PortSpec> {
         vec![
@@ -1583,32 +1621,7 @@ impl Stage for SeamRefine {
         if bad > 0 {
             ctx.warn(format!("ignored {bad} points with non-finite coordinates"));
         }
-        let mut opts = self.options();
-        if self.radius.needs_spacing() || self.min_points == 0 {
-            // sampled over the kd-tree refine_seam builds anyway: a full median over every
-            // point of a dense scan cost more than the refinement itself
-            let Some(s) = sampled_spacing(&clean, SPACING_SAMPLES) else {
-                return Err(StageError::Input {
-                    port: "cloud".into(),
-                    msg: format!(
-                        "`radius` = {}: the point spacing cannot be measured (fewer than two \
-                         distinct points)",
-                        self.radius
-                    ),
-                });
-            };
-            if self.radius.needs_spacing() {
-                opts.radius = self
-                    .radius
-                    .resolve_at_least(AUTO_RADIUS_SPACINGS, AUTO_RADIUS_FLOOR, || Some(s))
-                    .unwrap_or(s);
-                ctx.metric("radius", opts.radius, "mm");
-            }
-            if self.min_points == 0 {
-                opts.min_points = auto_min_points(opts.radius, s);
-                ctx.metric("min_points", opts.min_points as f64, "points");
-            }
-        }
+        let opts = self.density_options(&clean, ctx)?;
         let res = refine_seam(&clean, pipes, prior, &opts).map_err(|e| {
             let port = match e {
                 RefineError::BadModel(_) => "pipes",
