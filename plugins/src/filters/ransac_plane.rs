@@ -652,6 +652,12 @@ mod tests {
 
     /// A 200×200 mm table (z = 0, σ = 0.05 mm) under a standing cylinder (r = 30, 80 high).
     fn table_and_cylinder() -> PointCloud {
+        noisy_table_and_cylinder(0.05)
+    }
+
+    /// A table (z = 0) and a standing cylinder (r = 30), both with noise `sigma` (mm);
+    /// scalar `label` 0 on the table, 1 on the cylinder.
+    fn noisy_table_and_cylinder(sigma: f64) -> PointCloud {
         let mut rng = SplitMix64(9);
         let mut pts = Vec::new();
         let mut label = Vec::new();
@@ -663,13 +669,13 @@ mod tests {
             pts.push(Point3::new(
                 x as f32,
                 y as f32,
-                (0.05 * rng.gaussian()) as f32,
+                (sigma * rng.gaussian()) as f32,
             ));
             label.push(0.0);
         }
         for _ in 0..10_000 {
             let a = rng.range(0.0, std::f64::consts::TAU);
-            let r = 30.0 + 0.05 * rng.gaussian();
+            let r = 30.0 + sigma * rng.gaussian();
             let z = rng.range(0.0, 80.0);
             pts.push(Point3::new(
                 (r * a.cos()) as f32,
@@ -717,6 +723,43 @@ mod tests {
         )
         .unwrap();
         assert_eq!(out_cloud(&out, "cloud").len(), table.len());
+    }
+
+    #[test]
+    fn a_noise_relative_band_removes_a_rough_table_and_still_spares_a_pipe() {
+        // a real scanner's 0.8 mm: the fixed 1 mm band holds ~79 % of the table, whose RMSE
+        // within it (~0.5 mm) fails max_rmse 0.35 — the table stays in
+        let c = noisy_table_and_cylinder(0.8);
+        let label = c.scalar("label").unwrap().to_vec();
+        let on_table = label.iter().filter(|&&l| l == 0.0).count();
+        let fixed = json!({"distance": 1.0, "seed": 1, "max_rmse": 0.35});
+        let (out, ctx) = run_stage("RansacPlane", fixed, c.clone()).unwrap();
+        assert!(out_cloud(&out, "removed").is_empty());
+        assert!(ctx.log().warnings.iter().any(|w| w.contains("not flat")));
+        // 4 × the measured noise: the table goes, the pipe stays (but its foot in the band)
+        let scaled = json!({"distance": 1.0, "seed": 1, "max_rmse": 0.35, "noise_scale": 4.0});
+        let (out, ctx) = run_stage("RansacPlane", scaled.clone(), c.clone()).unwrap();
+        let noise = ctx.log().metrics.get("noise").unwrap();
+        assert!(noise > 0.5 && noise < 0.85, "noise {noise} mm");
+        let d = ctx.log().metrics.get("distance").unwrap();
+        assert!((d - 4.0 * noise).abs() < 1e-9, "distance {d} mm");
+        let removed = out_cloud(&out, "removed").len();
+        assert!(
+            removed as f64 > 0.99 * on_table as f64,
+            "{removed} of {on_table}"
+        );
+        let pipe_kept = out_cloud(&out, "cloud").len();
+        assert!(pipe_kept as f64 > 0.9 * (c.len() - on_table) as f64);
+        // a lone rough pipe: the widened band's best strip is still not flat
+        let pipe: Vec<u32> = (0..c.len() as u32)
+            .filter(|&i| label[i as usize] == 1.0)
+            .collect();
+        let (out, ctx) = run_stage("RansacPlane", scaled, c.select(&pipe)).unwrap();
+        assert!(
+            out_cloud(&out, "removed").is_empty(),
+            "a strip of the pipe was removed"
+        );
+        assert!(ctx.log().warnings.iter().any(|w| w.contains("not flat")));
     }
 
     #[test]
