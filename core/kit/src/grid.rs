@@ -169,54 +169,33 @@ impl CellGrid {
         self.xs.len()
     }
 
-    /// The occupied cell at coordinates `c`, if any (coordinates outside the grid: none).
-    #[inline]
-    pub fn cell_at(&self, c: [i64; 3]) -> Option<&Cell> {
-        if (0..3).any(|a| c[a] < 0 || c[a] as u64 >= self.dims[a]) {
-            return None;
-        }
-        if let Some(bits) = &self.occupied {
-            let i = self.linear(c.map(|v| v as u64));
-            if bits[(i >> 6) as usize] & (1 << (i & 63)) == 0 {
-                return None;
-            }
-        }
-        let j = self.table.get(morton(c.map(|v| v as u64)))?;
-        Some(&self.cells[j as usize])
-    }
-
     /// The occupied cells `x0..=x1` of the x-row (`y`, `z`), in x order (coordinates outside
-    /// the grid: none). With the bitmap, a row's empty cells cost one bit test each.
+    /// the grid: none).
     #[inline]
     pub fn row(&self, y: i64, z: i64, x0: i64, x1: i64, mut f: impl FnMut(&Cell)) {
         let d = self.dims.map(|v| v as i64);
         if y < 0 || z < 0 || y >= d[1] || z >= d[2] {
             return;
         }
-        let (x0, x1) = (x0.max(0), x1.min(d[0] - 1));
-        let Some(bits) = &self.occupied else {
-            for x in x0..=x1 {
-                if let Some(c) = self.cell_at([x, y, z]) {
-                    f(c);
-                }
-            }
-            return;
-        };
-        let base = (z * d[1] + y) * d[0];
-        for x in x0..=x1 {
-            let i = (base + x) as u64;
-            if bits[(i >> 6) as usize] & (1 << (i & 63)) != 0
-                && let Some(j) = self.table.get(morton([x as u64, y as u64, z as u64]))
-            {
-                f(&self.cells[j as usize]);
+        for x in x0.max(0)..=x1.min(d[0] - 1) {
+            if let Some(c) = self.probe([x as u64, y as u64, z as u64]) {
+                f(c);
             }
         }
     }
 
-    /// Index of cell `c` in the box, x fastest.
+    /// The occupied cell at in-grid coordinates `c`: an empty cell costs one bit test when
+    /// the grid has its bitmap, a hash probe otherwise.
     #[inline]
-    fn linear(&self, c: [u64; 3]) -> u64 {
-        (c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]
+    fn probe(&self, c: [u64; 3]) -> Option<&Cell> {
+        if let Some(bits) = &self.occupied {
+            let i = linear(c, self.dims);
+            if bits[(i >> 6) as usize] & (1 << (i & 63)) == 0 {
+                return None;
+            }
+        }
+        let j = self.table.get(morton(c))?;
+        Some(&self.cells[j as usize])
     }
 
     /// Disjoint slices of `by_sorted` (one value per sorted point), one per cell.
@@ -249,11 +228,16 @@ fn occupancy(cells: &[Cell], dims: [u64; 3]) -> Option<Vec<u64>> {
     }
     let mut bits = vec![0u64; n.div_ceil(64) as usize];
     for c in cells {
-        let [x, y, z] = c.coord.map(u64::from);
-        let i = (z * dims[1] + y) * dims[0] + x;
+        let i = linear(c.coord.map(u64::from), dims);
         bits[(i >> 6) as usize] |= 1 << (i & 63);
     }
     Some(bits)
+}
+
+/// Index of cell `c` in a box of `dims` cells, x fastest.
+#[inline]
+fn linear(c: [u64; 3], dims: [u64; 3]) -> u64 {
+    (c[2] * dims[1] + c[1]) * dims[0] + c[0]
 }
 
 /// The indices of `points` in Morton (Z-curve) order of their coordinates quantised to 21
@@ -364,6 +348,13 @@ impl CellTable {
 mod tests {
     use super::*;
 
+    /// The start of the occupied cell at `c` (outside the grid: none), through [`CellGrid::row`].
+    fn start_at(g: &CellGrid, [x, y, z]: [i64; 3]) -> Option<u32> {
+        let mut found = None;
+        g.row(y, z, x, x, |c| found = Some(c.start));
+        found
+    }
+
     #[test]
     fn morton_order_is_a_permutation_along_the_z_curve() {
         let pts: Vec<Point3<f32>> = (0..64)
@@ -406,16 +397,16 @@ mod tests {
         for c in &g.cells {
             let ids = &g.order[c.start as usize..c.end as usize];
             assert!(ids.windows(2).all(|w| w[0] < w[1]));
-            let found = g.cell_at(c.coord.map(i64::from)).expect("occupied");
-            assert_eq!(found.start, c.start);
+            let found = start_at(&g, c.coord.map(i64::from)).expect("occupied");
+            assert_eq!(found, c.start);
             for &i in ids {
                 let p = pts[i as usize];
                 let want = [p.x, p.y, p.z].map(|v| (f64::from(v) / 0.5) as u32);
                 assert_eq!(c.coord, want, "point {i}");
             }
         }
-        assert!(g.cell_at([-1, 0, 0]).is_none());
-        assert!(g.cell_at([4, 0, 0]).is_none());
+        assert!(start_at(&g, [-1, 0, 0]).is_none());
+        assert!(start_at(&g, [4, 0, 0]).is_none());
     }
 
     #[test]
@@ -438,12 +429,8 @@ mod tests {
         for z in -1..=20i64 {
             for y in -1..=20i64 {
                 for x in -1..=20i64 {
-                    let a = small.cell_at([x, y, z]).map(|c| c.start);
-                    assert_eq!(
-                        a,
-                        without.cell_at([x, y, z]).map(|c| c.start),
-                        "{x} {y} {z}"
-                    );
+                    let a = start_at(&small, [x, y, z]);
+                    assert_eq!(a, start_at(&without, [x, y, z]), "{x} {y} {z}");
                     occupied += usize::from(a.is_some());
                 }
             }
@@ -452,6 +439,6 @@ mod tests {
         // a box too large for a bitmap falls back to the hash table alone
         let far = CellGrid::build(&pts, [0.0; 3], 0.5, [1 << 20, 1 << 20, 4]);
         assert!(far.occupied.is_none());
-        assert!(far.cell_at([0, 0, 0]).is_some());
+        assert!(start_at(&far, [0, 0, 0]).is_some());
     }
 }
