@@ -9,11 +9,30 @@ use std::path::Path;
 
 use common::{saddle, seamflow, text};
 
-/// A real-like single view of the DN100 × DN50 tee (`bench/synth/real_like_pipe_on_plate.json`
-/// as a saddle), written to `dir/name`.
-fn single_view(dir: &Path, name: &str, seed: u64, table: bool, view: [f64; 5]) {
+/// `seamflow synth` of `bench/synth/real_like_pipe_on_plate.json` with `sets` into `dir/name`.
+fn synth_real_like(dir: &Path, name: &str, seed: u64, sets: &[String]) {
     let cfg =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../bench/synth/real_like_pipe_on_plate.json");
+    let seed = seed.to_string();
+    let mut args = vec![
+        "synth",
+        "--out",
+        name,
+        "--config",
+        cfg.to_str().unwrap(),
+        "--seed",
+        &seed,
+    ];
+    for s in sets {
+        args.extend(["--set", s.as_str()]);
+    }
+    let o = seamflow(&args, dir);
+    assert!(o.status.success(), "{:?}", text(&o));
+}
+
+/// A real-like single view of the DN100 × DN50 tee (the real-like sensor as a saddle, in
+/// mm), written to `dir/name`.
+fn single_view(dir: &Path, name: &str, seed: u64, table: bool, view: [f64; 5]) {
     let [sigma, spacing, distance, elevation, azimuth] = view;
     let sets = [
         "joint=saddle".to_string(),
@@ -26,21 +45,7 @@ fn single_view(dir: &Path, name: &str, seed: u64, table: bool, view: [f64; 5]) {
         format!("view_elevation_deg={elevation}"),
         format!("view_azimuth_deg={azimuth}"),
     ];
-    let seed = seed.to_string();
-    let mut args = vec![
-        "synth",
-        "--out",
-        name,
-        "--config",
-        cfg.to_str().unwrap(),
-        "--seed",
-        &seed,
-    ];
-    for s in &sets {
-        args.extend(["--set", s.as_str()]);
-    }
-    let o = seamflow(&args, dir);
-    assert!(o.status.success(), "{:?}", text(&o));
+    synth_real_like(dir, name, seed, &sets);
 }
 
 /// `saddle.ron` on `dir/name/scan.pcd` with the extra `--set`s, into `dir/name/out`.
@@ -134,23 +139,8 @@ fn a_real_like_view_in_metres_with_a_table_needs_no_flags() {
     // spacing, a table) as a saddle from 35° elevation: units, the table's band, the radii and
     // the points a side all come from the scan (issue 11 item 6)
     let d = tempfile::tempdir().unwrap();
-    let cfg =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../bench/synth/real_like_pipe_on_plate.json");
-    let sets = ["joint=saddle", "clamps=0", "view_elevation_deg=35"];
-    let mut args = vec![
-        "synth",
-        "--out",
-        "rl",
-        "--config",
-        cfg.to_str().unwrap(),
-        "--seed",
-        "5",
-    ];
-    for s in &sets {
-        args.extend(["--set", s]);
-    }
-    let o = seamflow(&args, d.path());
-    assert!(o.status.success(), "{:?}", text(&o));
+    let sets = ["joint=saddle", "clamps=0", "view_elevation_deg=35"].map(String::from);
+    synth_real_like(d.path(), "rl", 5, &sets);
     let o = run_saddle(d.path(), "rl", &[]);
     assert!(o.status.success(), "{:?}", text(&o));
     let e = eval(d.path(), "rl");
