@@ -170,32 +170,31 @@ impl CellGrid {
     }
 
     /// The occupied cells `x0..=x1` of the x-row (`y`, `z`), in x order (coordinates outside
-    /// the grid: none).
+    /// the grid: none). An empty cell costs one bit test when the grid has its bitmap, a hash
+    /// probe otherwise.
     #[inline]
     pub fn row(&self, y: i64, z: i64, x0: i64, x1: i64, mut f: impl FnMut(&Cell)) {
         let d = self.dims.map(|v| v as i64);
         if y < 0 || z < 0 || y >= d[1] || z >= d[2] {
             return;
         }
-        for x in x0.max(0)..=x1.min(d[0] - 1) {
-            if let Some(c) = self.probe([x as u64, y as u64, z as u64]) {
-                f(c);
+        let (lo, hi) = (x0.max(0), x1.min(d[0] - 1));
+        if lo > hi {
+            return;
+        }
+        let (y, z) = (y as u64, z as u64);
+        let base = linear([0, y, z], self.dims);
+        for x in lo as u64..=hi as u64 {
+            if let Some(bits) = &self.occupied {
+                let i = base + x;
+                if bits[(i >> 6) as usize] & (1 << (i & 63)) == 0 {
+                    continue;
+                }
+            }
+            if let Some(j) = self.table.get(morton([x, y, z])) {
+                f(&self.cells[j as usize]);
             }
         }
-    }
-
-    /// The occupied cell at in-grid coordinates `c`: an empty cell costs one bit test when
-    /// the grid has its bitmap, a hash probe otherwise.
-    #[inline]
-    fn probe(&self, c: [u64; 3]) -> Option<&Cell> {
-        if let Some(bits) = &self.occupied {
-            let i = linear(c, self.dims);
-            if bits[(i >> 6) as usize] & (1 << (i & 63)) == 0 {
-                return None;
-            }
-        }
-        let j = self.table.get(morton(c))?;
-        Some(&self.cells[j as usize])
     }
 
     /// Disjoint slices of `by_sorted` (one value per sorted point), one per cell.
